@@ -28,6 +28,7 @@ from filterpy.kalman import ExtendedKalmanFilter
 SOUND_SPEED = 1500.0
 HISTORY_S = 15.0
 CHI2_3DOF_999 = 16.27  # 99.9% gate for a 3-D fix
+MAX_EXPONENT = 50.0  # eq. 6.11 at 5e21 times alpha_a: far beyond any real fix, and finite
 N_STATE = 9
 IN, IE, ID, IPSI, IU, IV, IW, IBU, IBV = range(N_STATE)
 
@@ -57,7 +58,7 @@ def usbl_sigma(cfg: EstimatorConfig, pos: np.ndarray) -> float:
     rel = pos - np.asarray(cfg.beacon)
     r2 = float(rel @ rel)
     if cfg.usbl_model == "eq6_11":
-        return cfg.alpha_a * math.exp(cfg.alpha_x * r2)
+        return cfg.alpha_a * math.exp(min(cfg.alpha_x * r2, MAX_EXPONENT))
     if cfg.usbl_model == "linear":
         return math.sqrt(cfg.floor ** 2 + cfg.k ** 2 * r2)
     return cfg.constant_sigma
@@ -96,6 +97,7 @@ class EstimatorStats:
     usbl_used: int = 0
     usbl_gated: int = 0
     late_replays: int = 0
+    refused: int = 0  # measurements whose update would have made the state non-finite (state kept)
     dvl_used: int = 0
     fallback_used: int = 0
     nis: list[float] = field(default_factory=list)
@@ -159,6 +161,14 @@ class Estimator:
         self.t = t
 
     def _apply(self, m: Measurement) -> None:
+        """One measurement at its time; an update that would leave the state or covariance non-finite is undone."""
+        x, P, t = self.ekf.x.copy(), self.ekf.P.copy(), self.t
+        self._update(m)
+        if not (np.all(np.isfinite(self.ekf.x)) and np.all(np.isfinite(self.ekf.P))):
+            self.ekf.x, self.ekf.P, self.t = x, P, t
+            self.stats.refused += 1
+
+    def _update(self, m: Measurement) -> None:
         self._predict_to(m.t)
         f, cfg = self.ekf, self.cfg
         R = np.diag(m.sigma ** 2)

@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from .estimator import Estimator, EstimatorConfig
+from .estimator import HISTORY_S, Estimator, EstimatorConfig
 from .link import Link, LinkError, Received
 from .mission import Mission
 from .nav_feed import NavFeed
@@ -34,6 +34,10 @@ from .task_api import Command, Observation, Task, TaskFailed, UsblReading
 from .tasks import build_task
 
 TICK_S = 1.0
+NEUTRAL_AXES = Command.neutral().manual  # x, y, z, r
+AXIS_RANGES = ((-1000, 1000), (-1000, 1000), (0, 1000), (-1000, 1000))
+SURFACED_DEPTH = 0.3  # m
+KILLED = "killed"  # stop_requested after a second signal: the finish skips its waits
 LINK_SILENT_S = 3.0
 RESTORE_GRACE_S = 4.0  # after the link comes back, the vehicle's pilot/GCS failsafes take a moment to clear
 PREFLIGHT_TIMEOUT_S = 120.0
@@ -70,7 +74,8 @@ class Executor:
         self.lockstep = lockstep
         self.progress = progress  # callable(status dict) or None
         self.estimator = Estimator(EstimatorConfig(**mission.estimator))
-        self.feed = NavFeed(self.estimator, boot_offset=lambda: link.clock.offset)
+        self.feed = NavFeed(self.estimator, boot_offset=lambda: link.clock.offset,
+                            plausible_time=lambda t: link.clock.plausible_time(t, HISTORY_S))
         self.stats = TickStats()
         self.events: list[dict] = []
         self.stop_requested: str | None = None
@@ -89,6 +94,8 @@ class Executor:
         self._grace_until = -math.inf
         self._paused = False
         self.outcome = "not started"
+        self.time_fields_refused = 0  # measurements stamped at receipt because their own time was implausible
+        self._finishing = False
         link.listeners.append(self._on_link)
 
     # ------------------------------------------------------------------ plumbing
@@ -108,23 +115,43 @@ class Executor:
                      f"{what} {data}" if data else what)
 
     def _msg_time(self, rec: Received) -> float:
+        """When a message's measurement was made: its own time field where that is plausible, else its receipt."""
         msg = rec.msg
         boot_ms = getattr(msg, "time_boot_ms", 0)
-        if boot_ms:
+        if boot_ms and rec.time_ok:
             return boot_ms / 1000.0 + self.link.clock.offset
         usec = getattr(msg, "time_usec", 0)
         if usec and msg.get_type() == "VISION_POSITION_DELTA":
-            return usec / 1e6 + self.link.clock.offset
+            t = usec / 1e6 + self.link.clock.offset
+            if self.link.clock.plausible_time(t, HISTORY_S):
+                return t
+            self.time_fields_refused += 1
+            return rec.vehicle_time
+        if boot_ms:
+            self.time_fields_refused += 1
         return rec.vehicle_time
+
+    def _log_link_news(self) -> None:
+        """The link's clock events (reboots, corrections) and the errors it survived, into the log."""
+        link = self.link
+        while link.events:
+            ev = link.events.popleft()
+            self.event("vehicle_reboot" if ev.kind == "reboot" else "clock_correction", jump_s=ev.jump_s,
+                       text=ev.text)
+        while link.troubles:
+            tr = link.troubles.popleft()
+            self.rec.log(tr.vehicle_time, "error", f"link survived an error while {tr.what}: {tr.error}\n"
+                         f"{tr.traceback}", "link")
 
     def drain(self) -> None:
         """Feed everything received since the last call to the filter, in arrival order."""
+        self._log_link_news()
         with self._inbox_lock:
             batch = list(self._inbox)
             self._inbox.clear()
         for rec in batch:
             msg, kind = rec.msg, rec.msg.get_type()
-            if msg.get_srcSystem() != self.link.target_system:
+            if kind.startswith("UNKNOWN") or msg.get_srcSystem() != self.link.target_system:
                 continue
             t = self._msg_time(rec)
             try:
@@ -181,13 +208,17 @@ class Executor:
 
     # ------------------------------------------------------------------ time
     def wait_tick(self, due: float) -> None:
-        """Advance to vehicle time `due`: step the lockstep clock, or sleep on the free-running one."""
+        """Advance to vehicle time `due`: step the lockstep clock, or sleep on the free-running one. A stop request
+        cuts the wait short while flying (the safe stop starts at once); the finish itself waits at the tick rate.
+        Should the link's keepalive thread have died, the heartbeats and sticks go out from here."""
         if self.lockstep:
             remaining = due - self.link.clock.now()
             if remaining > 1e-6:
                 self.link.step(remaining * 1000.0)
             return
-        while self.stop_requested is None:
+        while self._finishing or self.stop_requested is None:
+            if not self.link.keepalive_running:
+                self.link.keepalive()
             now = self.link.clock.now()
             if now >= due:
                 return
@@ -205,7 +236,7 @@ class Executor:
     def send_command(self, cmd: Command, obs: Observation) -> None:
         link = self.link
         if cmd.manual is not None:
-            link.manual_axes = tuple(int(v) for v in cmd.manual)
+            link.manual_axes = manual_axes(cmd.manual)
         if cmd.upload_auto is not None:
             self._upload_auto(cmd.upload_auto, obs)
         if cmd.mode is not None and link.mode != cmd.mode:
@@ -381,6 +412,9 @@ class Executor:
     def _check_safety(self, obs: Observation, safety) -> None:
         if self.stop_requested:
             raise Abort(self.stop_requested)
+        dead = self.link.dead_threads()
+        if dead:  # the watchdog: a link thread that died leaves us deaf or silent
+            raise Abort(f"link thread {', '.join(dead)} died")
         if obs.t - self._t0 > safety.max_duration:
             raise Abort(f"max_duration {safety.max_duration:g} s reached")
         n, e, d = (float(v) for v in obs.position)
@@ -402,7 +436,7 @@ class Executor:
     def _ride_out_link_loss(self, due: float) -> float:
         """Neutral sticks, heartbeats go on, wait for the vehicle; continue or abort as the mission says."""
         link, ll = self.link, self.m.safety.link_loss
-        link.manual_axes = (0, 0, 500, 0)
+        link.manual_axes = NEUTRAL_AXES
         lost_at = link.clock.now()
         self.event("link_lost", silent_s=LINK_SILENT_S)
         while True:
@@ -410,6 +444,9 @@ class Executor:
             obs = self.next_tick(due)
             if self.stop_requested:
                 raise Abort(self.stop_requested)
+            dead = self.link.dead_threads()
+            if dead:
+                raise Abort(f"link thread {', '.join(dead)} died")
             if obs.link_silent_s < TICK_S:
                 self.event("link_restored", after_s=obs.t - lost_at)
                 if ll.action == "abort":
@@ -421,39 +458,82 @@ class Executor:
                 raise Abort(f"link lost for more than {ll.timeout:g} s")
 
     def finish(self) -> None:
-        link = self.link
+        """The safe stop. Each step runs on its own and the next still runs after a failure: the tasks close
+        (learners save), neutral sticks, SURFACE (or POSHOLD for `finish: hold` after a completed mission), the
+        surfacing wait (bounded; skipped when killed or the vehicle cannot be heard), disarm, the final event."""
+        self._finishing = True
         for task in self._tasks:
-            try:
-                task.close()
-            except Exception as exc:  # a task that cannot save must not stop the safe finish
-                self.rec.log(link.clock.now(), "error", f"{task.kind}.close: {exc}", "executor")
+            self._finish_step(f"{task.kind}.close", task.close)
+        self._finish_step("neutral sticks", self._neutral)
+        if self._finish_step("surface", self._surface_or_hold) == "surface":
+            self._finish_step("surfacing wait", self._wait_surfaced)
+        self._finish_step("disarm", self._disarm)
+        self._finish_step("final event", self._final_event)
+
+    def _finish_step(self, name: str, step):
         try:
-            link.manual_axes = (0, 0, 500, 0)
-            self._expected_mode = None
-            if link.armed:
-                if self.m.finish == "surface" or self.outcome.startswith("aborted"):
-                    link.set_mode("SURFACE")
-                    self.event("finish", action="surface")
-                    end = link.clock.now() + FINISH_SURFACE_S
-                    due = link.clock.now()
-                    while link.clock.now() < end and self.stop_requested != "killed":
-                        due += TICK_S
-                        obs = self.next_tick(due)
-                        if obs.position[2] < 0.3 or (self._depth is not None and self._depth < 0.3):
-                            break
-                else:
-                    link.set_mode("POSHOLD")
-                    self.event("finish", action="hold")
-                link.disarm()
-                self.event("disarmed")
-        except (LinkError, Exception) as exc:  # the vehicle may be gone: the log still gets finished
-            self.rec.log(link.clock.now(), "error", f"finish: {exc}", "executor")
+            return step()
+        except Exception as exc:  # noqa: BLE001 - the vehicle must still get the next step: log it and go on
+            self.rec.log(self.link.clock.now(), "error", f"finish: {name}: {type(exc).__name__}: {exc}\n"
+                         f"{traceback.format_exc()}", "executor")
+            return None
+
+    def _neutral(self) -> None:
+        self.link.manual_axes = NEUTRAL_AXES
+        self._expected_mode = None
+
+    def _surface_or_hold(self) -> str | None:
+        link = self.link
+        if not link.armed:
+            return None
+        if self.m.finish == "surface" or not self.outcome.startswith("completed"):
+            try:
+                link.set_mode("SURFACE")
+            finally:
+                self.event("finish", action="surface")
+            return "surface"
+        link.set_mode("POSHOLD")
+        self.event("finish", action="hold")
+        return "hold"
+
+    def _wait_surfaced(self) -> None:
+        link = self.link
+        if self.stop_requested == KILLED or link.dead_threads():
+            return  # a second signal, or a deaf link: nothing to wait for
+        end = link.clock.now() + FINISH_SURFACE_S
+        due = link.clock.now()
+        while link.clock.now() < end and self.stop_requested != KILLED:
+            due += TICK_S
+            obs = self.next_tick(due)
+            if obs.position[2] < SURFACED_DEPTH or (self._depth is not None and self._depth < SURFACED_DEPTH):
+                return
+
+    def _disarm(self) -> None:
+        if self.link.armed or self.link.dead_threads():
+            self.link.disarm()
+            self.event("disarmed")
+
+    def _final_event(self) -> None:
+        link = self.link
         p50, p99 = self.stats.percentile(50), self.stats.percentile(99)
+        self._log_link_news()
         self.event("finished", outcome=self.outcome, ticks=self.stats.ticks, deadline_misses=self.stats.deadline_misses,
                    tick_p50_ms=p50, tick_p99_ms=p99, usbl_used=self.estimator.stats.usbl_used,
                    usbl_gated=self.estimator.stats.usbl_gated, duration_s=link.clock.now() - self._t0,
                    link_loss_percent=link.stats.loss_percent, link_hostile=link.stats.hostile,
-                   link_duplicates=link.stats.duplicates, estimator_late_replays=self.estimator.stats.late_replays)
+                   link_duplicates=link.stats.duplicates, estimator_late_replays=self.estimator.stats.late_replays,
+                   link=link.stats.counts(), time_fields_refused=self.time_fields_refused,
+                   measurements_refused=self.feed.refused, clock_implausible=link.clock.implausible,
+                   recorder_bad_times=self.rec.bad_times)
+
+
+def manual_axes(axes) -> tuple[int, int, int, int]:
+    """A task's MANUAL_CONTROL axes, clamped to what MANUAL_CONTROL carries and ArduSub reads (x, y, r in
+    -1000..1000; z 0..1000); a non-finite axis is neutral."""
+    out = []
+    for v, (lo, hi), neutral in zip(axes, AXIS_RANGES, NEUTRAL_AXES, strict=True):
+        out.append(int(min(max(v, lo), hi)) if isinstance(v, int | float) and math.isfinite(v) else neutral)
+    return tuple(out)
 
 
 def _jsonable(x):

@@ -14,8 +14,10 @@ from __future__ import annotations
 
 import math
 import os
+import struct
 import threading
 import time
+import traceback
 import warnings
 from collections import deque
 from collections.abc import Callable
@@ -25,11 +27,14 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
-from .vehicle_clock import VehicleClock  # noqa: E402
+from .vehicle_clock import ClockEvent, VehicleClock  # noqa: E402
 
 MANUAL_HZ = 4.0
 HEARTBEAT_HZ = 1.0
 PILOT_RELEASE_S = 1.0  # vehicle seconds without the other pilot's input before we take the sticks back
+TROUBLE_DETAIL = 5  # tracebacks kept per kind of error the link survives (all are counted)
+RECEIVE_THREAD, KEEPALIVE_THREAD = "murk-link-rx", "murk-link-tx"
+DECODE_ERRORS = (mavlink.MAVError, struct.error, ValueError, TypeError, IndexError, OverflowError, UnicodeError)
 LOCKSTEP_CMD = mavlink.MAV_CMD_USER_1
 MODES = {"STABILIZE": 0, "ACRO": 1, "ALT_HOLD": 2, "AUTO": 3, "GUIDED": 4, "CIRCLE": 7, "SURFACE": 9,
          "POSHOLD": 16, "MANUAL": 19}
@@ -49,21 +54,44 @@ class Received:
     msg: mavlink.MAVLink_message
     vehicle_time: float
     wall_time: float
+    time_ok: bool = True  # False: the message's own time field is implausible (the clock refused it)
 
 
 @dataclass
 class LinkStats:
-    received: int = 0
+    """What the link saw, each kind of trouble counted on its own (a hostile frame is not link loss)."""
+
+    received: int = 0  # frames of known messages handed on
     sent: int = 0
-    lost: int = 0  # sequence gaps
+    lost: int = 0  # sequence gaps: frames the vehicle sent that never arrived (confirmed by the next frame)
+    out_of_sequence: int = 0  # frames whose sequence number fits no stream: forged, corrupted or stray
+    bad_data: int = 0  # bytes that were no frame: noise, CRC failures
+    unknown: int = 0  # frames of a message id the dialect does not know (logged raw)
     hostile: int = 0  # dropped: NaN / infinite fields
     duplicates: int = 0  # dropped: exact repeats
+    implausible_time: int = 0  # messages whose time field the clock refused (logged, not used for time)
+    decode_errors: int = 0  # pymavlink raised while decoding
+    handler_errors: int = 0  # murk's own handling of a message raised (a bug: logged with its traceback)
+    keepalive_errors: int = 0  # a heartbeat / MANUAL_CONTROL send failed
     last_heard: dict[tuple[int, int], float] = field(default_factory=dict)  # (sys, comp) -> vehicle time
 
     @property
     def loss_percent(self) -> float:
         total = self.received + self.lost
         return 100.0 * self.lost / total if total else 0.0
+
+    def counts(self) -> dict[str, int]:
+        return {k: v for k, v in self.__dict__.items() if isinstance(v, int)}
+
+
+@dataclass(frozen=True)
+class LinkTrouble:
+    """Something the link caught instead of dying: what it was doing, the error and its traceback."""
+
+    what: str
+    error: str
+    traceback: str
+    vehicle_time: float
 
 
 def probably_vehicle(msg) -> bool:
@@ -112,12 +140,15 @@ class Link:
         self._recent: deque[bytes] = deque(maxlen=512)
         self._recent_set: set[bytes] = set()
         self._last_seq: dict[tuple[int, int], int] = {}
+        self._pending_seq: dict[tuple[int, int], int] = {}  # a jump waiting for the next frame to confirm it
+        self.troubles: deque[LinkTrouble] = deque(maxlen=256)  # errors survived, for the executor to log
+        self._trouble_counts: dict[tuple[str, str], int] = {}
         self._running = False
         self._threads: list[threading.Thread] = []
         self._next_hb = 0.0
         self._next_manual = 0.0
         self._step_seq = 0
-        self.events: list[str] = []  # things the executor should log (reboots)
+        self.events: deque[ClockEvent] = deque()  # reboots and clock corrections, for the executor to log
         self.last_critical_text = ""  # the vehicle's last CRITICAL-or-worse STATUSTEXT (which failsafe)
         device = connection
         if "," in connection and not connection.startswith(("udp", "tcp")):
@@ -140,11 +171,11 @@ class Link:
         w = _Waiter(probably_vehicle)
         with self._waiters_lock:
             self._waiters.append(w)  # before the receiver starts: the first heartbeat must not slip past
-        rx = threading.Thread(target=self._receive_loop, name="murk-link-rx", daemon=True)
+        rx = threading.Thread(target=self._receive_loop, name=RECEIVE_THREAD, daemon=True)
         rx.start()
         self._threads.append(rx)
         if not self.lockstep:
-            tx = threading.Thread(target=self._keepalive_loop, name="murk-link-tx", daemon=True)
+            tx = threading.Thread(target=self._keepalive_loop, name=KEEPALIVE_THREAD, daemon=True)
             tx.start()
             self._threads.append(tx)
         deadline = time.monotonic() + heartbeat_timeout
@@ -174,28 +205,76 @@ class Link:
             t.join(timeout=2)
         try:
             self.conn.close()
-        except Exception:
-            pass
+        except OSError as exc:  # closing a socket the vehicle already dropped
+            self._trouble("closing the connection", exc)
 
     # ------------------------------------------------------------------ receiving
     def _receive_loop(self) -> None:
         while self._running:
             try:
                 msg = self.conn.recv_msg()
-            except Exception:
-                msg = None
-                time.sleep(0.01)
+            except DECODE_ERRORS as exc:  # pymavlink on bytes it could not decode: counted, the loop goes on
+                self.stats.decode_errors += 1
+                self._trouble("decoding a frame", exc)
+                continue
+            except OSError as exc:  # the socket or serial port: autoreconnect brings it back
+                self._trouble("reading the connection", exc)
+                time.sleep(0.05)
+                continue
             if msg is None:
                 try:
                     self.conn.select(0.05)
-                except Exception:
-                    time.sleep(0.01)
+                except OSError as exc:
+                    self._trouble("waiting on the connection", exc)
+                    time.sleep(0.05)
                 continue
-            self._on_message(msg)
+            try:
+                self._on_message(msg)
+            except Exception as exc:  # noqa: BLE001 - murk's own bug on one message must not kill the receiver
+                self.stats.handler_errors += 1
+                self._trouble(f"handling {msg.get_type()}", exc)
+
+    def _trouble(self, what: str, exc: BaseException) -> None:
+        """Count and keep an error the link survived; the first few of each kind keep their traceback."""
+        key = (what, type(exc).__name__)
+        n = self._trouble_counts.get(key, 0) + 1
+        self._trouble_counts[key] = n
+        if n <= TROUBLE_DETAIL:
+            tb = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))
+            self.troubles.append(LinkTrouble(what, f"{type(exc).__name__}: {exc}", tb, self.clock.now()))
+
+    def _sequence(self, src: tuple[int, int], seq: int) -> None:
+        """Sequence accounting per source. A jump counts as loss only when the next frame continues from it; a
+        frame that fits no stream (a forged or corrupted one) is out of sequence, not loss."""
+        last = self._last_seq.get(src)
+        if last is None:
+            self._last_seq[src] = seq
+            return
+        if seq == (last + 1) % 256:
+            self._last_seq[src] = seq
+            if src in self._pending_seq:
+                self.stats.out_of_sequence += 1  # the frame that jumped was a stray
+                del self._pending_seq[src]
+            return
+        pending = self._pending_seq.get(src)
+        if pending is not None and seq == (pending + 1) % 256:
+            self.stats.lost += (pending - last - 1) % 256
+            self._last_seq[src] = seq
+            del self._pending_seq[src]
+            return
+        if pending is not None:
+            self.stats.out_of_sequence += 1
+        self._pending_seq[src] = seq
 
     def _on_message(self, msg) -> None:
         kind = msg.get_type()
         if kind == "BAD_DATA":
+            self.stats.bad_data += 1
+            return
+        if kind.startswith("UNKNOWN"):  # an id outside the dialect: no CRC can be checked; logged raw
+            self.stats.unknown += 1
+            rec = Received(msg, self.clock.now(), time.time(), time_ok=False)
+            self._tell_listeners(rec, "in")
             return
         src = (msg.get_srcSystem(), msg.get_srcComponent())
         buf = bytes(msg.get_msgbuf())
@@ -206,20 +285,18 @@ class Link:
             self._recent_set.discard(self._recent[0])
         self._recent.append(buf)
         self._recent_set.add(buf)
+        self._sequence(src, msg.get_seq())
         if not finite_fields(msg):
             self.stats.hostile += 1
             return
-        seq = msg.get_seq()
-        last = self._last_seq.get(src)
-        if last is not None:
-            gap = (seq - last - 1) % 256
-            if gap < 128:
-                self.stats.lost += gap
-        self._last_seq[src] = seq
         self.stats.received += 1
+        time_ok = True
         if src == (self.target_system, self.target_component) and getattr(msg, "time_boot_ms", 0):
-            if self.clock.observe(msg.time_boot_ms / 1000.0):
-                self._emit_event("vehicle reboot detected: time_boot_ms jumped back")
+            time_ok, clock_event = self.clock.observe(msg.time_boot_ms / 1000.0, kind)
+            if not time_ok:
+                self.stats.implausible_time += 1
+            if clock_event is not None:
+                self.events.append(clock_event)
         now = self.clock.now()
         if not (kind == "COMMAND_ACK" and msg.command == LOCKSTEP_CMD):
             self.stats.last_heard[src] = now  # the simulator's clock machinery is not the vehicle speaking
@@ -232,18 +309,30 @@ class Link:
         if kind == "MANUAL_CONTROL" and src[0] == self.sysid and src[1] != self.compid:
             self._pilot_seen_at = now  # another ground station's pilot has the sticks
             self.pilot_override = True
-        rec = Received(msg, now, time.time())
+        rec = Received(msg, now, time.time(), time_ok)
         self.latest[kind] = rec
-        for cb in self.listeners:
-            cb(rec, "in")
+        self._tell_listeners(rec, "in")
         with self._waiters_lock:
             for w in self._waiters:
                 if not w.event.is_set() and w.pred(msg):
                     w.msg = msg
                     w.event.set()
 
-    def _emit_event(self, text: str) -> None:
-        self.events.append(text)
+    def _tell_listeners(self, rec: Received, direction: str) -> None:
+        for cb in self.listeners:
+            try:
+                cb(rec, direction)
+            except Exception as exc:  # noqa: BLE001 - one listener's bug (the recorder's) must not stop the others
+                self.stats.handler_errors += 1
+                self._trouble(f"listener {getattr(cb, '__qualname__', cb)} on {rec.msg.get_type()}", exc)
+
+    def dead_threads(self) -> list[str]:
+        """Names of the link's threads that have died while the link runs (the executor's watchdog)."""
+        return [t.name for t in self._threads if self._running and not t.is_alive()]
+
+    @property
+    def keepalive_running(self) -> bool:
+        return any(t.name == KEEPALIVE_THREAD and t.is_alive() for t in self._threads)
 
     def wait_for(self, pred, timeout: float = 3.0, nudge: Callable[[], None] | None = None):
         """Block until a message after this call satisfies pred (wall timeout); returns it or None."""
@@ -282,9 +371,7 @@ class Link:
         with self._send_lock:
             self.conn.mav.send(msg)
             self.stats.sent += 1
-        rec = Received(msg, self.clock.now(), time.time())
-        for cb in self.listeners:
-            cb(rec, "out")
+        self._tell_listeners(Received(msg, self.clock.now(), time.time()), "out")
 
     def keepalive(self) -> None:
         """Heartbeat at 1 Hz and MANUAL_CONTROL at MANUAL_HZ of vehicle time, whatever the vehicle is doing."""
@@ -304,8 +391,9 @@ class Link:
         while self._running:
             try:
                 self.keepalive()
-            except Exception:
-                pass  # a dead socket reconnects (autoreconnect); keep trying
+            except Exception as exc:  # noqa: BLE001 - a dead socket reconnects (autoreconnect): keep trying, loudly
+                self.stats.keepalive_errors += 1
+                self._trouble("sending heartbeat / MANUAL_CONTROL", exc)
             time.sleep(max(0.002, min(0.05, self.clock.wall_for(1.0 / (4 * MANUAL_HZ)))))
 
     def sync(self) -> None:
@@ -327,6 +415,7 @@ class Link:
             self.keepalive()
             self._step_seq += 1
             seq = self._step_seq
+            self.clock.expect_step(self.clock.now() + span / 1000.0)
             cmd = mavlink.MAVLink_command_long_message(self.target_system, self.target_component, LOCKSTEP_CMD, 0,
                                                        span, seq, 0, 0, 0, 0, 0)
             ack = self.request(cmd, lambda m, s=seq: m.get_type() == "COMMAND_ACK" and m.command == LOCKSTEP_CMD

@@ -13,8 +13,14 @@ import math
 from .estimator import Estimator
 
 EARTH_RADIUS = 6378137.0
+MIN_LON_SCALE = 0.01  # ArduPilot's longitude_scale floor: east metres per degree never vanish near a pole
 ATM_HPA, HPA_PER_M = 1013.25, 1000.0 * 9.80665 / 100.0
 FALLBACK_AFTER_S = 5.0
+# what a measurement can be and still be true; anything beyond is refused (counted), never fed to the filter
+MAX_DVL_SPEED = 10.0  # m/s over ground (a BlueROV2 makes 1.5)
+MAX_DEPTH = 11_000.0  # m
+MAX_RANGE = 100_000.0  # m from the origin, for a fix or a local position
+MAX_YAW = 4 * math.pi  # rad (ATTITUDE yaw is within +-pi)
 
 
 class Origin:
@@ -23,52 +29,82 @@ class Origin:
 
     def to_ne(self, lat: float, lon: float) -> tuple[float, float]:
         n = math.radians(lat - self.lat) * EARTH_RADIUS
-        e = math.radians(lon - self.lon) * EARTH_RADIUS * math.cos(math.radians(self.lat))
+        e = math.radians(lon - self.lon) * EARTH_RADIUS * max(math.cos(math.radians(self.lat)), MIN_LON_SCALE)
         return n, e
 
     def to_latlon(self, n: float, e: float) -> tuple[float, float]:
         lat = self.lat + math.degrees(n / EARTH_RADIUS)
-        lon = self.lon + math.degrees(e / (EARTH_RADIUS * math.cos(math.radians(self.lat))))
+        lon = self.lon + math.degrees(e / (EARTH_RADIUS * max(math.cos(math.radians(self.lat)), MIN_LON_SCALE)))
         return lat, lon
 
 
 class NavFeed:
-    def __init__(self, estimator: Estimator, boot_offset=lambda: 0.0):
+    def __init__(self, estimator: Estimator, boot_offset=lambda: 0.0, plausible_time=lambda t: True):
         self.est = estimator
         self.origin: Origin | None = None
         self.boot_offset = boot_offset  # murk vehicle time - vehicle boot time (non-zero after a reboot)
+        self.plausible_time = plausible_time  # can a time carried in a message be true now?
         self.last_aiding = -math.inf  # last DVL or USBL message
+        self.refused = 0  # measurements that cannot be true (a 1e30 m/s DVL delta, a fix 16,000 km away)
+        self.origins_refused = 0
+
+    def _refuse(self) -> None:
+        self.refused += 1
 
     def feed(self, msg, t: float) -> str | None:
         """One received message at vehicle time t; returns the measurement kind it produced, if any."""
         kind = msg.get_type()
-        if kind == "GPS_GLOBAL_ORIGIN":
-            self.origin = Origin(msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1000.0)
-        elif kind == "HOME_POSITION" and self.origin is None:
-            self.origin = Origin(msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1000.0)
+        if kind in ("GPS_GLOBAL_ORIGIN", "HOME_POSITION"):
+            if kind == "GPS_GLOBAL_ORIGIN" or self.origin is None:
+                self._set_origin(msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1000.0)
         elif kind == "VISION_POSITION_DELTA":
             self.last_aiding = t
             if msg.confidence >= 50 and msg.time_delta_usec > 0:
-                self.est.dvl(t, tuple(msg.position_delta), msg.time_delta_usec / 1e6)
+                dt = msg.time_delta_usec / 1e6
+                if math.hypot(*msg.position_delta) / dt > MAX_DVL_SPEED:
+                    self._refuse()
+                    return None
+                self.est.dvl(t, tuple(msg.position_delta), dt)
                 return "dvl"
         elif kind == "ATTITUDE":
+            if abs(msg.yaw) > MAX_YAW:
+                self._refuse()
+                return None
             self.est.heading(t, msg.yaw)
             return "heading"
         elif kind == "SCALED_PRESSURE2":
-            self.est.depth(t, (msg.press_abs - ATM_HPA) / HPA_PER_M)
+            depth = (msg.press_abs - ATM_HPA) / HPA_PER_M
+            if abs(depth) > MAX_DEPTH:
+                self._refuse()
+                return None
+            self.est.depth(t, depth)
             return "depth"
         elif kind == "GPS_INPUT" and self.origin is not None:
             self.last_aiding = t
             if msg.fix_type >= 3:
                 n, e = self.origin.to_ne(msg.lat / 1e7, msg.lon / 1e7)
                 d = self.origin.alt - msg.alt
+                if math.hypot(n, e) > MAX_RANGE or abs(d) > MAX_DEPTH:
+                    self._refuse()
+                    return None
                 measured = msg.time_usec / 1e6 + self.boot_offset() if msg.time_usec else None
+                if measured is not None and not self.plausible_time(measured):
+                    measured = None  # an implausible ping time: infer the latency as for a fix without one
                 if measured is not None and measured > t:
                     measured = t
                 reported = msg.horiz_accuracy if msg.horiz_accuracy > 0 else None
                 self.est.usbl(t, (n, e, d), measured, reported)
                 return "usbl"
         elif kind == "LOCAL_POSITION_NED" and t - self.last_aiding > FALLBACK_AFTER_S:
+            if math.hypot(msg.x, msg.y) > MAX_RANGE or abs(msg.z) > MAX_DEPTH:
+                self._refuse()
+                return None
             self.est.local_position(t, (msg.x, msg.y, msg.z))
             return "local"
         return None
+
+    def _set_origin(self, lat: float, lon: float, alt: float) -> None:
+        if abs(lat) > 90.0 or abs(lon) > 180.0 or abs(alt) > MAX_DEPTH:
+            self.origins_refused += 1
+            return
+        self.origin = Origin(lat, lon, alt)

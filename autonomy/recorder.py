@@ -26,6 +26,10 @@ from mcap.writer import CompressionType, Writer  # noqa: E402
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
 FLUSH_WALL_S = 1.0
+MAX_VEHICLE_S = 1e9  # about 31 years: a vehicle time beyond this (or before -this) is a corrupt stamp
+MAX_TIME_NS = 2 ** 63 - 1  # MCAP times are uint64; keep clear of the top bit
+UNKNOWN_SCHEMA = {"type": "object", "title": "murk.MavlinkUnknown", "properties": {
+    "msgid": {"type": "integer"}, "length": {"type": "integer"}, "frame_hex": {"type": "string"}}}
 _TIME = {"type": "object", "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer"}}}
 _VEC3 = {"type": "object", "properties": {k: {"type": "number"} for k in "xyz"}}
 _QUAT = {"type": "object", "properties": {k: {"type": "number"} for k in "xyzw"}}
@@ -99,7 +103,10 @@ class Recorder:
         self._last_flush = time.monotonic()
         self.messages = 0
         self.payload_bytes = 0
+        self.bad_times = 0  # times replaced because they could not be true (counted, see log_time_ns)
+        self.unwritable = 0  # messages whose contents could not be encoded (counted, logged once)
         self.closed = False
+        self._last_good_t = 0.0
         if metadata:
             self._w.add_metadata("murk", {k: str(v) for k, v in metadata.items()})
         for name, data in (attachments or {}).items():
@@ -107,7 +114,15 @@ class Recorder:
             self._w.add_attachment(now, now, name, "text/yaml", data)
 
     def log_time_ns(self, vehicle_time: float) -> int:
-        return int((self.wall_start + vehicle_time) * 1e9)
+        """Vehicle time -> MCAP log time. An impossible time (non-finite, beyond MAX_VEHICLE_S) never reaches the
+        writer: the last good one stands in, and it is counted."""
+        if not (isinstance(vehicle_time, int | float) and math.isfinite(vehicle_time)
+                and -MAX_VEHICLE_S < vehicle_time < MAX_VEHICLE_S):
+            self.bad_times += 1
+            vehicle_time = self._last_good_t
+        else:
+            self._last_good_t = vehicle_time
+        return min(max(int((self.wall_start + vehicle_time) * 1e9), 0), MAX_TIME_NS)
 
     def _channel(self, topic: str, schema_name: str, schema: dict, metadata: dict[str, str] | None = None) -> int:
         key = (topic, schema_name)
@@ -123,14 +138,19 @@ class Recorder:
 
     def write(self, topic: str, schema_name: str, schema: dict, data: dict, vehicle_time: float,
               wall_time: float | None = None, metadata: dict[str, str] | None = None) -> None:
-        payload = json.dumps(data, separators=(",", ":"), allow_nan=False).encode()
+        try:
+            payload = json.dumps(data, separators=(",", ":"), allow_nan=False).encode()
+        except (ValueError, TypeError) as exc:  # NaN or a non-JSON value: keep a record that says so
+            self.unwritable += 1
+            payload = json.dumps({"unwritable": f"{type(exc).__name__}: {exc}"}).encode()
         with self._lock:
             if self.closed:
                 return
             cid = self._channel(topic, schema_name, schema, metadata)
             seq = self._seq.get(cid, 0)
             self._seq[cid] = seq + 1
-            pub = int((wall_time if wall_time is not None else time.time()) * 1e9)
+            wall = wall_time if wall_time is not None else time.time()
+            pub = min(max(int(wall * 1e9), 0), MAX_TIME_NS) if math.isfinite(wall) else 0
             self._w.add_message(cid, self.log_time_ns(vehicle_time), payload, pub, seq)
             self.messages += 1
             self.payload_bytes += len(payload)
@@ -141,7 +161,13 @@ class Recorder:
     # ------------------------------------------------------------------ typed helpers
     def mavlink(self, msg, direction: str, vehicle_time: float, wall_time: float) -> None:
         kind = msg.get_type()
-        if kind in ("BAD_DATA", "UNKNOWN"):
+        if kind == "BAD_DATA":
+            return
+        if kind.startswith("UNKNOWN"):  # pymavlink's UNKNOWN_<id>: a message outside the dialect, kept raw
+            frame, msgid = bytes(msg.get_msgbuf()), kind[len("UNKNOWN_"):]
+            self.write("/mavlink/unknown", "murk.MavlinkUnknown", UNKNOWN_SCHEMA,
+                       {"msgid": int(msgid) if msgid.isdigit() else -1, "length": len(frame), "frame_hex": frame.hex()},
+                       vehicle_time, wall_time, {"direction": direction})
             return
         topic = f"/mavlink/{msg.get_srcSystem()}/{msg.get_srcComponent()}/{kind}"
         self.write(topic, f"mavlink.{kind}", _cached_schema(kind), mavlink_dict(msg), vehicle_time, wall_time,

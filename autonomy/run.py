@@ -19,7 +19,7 @@ import time
 from dataclasses import dataclass
 from importlib import metadata
 
-from .executor import Executor
+from .executor import KILLED, Executor
 from .link import Link, LinkError
 from .mission import MissionError, load_mission
 from .recorder import Recorder
@@ -55,24 +55,59 @@ def _die_with_parent() -> None:
         pass
 
 
-def launch_sim(seed: int, lockstep: bool, speedup: float, params: tuple[str, ...]) -> tuple[subprocess.Popen, int]:
+class SimErrors:
+    """The embedded simulator's stderr, line by line, to whoever listens: `murk run`'s user, and the log once it
+    is open. Lines that come before anyone listens are kept and replayed to a new listener."""
+
+    def __init__(self, stream):
+        self._lock = threading.Lock()
+        self._lines: list[str] = []
+        self._sinks: list = []
+        threading.Thread(target=self._pump, args=(stream,), name="murk-sim-stderr", daemon=True).start()
+
+    def _pump(self, stream) -> None:
+        for raw in stream:
+            line = raw.rstrip("\n")
+            with self._lock:
+                self._lines.append(line)
+                sinks = list(self._sinks)
+            for sink in sinks:
+                sink(line)
+
+    def listen(self, sink) -> None:
+        with self._lock:
+            self._sinks.append(sink)
+            old = list(self._lines)
+        for line in old:
+            sink(line)
+
+    @property
+    def text(self) -> str:
+        with self._lock:
+            return "\n".join(self._lines)
+
+
+def launch_sim(seed: int, lockstep: bool, speedup: float, params: tuple[str, ...]
+               ) -> tuple[subprocess.Popen, int, SimErrors]:
     args = [sys.executable, "-m", "vehicle_sim", "--tcp", "127.0.0.1:0", "--out", "none", "--seed", str(seed)]
     args += ["--lockstep"] if lockstep else ["--speedup", str(speedup)]
     for p in params:
         args += ["--param", p]
     proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None)
+    errors = SimErrors(proc.stderr)
     while True:
         line = proc.stdout.readline()
         if not line:
-            raise LinkError(f"the embedded simulator did not start: {proc.stderr.read().strip()}")
+            proc.wait(10)
+            raise LinkError(f"the embedded simulator did not start: {errors.text.strip() or f'exit {proc.returncode}'}")
         m = re.search(r"tcp: [\d.]+:(\d+)", line)
         if m:
             port = int(m.group(1))
             break
     # keep reading its stdout so it never blocks on a full pipe
     threading.Thread(target=lambda: [None for _ in proc.stdout], daemon=True).start()
-    return proc, port
+    return proc, port, errors
 
 
 def is_loopback(connection: str) -> bool:
@@ -133,13 +168,14 @@ def run_mission(opts: RunOptions, out=print, err=None) -> RunResult:
             return RunResult(1, "not confirmed")
     lockstep = opts.lockstep
     speedup = opts.speedup or 1.0
-    sim = None
+    sim = sim_errors = None
     if embedded:
         try:
-            sim, port = launch_sim(opts.seed, lockstep, speedup, opts.sim_params)
+            sim, port, sim_errors = launch_sim(opts.seed, lockstep, speedup, opts.sim_params)
         except LinkError as exc:
             err(f"murk run: {exc}")
             return RunResult(1, str(exc))
+        sim_errors.listen(lambda line: err(f"murk sim: {line}"))
         connection = f"tcp:127.0.0.1:{port}"
     path = log_path(opts.log_dir, mission.name)
     wall_start = time.time()
@@ -160,9 +196,12 @@ def run_mission(opts: RunOptions, out=print, err=None) -> RunResult:
         return RunResult(1, str(exc), path)
     progress = None if opts.quiet else _progress_printer(out)
     ex = Executor(mission, link, rec, lockstep=lockstep, progress=progress)
+    if sim_errors is not None:
+        sim_errors.listen(lambda line: rec.log(link.clock.now(), "warning", line, "sim"))
 
     def on_signal(signum, frame):
-        ex.stop_requested = f"interrupted by {signal.Signals(signum).name}"
+        # the first signal starts the safe stop; a second one skips its waits (it still disarms)
+        ex.stop_requested = KILLED if ex.stop_requested else f"interrupted by {signal.Signals(signum).name}"
 
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     try:

@@ -98,10 +98,15 @@ def test_vehicle_clock_extrapolates_and_detects_a_reboot(fake):
         assert t1 >= 100.0
         time.sleep(0.5)  # silent vehicle: the clock keeps running
         assert link.clock.now() == pytest.approx(t1 + 0.5, abs=0.15)
-        fake.send(mavlink.MAVLink_system_time_message(0, 2_000))  # time_boot_ms jumped back: a reboot
+        fake.send(mavlink.MAVLink_system_time_message(0, 2_000))  # time_boot_ms jumped back: one stamp is no proof
+        time.sleep(0.3)
+        assert link.clock.reboots == 0 and link.stats.implausible_time == 1
+        for ms in (2_100, 2_200):  # the new timeline goes on, from two message types: a reboot
+            fake.send(mavlink.MAVLink_attitude_message(ms, 0, 0, 0, 0, 0, 0))
+        fake.send(mavlink.MAVLink_system_time_message(0, 2_300))
         time.sleep(0.3)
         assert link.clock.reboots == 1 and link.clock.now() >= t1
-        assert any("reboot" in e for e in link.events)
+        assert any(e.kind == "reboot" for e in link.events)
     finally:
         link.close()
 

@@ -10,6 +10,9 @@ The lockstep step command (MAV_CMD_USER_1) is handled by the server, which owns 
 from __future__ import annotations
 
 import math
+import struct
+import sys
+import traceback
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -23,6 +26,9 @@ from .vehicle import Vehicle
 MISSION_TIMEOUT = 8.0  # s of silence that cancels a mission transfer
 MISSION_RETRY = 1.0  # s between re-requests of a missing item
 MAX_TARGET_M = 10_000.0  # targets further than this are absurd
+MAX_ORIGIN_SHIFT_M = 50_000.0  # the flat-earth frame holds to a few km; a datum this far off is refused
+MAX_ALT_M = 10_000.0  # |altitude| of an origin, m AMSL
+HOSTILE_CONTENT = (ValueError, TypeError, ArithmeticError, IndexError, KeyError, UnicodeError, struct.error)
 MAX_SPEED = 10.0  # m/s
 GLOBAL_FRAMES = {mavlink.MAV_FRAME_GLOBAL, mavlink.MAV_FRAME_GLOBAL_INT}
 REL_FRAMES = {mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT}
@@ -58,6 +64,7 @@ class GcsMavlink:
         self.tm = telemetry
         self.send = send
         self.rejected = 0  # hostile or malformed messages refused
+        self._reported: dict[str, int] = {}
         self.upload: Transfer | None = None
         self.ap.mission = [self._home_item()]
         self.handlers = {
@@ -74,6 +81,15 @@ class GcsMavlink:
             "SET_GPS_GLOBAL_ORIGIN": self._set_origin, "REQUEST_DATA_STREAM": self._request_data_stream,
         }
 
+    def report(self, what: str, exc: BaseException) -> None:
+        """One line on stderr per kind of refusal (with the traceback the first time), then only the count."""
+        key = f"{what.split(' from ')[0]}: {type(exc).__name__}"
+        n = self._reported.get(key, 0) + 1
+        self._reported[key] = n
+        if n == 1:
+            tb = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__, limit=-3))
+            print(f"vehicle_sim: {what}: {type(exc).__name__}: {exc}\n{tb}", file=sys.stderr, flush=True)
+
     @property
     def sysid(self) -> int:
         return int(self.v.p["SYSID_THISMAV"])
@@ -87,8 +103,9 @@ class GcsMavlink:
             return
         try:
             handler(msg)
-        except (ValueError, TypeError, OverflowError, IndexError, UnicodeError):
+        except HOSTILE_CONTENT as exc:  # contents the handler could not use: refused, counted, said once
             self.rejected += 1
+            self.report(f"refused {msg.get_type()} from {msg.get_srcSystem()}/{msg.get_srcComponent()}", exc)
 
     def tick(self, now: float) -> None:
         """Mission transfer timeouts and re-requests, once per physics step."""
@@ -335,13 +352,18 @@ class GcsMavlink:
         if canon is None or not math.isfinite(msg.param_value):
             self.rejected += 1
             return
-        if canon != "SIM_SPEEDUP":
+        if canon == "SIM_SPEEDUP":
+            self.send(mavlink.MAVLink_statustext_message(SEV_WARNING, b"Param write denied (SIM_SPEEDUP)", 0, 0),
+                      COMP_AUTOPILOT)
+        else:
             try:
                 self.v.p.set(canon, msg.param_value)
-            except ParamError:
+            except ParamError as exc:  # out of range: refused as ArduPilot refuses, the old value sent back
                 self.rejected += 1
-                return
-            self.v.apply_param(canon)
+                self.send(mavlink.MAVLink_statustext_message(SEV_WARNING, f"Param write denied: {exc}"[:50].encode(),
+                                                             0, 0), COMP_AUTOPILOT)
+            else:
+                self.v.apply_param(canon)
         self.send(self.param_value(canon, asked.upper()), COMP_AUTOPILOT)
 
     # ------------------------------------------------------------------ mission protocol
@@ -461,8 +483,14 @@ class GcsMavlink:
         if not self.for_us(msg.target_system):
             return
         lat, lon, alt = msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1000.0
-        if abs(lat) > 90 or abs(lon) > 180 or abs(alt) > 10_000:
+        if abs(lat) > 90 or abs(lon) > 180 or abs(alt) > MAX_ALT_M:
             self.rejected += 1
+            return
+        dn, de = self.v.origin.to_ne(lat, lon)
+        if math.hypot(dn, de) > MAX_ORIGIN_SHIFT_M:
+            self.rejected += 1
+            self.send(mavlink.MAVLink_statustext_message(SEV_WARNING, b"EKF origin refused: too far from the vehicle",
+                                                         0, 0), COMP_AUTOPILOT)
             return
         self.v.shift_origin(lat, lon, alt)
         for out in self.tm.origin_messages():

@@ -6,6 +6,7 @@ import math
 from dataclasses import dataclass
 
 EARTH_RADIUS = 6378137.0  # m, WGS-84 equatorial
+MIN_LON_SCALE = 0.01  # ArduPilot's longitude_scale floor: east metres per degree never vanish near a pole
 
 
 @dataclass
@@ -16,10 +17,10 @@ class Origin:
 
     def to_latlon(self, n: float, e: float) -> tuple[float, float]:
         lat = self.lat + math.degrees(n / EARTH_RADIUS)
-        lon = self.lon + math.degrees(e / (EARTH_RADIUS * math.cos(math.radians(self.lat))))
+        lon = self.lon + math.degrees(e / (EARTH_RADIUS * max(math.cos(math.radians(self.lat)), MIN_LON_SCALE)))
         return lat, lon
 
     def to_ne(self, lat: float, lon: float) -> tuple[float, float]:
         n = math.radians(lat - self.lat) * EARTH_RADIUS
-        e = math.radians(lon - self.lon) * EARTH_RADIUS * math.cos(math.radians(self.lat))
+        e = math.radians(lon - self.lon) * EARTH_RADIUS * max(math.cos(math.radians(self.lat)), MIN_LON_SCALE)
         return n, e

@@ -12,6 +12,7 @@ import heapq
 import math
 import selectors
 import socket
+import struct
 import time
 from dataclasses import dataclass, field
 
@@ -23,6 +24,9 @@ from .telemetry import COMP_AUTOPILOT, COMP_DVL, COMP_USBL, Encoder, Telemetry
 from .vehicle import DT, Vehicle
 
 MAV_CMD_LOCKSTEP = mavlink.MAV_CMD_USER_1  # 31010
+PARSER_ERRORS = (mavlink.MAVError, struct.error, ValueError, TypeError, IndexError, OverflowError, KeyError,
+                 UnicodeError)
+FAULT_PARAMS = (b"SIM_LOSS_UP", b"SIM_LOSS_DN", b"SIM_PAUSE_S", b"SIM_LATENCY_MS")  # their reset always passes
 MAX_CLIENT_BUFFER = 8 * 1024 * 1024  # bytes queued to a slow TCP client before we drop it
 RECV_SIZE = 65536
 
@@ -35,6 +39,8 @@ class Stats:
     bad_frames: int = 0  # bytes that did not parse as MAVLink
     dropped_in: int = 0  # dropped by fault injection
     dropped_out: int = 0
+    unknown_in: int = 0  # frames of message ids outside the dialect
+    unpackable: int = 0  # outbound messages with a value no field can carry (dropped, reported on stderr)
 
 
 @dataclass
@@ -48,6 +54,15 @@ def _parser() -> mavlink.MAVLink:
     p = mavlink.MAVLink(None)
     p.robust_parsing = True
     return p
+
+
+def _fault_reset(msg: mavlink.MAVLink_message) -> bool:
+    """A PARAM_SET that turns a link fault off: the injector never drops it, so a fault cannot lock the vehicle
+    out of its own recovery."""
+    if msg.get_type() != "PARAM_SET" or msg.param_value != 0:
+        return False
+    name = msg.param_id.encode() if isinstance(msg.param_id, str) else bytes(msg.param_id)
+    return name.rstrip(b"\x00").upper() in FAULT_PARAMS
 
 
 class TcpClient:
@@ -111,7 +126,12 @@ class SimServer:
 
     # ------------------------------------------------------------------ outbound
     def send(self, msg: mavlink.MAVLink_message, comp: int = COMP_AUTOPILOT, always: bool = False) -> None:
-        buf = self.enc.pack(msg, comp)
+        try:
+            buf = self.enc.pack(msg, comp)
+        except (struct.error, OverflowError, ValueError, TypeError) as exc:  # a value no field can carry: a bug
+            self.stats.unpackable += 1
+            self.gcs.report(f"could not pack {msg.get_type()}", exc)
+            return
         self.stats.messages_out += 1
         if not always:
             now, p = self.v.time, self.v.p
@@ -185,13 +205,17 @@ class SimServer:
         self.stats.bytes_in += len(data)
         try:
             msgs = peer.parser.parse_buffer(data) or []
-        except Exception:  # pymavlink raises a zoo of types on hostile bytes; reset this peer's parser
+        except PARSER_ERRORS:  # pymavlink raises a zoo of types on hostile bytes; reset this peer's parser
             self.stats.bad_frames += 1
             peer.parser = _parser()
             return
         for msg in msgs:
-            if msg.get_type() == "BAD_DATA":
+            kind = msg.get_type()
+            if kind == "BAD_DATA":
                 self.stats.bad_frames += 1
+                continue
+            if kind.startswith("UNKNOWN"):  # an id outside the dialect: nothing to do with it
+                self.stats.unknown_in += 1
                 continue
             self.stats.messages_in += 1
             self._dispatch(msg)
@@ -203,8 +227,8 @@ class SimServer:
             self._lockstep_command(msg)
             return
         p, now = self.v.p, self.v.time
-        if self.v.faults.active("pause", now) or (p["SIM_LOSS_UP"] > 0 and
-                                                  self.v.rng_faults.random() * 100 < p["SIM_LOSS_UP"]):
+        if not _fault_reset(msg) and (self.v.faults.active("pause", now) or (
+                p["SIM_LOSS_UP"] > 0 and self.v.rng_faults.random() * 100 < p["SIM_LOSS_UP"])):
             self.stats.dropped_in += 1
             return
         self.gcs.handle(msg)

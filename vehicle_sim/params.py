@@ -90,7 +90,8 @@ _SPECS: list[ParamSpec] = [
     ParamSpec("SIM_DVL_BIAS", 0.009, "DVL velocity bias stationary std per axis (Gauss-Markov), m/s", 0, 5),
     ParamSpec("SIM_DVL_BIAS_TAU", 600, "DVL bias correlation time, s", 1, 1e6),
     ParamSpec("SIM_DVL_SCALE", 0.004, "std of the DVL scale-factor error (drawn once per run)", 0, 0.5),
-    ParamSpec("SIM_DVL_MAXALT", 50, "DVL bottom lock lost above this altitude, m", 0.1, 1000),
+    ParamSpec("SIM_DVL_MAXALT", 50, "DVL bottom lock lost above this altitude, m (DISTANCE_SENSOR carries up to "
+              "655 m in cm)", 0.1, 650),
     # --- sensors: USBL ---------------------------------------------------------------------------------------
     ParamSpec("SIM_USBL_MODEL", 0, "USBL noise: 0 eq. 6.11 exponential, 1 linear in slant range over a floor",
               0, 1, True),
@@ -163,7 +164,8 @@ class Params:
         return self._order[index] if 0 <= index < len(self._order) else None
 
     def set(self, name: str, value: float) -> str:
-        """Set a parameter; clamps to its range. Raises ParamError for unknown names and non-finite values."""
+        """Set a parameter. Raises ParamError (the value unchanged) for an unknown name, a non-finite value or one
+        outside the parameter's range, as ArduPilot refuses what a parameter cannot hold."""
         canon = self.canonical(name)
         if canon is None:
             raise ParamError(f"unknown parameter {name!r}")
@@ -171,9 +173,10 @@ class Params:
         if not math.isfinite(value):
             raise ParamError(f"{canon}: value must be finite, got {value}")
         spec = SPECS[canon]
-        value = min(max(value, spec.lo), spec.hi)
         if spec.integer:
             value = float(round(value))
+        if not spec.lo <= value <= spec.hi:
+            raise ParamError(f"{canon}: {value:g} is outside {spec.lo:g}..{spec.hi:g}")
         self._values[canon] = value
         return canon
 

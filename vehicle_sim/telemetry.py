@@ -31,8 +31,29 @@ STREAM_RATE_PARAM = {
     "SIMSTATE": "SIM_TRUTH_RATE", "SIM_STATE": "SIM_TRUTH_RATE",
 }
 HEARTBEAT_HZ = 1.0
+I16, U16, I32 = (-32768, 32767), (0, 65535), (-2 ** 31, 2 ** 31 - 1)
 MSG_IDS = {name: getattr(mavlink, f"MAVLINK_MSG_ID_{name}") for name in (*STREAM_RATE_PARAM, "HEARTBEAT")}
 MSG_NAMES = {v: k for k, v in MSG_IDS.items()}
+
+
+def sat(value: float, bounds: tuple[int, int]) -> int:
+    """A value for an integer wire field (truncated, as int() does), saturated at the field's range (as
+    ArduPilot's constrain_int32 and friends do) and 0 where it is not finite, so no state of the vehicle can make a
+    message unpackable."""
+    if not math.isfinite(value):
+        return 0
+    return int(min(max(value, bounds[0]), bounds[1]))
+
+
+def latlon_e7(lat: float, lon: float) -> tuple[int, int]:
+    """Degrees -> degE7 (rounded) as ArduPilot's Location keeps them: latitude limited to +-90, longitude wrapped
+    to +-180."""
+    lat = min(max(lat, -90.0), 90.0) if math.isfinite(lat) else 0.0
+    if not math.isfinite(lon):
+        lon = 0.0
+    elif not -180.0 <= lon <= 180.0:
+        lon = ((lon + 180.0) % 360.0) - 180.0
+    return sat(round(lat * 1e7), I32), sat(round(lon * 1e7), I32)
 
 
 class Encoder:
@@ -109,8 +130,10 @@ class Telemetry:
         return int(round(self.v.time * 1e6))
 
     def latlon_int(self, n: float, e: float) -> tuple[int, int]:
-        lat, lon = self.v.origin.to_latlon(n, e)
-        return int(round(lat * 1e7)), int(round(lon * 1e7))
+        return latlon_e7(*self.v.origin.to_latlon(n, e))
+
+    def alt_mm(self, depth: float) -> int:
+        return sat((self.v.origin.alt - depth) * 1000, I32)
 
     # ------------------------------------------------------------------ messages
     def heartbeat(self):
@@ -122,16 +145,17 @@ class Telemetry:
         b = self.v.battery
         sensors = (mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO | mavlink.MAV_SYS_STATUS_SENSOR_3D_MAG
                    | mavlink.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE | mavlink.MAV_SYS_STATUS_SENSOR_BATTERY)
-        return mavlink.MAVLink_sys_status_message(sensors, sensors, sensors, 250, int(b.volts * 1000),
-                                                  int(b.amps * 100), int(b.remaining * 100), 0, 0, 0, 0, 0, 0)
+        return mavlink.MAVLink_sys_status_message(sensors, sensors, sensors, 250, sat(b.volts * 1000, (0, 65534)),
+                                                  sat(b.amps * 100, (-1, 32767)), sat(b.remaining * 100, (-1, 100)),
+                                                  0, 0, 0, 0, 0, 0)
 
     def gps_raw_int(self):
         fix = self.v.last_usbl
         if fix is None or self.v.time - fix.arrives_at > 5.0:
             return mavlink.MAVLink_gps_raw_int_message(self.t_usec, 0, 0, 0, 0, 65535, 65535, 65535, 65535, 0)
         lat, lon = self.latlon_int(fix.n, fix.e)
-        alt = int((self.v.origin.alt - fix.d) * 1000)
-        return mavlink.MAVLink_gps_raw_int_message(self.t_usec, 3, lat, lon, alt, 100, 100, 65535, 65535, 10)
+        return mavlink.MAVLink_gps_raw_int_message(self.t_usec, 3, lat, lon, self.alt_mm(fix.d), 100, 100, 65535,
+                                                   65535, 10)
 
     def mission_current(self):
         ap = self.v.autopilot
@@ -139,11 +163,11 @@ class Telemetry:
 
     def rc_channels(self):
         pi = self.v.autopilot.pilot
-        ch = [1500, 1500, int(pi.throttle), int(pi.yaw), int(pi.forward), int(pi.lateral), 1500, 1500]
+        ch = [1500, 1500, *(sat(x, U16) for x in (pi.throttle, pi.yaw, pi.forward, pi.lateral)), 1500, 1500]
         return mavlink.MAVLink_rc_channels_message(self.boot_ms, 18, *ch, *([65535] * 10), 255)
 
     def servo_output_raw(self):
-        pwm = [int(round(x)) for x in self.v.pwm] + [1500, 1500]
+        pwm = [sat(round(x), U16) if math.isfinite(x) else 1500 for x in self.v.pwm] + [1500, 1500]
         return mavlink.MAVLink_servo_output_raw_message(self.t_usec & 0xFFFFFFFF, 0, *pwm)
 
     def scaled_pressure2(self):
@@ -152,11 +176,10 @@ class Telemetry:
     def global_position_int(self):
         est = self.v.estimate
         lat, lon = self.latlon_int(est.n, est.e)
-        alt = int((self.v.origin.alt - est.d) * 1000)
-        hdg = int(math.degrees(est.psi) % 360.0 * 100)
-        return mavlink.MAVLink_global_position_int_message(self.boot_ms, lat, lon, alt, int(-est.d * 1000),
-                                                           int(est.vn * 100), int(est.ve * 100), int(est.vd * 100),
-                                                           hdg)
+        hdg = sat(math.degrees(est.psi) % 360.0 * 100, (0, 35999)) if math.isfinite(est.psi) else 65535
+        return mavlink.MAVLink_global_position_int_message(self.boot_ms, lat, lon, self.alt_mm(est.d),
+                                                           sat(-est.d * 1000, I32), sat(est.vn * 100, I16),
+                                                           sat(est.ve * 100, I16), sat(est.vd * 100, I16), hdg)
 
     def local_position_ned(self):
         est = self.v.estimate
@@ -168,18 +191,20 @@ class Telemetry:
 
     def vfr_hud(self):
         est = self.v.estimate
-        thr = int(abs(self.v.autopilot.pilot.throttle - 1500) / 4)
-        return mavlink.MAVLink_vfr_hud_message(0.0, math.hypot(est.vn, est.ve), int(math.degrees(est.psi) % 360),
-                                               thr, self.v.origin.alt - est.d, -est.vd)
+        thr = sat(abs(self.v.autopilot.pilot.throttle - 1500) / 4, U16)
+        hdg = sat(math.degrees(est.psi) % 360, I16) if math.isfinite(est.psi) else 0
+        return mavlink.MAVLink_vfr_hud_message(0.0, math.hypot(est.vn, est.ve), hdg, thr, self.v.origin.alt - est.d,
+                                               -est.vd)
 
     def system_time(self):
         return mavlink.MAVLink_system_time_message(int((self.boot_unix + self.v.time) * 1e6), self.boot_ms)
 
     def battery_status(self):
         b = self.v.battery
-        cells = [int(b.volts * 1000)] + [65535] * 9
-        return mavlink.MAVLink_battery_status_message(0, 0, 1, 32767, cells, int(b.amps * 100),
-                                                      int(b.used_ah * 1000), -1, int(b.remaining * 100))
+        cells = [sat(b.volts * 1000, (0, 65534))] + [65535] * 9
+        return mavlink.MAVLink_battery_status_message(0, 0, 1, 32767, cells, sat(b.amps * 100, (-1, 32767)),
+                                                      sat(b.used_ah * 1000, I32), -1,
+                                                      sat(b.remaining * 100, (-1, 100)))
 
     def simstate(self):
         s = self.v.body.state
@@ -193,7 +218,7 @@ class Telemetry:
         half = 0.5 * s.psi
         return mavlink.MAVLink_sim_state_message(
             math.cos(half), 0.0, 0.0, math.sin(half), 0.0, 0.0, s.psi, s.ax, s.ay, s.az - 9.80665, 0.0, 0.0, s.r,
-            lat, lon, self.v.origin.alt - s.d, 0.0, 0.0, vn, ve, vd, int(round(lat * 1e7)), int(round(lon * 1e7)))
+            lat, lon, self.v.origin.alt - s.d, 0.0, 0.0, vn, ve, vd, *latlon_e7(lat, lon))
 
     # ------------------------------------------------------------------ sensors
     def dvl_messages(self, rep) -> list[mavlink.MAVLink_message]:
@@ -201,9 +226,10 @@ class Telemetry:
         conf = 100.0 if rep.locked else 0.0
         vpd = mavlink.MAVLink_vision_position_delta_message(t_us, int(round(rep.dt * 1e6)), [0.0, 0.0, rep.dyaw],
                                                            list(rep.delta), conf)
-        alt_cm = int(rep.altitude * 100) if rep.locked else int(self.v.p["SIM_DVL_MAXALT"] * 100) + 1
-        ds = mavlink.MAVLink_distance_sensor_message(self.boot_ms, 5, int(self.v.p["SIM_DVL_MAXALT"] * 100),
-                                                     max(alt_cm, 0), mavlink.MAV_DISTANCE_SENSOR_ULTRASOUND, 1,
+        max_cm = sat(self.v.p["SIM_DVL_MAXALT"] * 100, U16)
+        alt_cm = sat(rep.altitude * 100, U16) if rep.locked else min(max_cm + 1, U16[1])
+        ds = mavlink.MAVLink_distance_sensor_message(self.boot_ms, 5, max_cm, alt_cm,
+                                                     mavlink.MAV_DISTANCE_SENSOR_ULTRASOUND, 1,
                                                      mavlink.MAV_SENSOR_ROTATION_PITCH_270, 0)
         return [vpd, ds]
 
@@ -229,7 +255,7 @@ class Telemetry:
 
     def origin_messages(self) -> list[mavlink.MAVLink_message]:
         o = self.v.origin
-        lat, lon, alt = int(round(o.lat * 1e7)), int(round(o.lon * 1e7)), int(round(o.alt * 1000))
+        (lat, lon), alt = latlon_e7(o.lat, o.lon), sat(round(o.alt * 1000), I32)
         return [mavlink.MAVLink_gps_global_origin_message(lat, lon, alt, self.t_usec),
                 mavlink.MAVLink_home_position_message(lat, lon, alt, 0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0],
                                                       0.0, 0.0, 0.0, self.t_usec)]

@@ -27,7 +27,8 @@ def sim(ctx: click.Context) -> None:
 @click.option("--connect", metavar="CONN", help="pymavlink connection string (udpin:0.0.0.0:14550, tcp:HOST:5760, "
               "/dev/ttyACM0,115200); default: the mission's, else the embedded simulator")
 @click.option("--speedup", type=click.FloatRange(min=0.01), help="embedded simulator speed-up (default 1)")
-@click.option("--lockstep", is_flag=True, help="embedded simulator in lockstep, driven tick by tick")
+@click.option("--lockstep", is_flag=True, help="drive the simulator tick by tick: the embedded one, or one started "
+              "with `murk sim --lockstep` that --connect names")
 @click.option("--log-dir", default="logs", show_default=True, help="where the MCAP log goes")
 @click.option("--seed", type=int, default=0, show_default=True, help="embedded simulator seed")
 @click.option("--sim-param", multiple=True, metavar="NAME=VALUE", help="embedded simulator parameter")
@@ -39,8 +40,8 @@ def run(mission, connect, speedup, lockstep, log_dir, seed, sim_param, yes, quie
 
     if speedup and lockstep:
         raise click.UsageError("--speedup and --lockstep exclude each other")
-    if (speedup or lockstep or sim_param) and connect:
-        raise click.UsageError("--speedup, --lockstep and --sim-param are for the embedded simulator, not --connect")
+    if (speedup or sim_param) and connect:
+        raise click.UsageError("--speedup and --sim-param are for the embedded simulator, not --connect")
     opts = RunOptions(mission=mission, connect=connect, speedup=speedup, lockstep=lockstep, log_dir=log_dir, seed=seed,
                       yes=yes, sim_params=tuple(sim_param), quiet=quiet)
     result = run_mission(opts, out=click.echo, err=lambda s: click.echo(s, err=True))

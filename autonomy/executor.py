@@ -509,9 +509,17 @@ class Executor:
                 return
 
     def _disarm(self) -> None:
-        if self.link.armed or self.link.dead_threads():
-            self.link.disarm()
-            self.event("disarmed")
+        """Disarm; should that fail (no ACK, not confirmed, an error), once more with ArduPilot's force."""
+        link = self.link
+        if not (link.armed or link.dead_threads()):
+            return
+        try:
+            link.disarm()
+        except Exception as exc:  # noqa: BLE001 - whatever went wrong, the forced disarm below is still tried
+            self.rec.log(link.clock.now(), "error", f"finish: disarm: {type(exc).__name__}: {exc}; forcing it",
+                         "executor")
+            link.disarm(force=True)
+        self.event("disarmed")
 
     def _final_event(self) -> None:
         link = self.link

@@ -33,9 +33,11 @@ MANUAL_HZ = 4.0
 HEARTBEAT_HZ = 1.0
 PILOT_RELEASE_S = 1.0  # vehicle seconds without the other pilot's input before we take the sticks back
 TROUBLE_DETAIL = 5  # tracebacks kept per kind of error the link survives (all are counted)
+STALL_S = 0.2  # wall s a partial frame may wait for its next byte
 RECEIVE_THREAD, KEEPALIVE_THREAD = "murk-link-rx", "murk-link-tx"
 DECODE_ERRORS = (mavlink.MAVError, struct.error, ValueError, TypeError, IndexError, OverflowError, UnicodeError)
 LOCKSTEP_CMD = mavlink.MAV_CMD_USER_1
+FORCE_ARM_MAGIC, FORCE_DISARM_MAGIC = 2989, 21196  # ArduPilot's param2 values that skip the (pre-)arm checks
 MODES = {"STABILIZE": 0, "ACRO": 1, "ALT_HOLD": 2, "AUTO": 3, "GUIDED": 4, "CIRCLE": 7, "SURFACE": 9,
          "POSHOLD": 16, "MANUAL": 19}
 MODE_NAMES = {v: k for k, v in MODES.items()}
@@ -143,6 +145,7 @@ class Link:
         self._pending_seq: dict[tuple[int, int], int] = {}  # a jump waiting for the next frame to confirm it
         self.troubles: deque[LinkTrouble] = deque(maxlen=256)  # errors survived, for the executor to log
         self._trouble_counts: dict[tuple[str, str], int] = {}
+        self._stall: tuple[int, float] = (0, 0.0)  # parser bytes pending, since when
         self._running = False
         self._threads: list[threading.Thread] = []
         self._next_hb = 0.0
@@ -222,17 +225,21 @@ class Link:
                 time.sleep(0.05)
                 continue
             if msg is None:
+                self._unstick_parser()
                 try:
                     self.conn.select(0.05)
                 except OSError as exc:
                     self._trouble("waiting on the connection", exc)
                     time.sleep(0.05)
                 continue
-            try:
-                self._on_message(msg)
-            except Exception as exc:  # noqa: BLE001 - murk's own bug on one message must not kill the receiver
-                self.stats.handler_errors += 1
-                self._trouble(f"handling {msg.get_type()}", exc)
+            self._handle(msg)
+
+    def _handle(self, msg) -> None:
+        try:
+            self._on_message(msg)
+        except Exception as exc:  # noqa: BLE001 - murk's own bug on one message must not kill the receiver
+            self.stats.handler_errors += 1
+            self._trouble(f"handling {msg.get_type()}", exc)
 
     def _trouble(self, what: str, exc: BaseException) -> None:
         """Count and keep an error the link survived; the first few of each kind keep their traceback."""
@@ -266,10 +273,39 @@ class Link:
             self.stats.out_of_sequence += 1
         self._pending_seq[src] = seq
 
+    def _unstick_parser(self) -> None:
+        """A parser that has held a partial frame for STALL_S with no byte arriving gives it up: a stray 0xFD
+        and a length byte of line noise would otherwise swallow the frames after it, and on a quiet line (a
+        lockstep simulator waits for us) they never complete. The first byte is dropped and the rest re-parsed.
+        (pymavlink's parser keeps its buffer in `buf` from `buf_index`.)"""
+        mav = self.conn.mav
+        pending = mav.buf_len()
+        now = time.monotonic()
+        if pending == 0 or pending != self._stall[0]:
+            self._stall = (pending, now)
+            return
+        if now - self._stall[1] < STALL_S:
+            return
+        self.stats.bad_data += 1
+        mav.buf_index += 1
+        mav.expected_length = mavlink.HEADER_LEN_V1 + 2
+        self._stall = (0, now)
+        while (msg := mav.parse_char(b"")) is not None:
+            self._handle(msg)
+
+    def _rescan(self, bad) -> None:
+        """A frame that failed its CRC may have swallowed real frames (noise that looked like a header): its
+        bytes after the first go back to the parser, to be searched again."""
+        data = bytes(bad.data)
+        if len(data) > 1 and bad.reason != "Bad prefix":
+            mav = self.conn.mav
+            mav.buf[mav.buf_index:mav.buf_index] = data[1:]
+
     def _on_message(self, msg) -> None:
         kind = msg.get_type()
         if kind == "BAD_DATA":
             self.stats.bad_data += 1
+            self._rescan(msg)
             return
         if kind.startswith("UNKNOWN"):  # an id outside the dialect: no CRC can be checked; logged raw
             self.stats.unknown += 1
@@ -448,13 +484,14 @@ class Link:
         raise LinkError(f"{what} not confirmed by the vehicle's heartbeat")
 
     def arm(self, force: bool = False, timeout: float = 5.0) -> None:
-        result = self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, 2989 if force else 0)
+        result = self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, FORCE_ARM_MAGIC if force else 0)
         if result != mavlink.MAV_RESULT_ACCEPTED:
             raise LinkError(f"arming refused{self._last_text()}")
         self._confirm(lambda: self.armed, "arming", timeout)
 
-    def disarm(self, timeout: float = 5.0) -> None:
-        self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0)
+    def disarm(self, force: bool = False, timeout: float = 5.0) -> None:
+        """Disarm; `force` sends ArduPilot's force-disarm magic (disarms even where a check would refuse)."""
+        self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, FORCE_DISARM_MAGIC if force else 0)
         self._confirm(lambda: not self.armed, "disarming", timeout)
 
     def set_mode(self, name: str, timeout: float = 5.0) -> None:

@@ -63,7 +63,8 @@ class SimErrors:
         self._lock = threading.Lock()
         self._lines: list[str] = []
         self._sinks: list = []
-        threading.Thread(target=self._pump, args=(stream,), name="murk-sim-stderr", daemon=True).start()
+        self._thread = threading.Thread(target=self._pump, args=(stream,), name="murk-sim-stderr", daemon=True)
+        self._thread.start()
 
     def _pump(self, stream) -> None:
         for raw in stream:
@@ -81,8 +82,9 @@ class SimErrors:
         for line in old:
             sink(line)
 
-    @property
-    def text(self) -> str:
+    def text(self, wait_s: float = 0.0) -> str:
+        """Everything it said so far; wait_s waits that long for the simulator to close its stderr (it exited)."""
+        self._thread.join(wait_s)
         with self._lock:
             return "\n".join(self._lines)
 
@@ -100,7 +102,8 @@ def launch_sim(seed: int, lockstep: bool, speedup: float, params: tuple[str, ...
         line = proc.stdout.readline()
         if not line:
             proc.wait(10)
-            raise LinkError(f"the embedded simulator did not start: {errors.text.strip() or f'exit {proc.returncode}'}")
+            said = errors.text(wait_s=5.0).strip()
+            raise LinkError(f"the embedded simulator did not start: {said or f'exit code {proc.returncode}'}")
         m = re.search(r"tcp: [\d.]+:(\d+)", line)
         if m:
             port = int(m.group(1))

@@ -11,6 +11,7 @@ Units are in the descriptions: metres, seconds of vehicle time, m/s, degrees onl
 from __future__ import annotations
 
 import math
+import struct
 from collections.abc import Iterable
 from dataclasses import dataclass
 
@@ -129,6 +130,11 @@ SPECS: dict[str, ParamSpec] = {s.name: s for s in _SPECS}
 assert all(len(n) <= 16 for n in SPECS), "MAVLink param_id holds 16 characters"
 
 
+def _f32(x: float) -> float:
+    """x as the float32 a PARAM_SET carries (a bound of 0.01 arrives as 0.0099999998)."""
+    return struct.unpack("<f", struct.pack("<f", x))[0] if math.isfinite(x) else x
+
+
 class ParamError(ValueError):
     """A parameter name or value a person got wrong: the message says which and what is allowed."""
 
@@ -175,7 +181,7 @@ class Params:
         spec = SPECS[canon]
         if spec.integer:
             value = float(round(value))
-        if not spec.lo <= value <= spec.hi:
+        if not (min(spec.lo, _f32(spec.lo)) <= value <= max(spec.hi, _f32(spec.hi))):  # PARAM_SET carries float32
             raise ParamError(f"{canon}: {value:g} is outside {spec.lo:g}..{spec.hi:g}")
         self._values[canon] = value
         return canon

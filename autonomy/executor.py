@@ -96,6 +96,7 @@ class Executor:
         self.outcome = "not started"
         self.time_fields_refused = 0  # measurements stamped at receipt because their own time was implausible
         self._finishing = False
+        self._arm_attempted = False
         link.listeners.append(self._on_link)
 
     # ------------------------------------------------------------------ plumbing
@@ -115,20 +116,17 @@ class Executor:
                      f"{what} {data}" if data else what)
 
     def _msg_time(self, rec: Received) -> float:
-        """When a message's measurement was made: its own time field where that is plausible, else its receipt."""
+        """When a message's measurement was made: its own time field where that is plausible (the clock took the
+        stamp, and it lies within the filter's history and not in the future), else its receipt."""
         msg = rec.msg
         boot_ms = getattr(msg, "time_boot_ms", 0)
-        if boot_ms and rec.time_ok:
-            return boot_ms / 1000.0 + self.link.clock.offset
-        usec = getattr(msg, "time_usec", 0)
-        if usec and msg.get_type() == "VISION_POSITION_DELTA":
-            t = usec / 1e6 + self.link.clock.offset
-            if self.link.clock.plausible_time(t, HISTORY_S):
-                return t
-            self.time_fields_refused += 1
+        usec = getattr(msg, "time_usec", 0) if msg.get_type() == "VISION_POSITION_DELTA" else 0
+        if not (boot_ms or usec):
             return rec.vehicle_time
-        if boot_ms:
-            self.time_fields_refused += 1
+        t = (boot_ms / 1000.0 if boot_ms else usec / 1e6) + self.link.clock.offset
+        if rec.time_ok and self.link.clock.plausible_time(t, HISTORY_S):
+            return t
+        self.time_fields_refused += 1
         return rec.vehicle_time
 
     def _log_link_news(self) -> None:
@@ -296,7 +294,10 @@ class Executor:
             got = link.set_param(name, value)
             if abs(got - value) > 1e-4 * max(1.0, abs(value)):
                 raise PreflightError(f"{self.m.path}: params.{name}: the vehicle kept {got:g}, not {value:g}")
-        link.command(mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN)
+        try:  # a nudge only: the vehicle also sends its origin at boot, and the loop below waits for it
+            link.command(mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN)
+        except LinkError as exc:
+            self.rec.log(link.clock.now(), "warning", f"preflight: origin request unanswered: {exc}", "executor")
         start = link.clock.now()
         due = start
         while True:
@@ -329,6 +330,7 @@ class Executor:
             self._t0 = self.link.clock.now()
             self.event("connected", mode=self.link.mode)
             self.preflight()
+            self._arm_attempted = True  # from here on, the finish disarms whatever the heartbeats say
             self.link.arm()
             self.event("armed")
             self.fly_tasks()
@@ -511,14 +513,18 @@ class Executor:
     def _disarm(self) -> None:
         """Disarm; should that fail (no ACK, not confirmed, an error), once more with ArduPilot's force."""
         link = self.link
-        if not (link.armed or link.dead_threads()):
+        if not (link.armed or self._arm_attempted or link.dead_threads()):
             return
         try:
             link.disarm()
         except Exception as exc:  # noqa: BLE001 - whatever went wrong, the forced disarm below is still tried
             self.rec.log(link.clock.now(), "error", f"finish: disarm: {type(exc).__name__}: {exc}; forcing it",
                          "executor")
-            link.disarm(force=True)
+            try:
+                link.disarm(force=True)
+            except LinkError as forced:  # sent, but no answer: a deaf link, or a vehicle that is gone
+                self.event("disarm_unconfirmed", why=str(forced))
+                raise
         self.event("disarmed")
 
     def _final_event(self) -> None:
@@ -531,7 +537,8 @@ class Executor:
                    link_loss_percent=link.stats.loss_percent, link_hostile=link.stats.hostile,
                    link_duplicates=link.stats.duplicates, estimator_late_replays=self.estimator.stats.late_replays,
                    link=link.stats.counts(), time_fields_refused=self.time_fields_refused,
-                   measurements_refused=self.feed.refused, clock_implausible=link.clock.implausible,
+                   measurements_refused=self.feed.refused, origins_refused=self.feed.origins_refused,
+                   clock_implausible=link.clock.implausible,
                    recorder_bad_times=self.rec.bad_times)
 
 

@@ -34,6 +34,7 @@ HEARTBEAT_HZ = 1.0
 PILOT_RELEASE_S = 1.0  # vehicle seconds without the other pilot's input before we take the sticks back
 TROUBLE_DETAIL = 5  # tracebacks kept per kind of error the link survives (all are counted)
 STALL_S = 0.2  # wall s a partial frame may wait for its next byte
+LOCKSTEP_RETRY_STEP_MS = 600.0  # vehicle ms a lockstep request steps before re-sending (lets latency pass)
 RECEIVE_THREAD, KEEPALIVE_THREAD = "murk-link-rx", "murk-link-tx"
 DECODE_ERRORS = (mavlink.MAVError, struct.error, ValueError, TypeError, IndexError, OverflowError, UnicodeError)
 LOCKSTEP_CMD = mavlink.MAV_CMD_USER_1
@@ -387,16 +388,22 @@ class Link:
             with self._waiters_lock:
                 self._waiters.remove(w)
 
-    def request(self, msg, pred, timeout: float = 1.5, retries: int = 3):
-        """Send msg and wait for the answer pred picks, re-sending up to `retries` times."""
+    def request(self, msg, pred, timeout: float = 1.5, retries: int = 3, advance: bool = True):
+        """Send msg and wait for the answer pred picks, re-sending up to `retries` times. In lockstep an answer
+        the link holds back in vehicle time (latency) comes only when the vehicle runs: before each re-send the
+        clock is stepped LOCKSTEP_RETRY_STEP_MS (`advance`; the step command itself does not advance)."""
         w = _Waiter(pred)
         with self._waiters_lock:
             self._waiters.append(w)
         try:
-            for _ in range(retries):
+            for attempt in range(retries):
                 self.send(msg)
                 if w.event.wait(timeout):
                     return w.msg
+                if self.lockstep and advance and attempt < retries - 1:
+                    self.step(LOCKSTEP_RETRY_STEP_MS)
+                    if w.event.is_set():
+                        return w.msg
             return None
         finally:
             with self._waiters_lock:
@@ -440,7 +447,7 @@ class Link:
         cmd = mavlink.MAVLink_command_long_message(self.target_system, self.target_component, LOCKSTEP_CMD, 0, 0.0,
                                                    seq, 0, 0, 0, 0, 0)
         if self.request(cmd, lambda m: m.get_type() == "COMMAND_ACK" and m.command == LOCKSTEP_CMD
-                        and m.result_param2 == seq, timeout=10.0, retries=3) is None:
+                        and m.result_param2 == seq, timeout=10.0, retries=3, advance=False) is None:
             raise LinkError("the simulator did not acknowledge a lockstep sync")
 
     def step(self, ms: float, sub_ms: float = 250.0) -> None:
@@ -455,7 +462,7 @@ class Link:
             cmd = mavlink.MAVLink_command_long_message(self.target_system, self.target_component, LOCKSTEP_CMD, 0,
                                                        span, seq, 0, 0, 0, 0, 0)
             ack = self.request(cmd, lambda m, s=seq: m.get_type() == "COMMAND_ACK" and m.command == LOCKSTEP_CMD
-                               and m.result_param2 == s, timeout=10.0, retries=3)
+                               and m.result_param2 == s, timeout=10.0, retries=3, advance=False)
             if ack is None:
                 raise LinkError("the simulator did not acknowledge a lockstep step")
             done += span

@@ -21,6 +21,7 @@ MAX_DVL_SPEED = 10.0  # m/s over ground (a BlueROV2 makes 1.5)
 MAX_DEPTH = 11_000.0  # m
 MAX_RANGE = 100_000.0  # m from the origin, for a fix or a local position
 MAX_YAW = 4 * math.pi  # rad (ATTITUDE yaw is within +-pi)
+ORIGIN_SAME_M = 1.0  # a repeated origin message within this is the same origin
 
 
 class Origin:
@@ -104,7 +105,15 @@ class NavFeed:
         return None
 
     def _set_origin(self, lat: float, lon: float, alt: float) -> None:
+        """The first representable origin is the frame; ArduPilot's EKF keeps its origin once set, so one that
+        moves it by more than ORIGIN_SAME_M later is not believed (counted): the frame would jump under the
+        mission."""
         if abs(lat) > 90.0 or abs(lon) > 180.0 or abs(alt) > MAX_DEPTH:
             self.origins_refused += 1
+            return
+        if self.origin is not None:
+            n, e = self.origin.to_ne(lat, lon)
+            if math.hypot(n, e) > ORIGIN_SAME_M or abs(alt - self.origin.alt) > ORIGIN_SAME_M:
+                self.origins_refused += 1
             return
         self.origin = Origin(lat, lon, alt)

@@ -86,9 +86,10 @@ class GcsMavlink:
         key = f"{what.split(' from ')[0]}: {type(exc).__name__}"
         n = self._reported.get(key, 0) + 1
         self._reported[key] = n
-        if n == 1:
-            tb = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__, limit=-3))
-            print(f"vehicle_sim: {what}: {type(exc).__name__}: {exc}\n{tb}", file=sys.stderr, flush=True)
+        if n == 1:  # where it was refused, without Python's "Traceback" header: this is no crash
+            where = "".join(traceback.format_tb(exc.__traceback__, limit=-3)).rstrip()
+            print(f"vehicle_sim: {what}: {type(exc).__name__}: {exc} (further ones only counted)\n{where}",
+                  file=sys.stderr, flush=True)
 
     @property
     def sysid(self) -> int:

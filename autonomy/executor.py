@@ -30,8 +30,9 @@ from .link import Link, LinkError, Received
 from .mission import Mission
 from .nav_feed import NavFeed
 from .recorder import Recorder
-from .task_api import Command, Observation, Task, TaskFailed, UsblReading
 from .tasks import build_task
+from .tasks.api import Command, Observation, Task, TaskContext, TaskFailed, UsblReading
+from .tasks.jobs import JobRunner
 
 TICK_S = 1.0
 NEUTRAL_AXES = Command.neutral().manual  # x, y, z, r
@@ -66,17 +67,16 @@ class TickStats:
 
 
 class Executor:
-    def __init__(self, mission: Mission, link: Link, recorder: Recorder, lockstep: bool = False,
-                 progress=None):
+    def __init__(self, mission: Mission, link: Link, recorder: Recorder, progress=None):
         self.m = mission
         self.link = link
         self.rec = recorder
-        self.lockstep = lockstep
         self.progress = progress  # callable(status dict) or None
         self.estimator = Estimator(EstimatorConfig(**mission.estimator))
         self.feed = NavFeed(self.estimator, boot_offset=lambda: link.clock.offset,
                             plausible_time=lambda t: link.clock.plausible_time(t, HISTORY_S))
         self.stats = TickStats()
+        self.jobs = JobRunner(link.clock, lambda level, text: self.rec.log(link.clock.now(), level, text, "jobs"))
         self.events: list[dict] = []
         self.stop_requested: str | None = None
         self._inbox: deque[Received] = deque()
@@ -206,21 +206,9 @@ class Executor:
 
     # ------------------------------------------------------------------ time
     def wait_tick(self, due: float) -> None:
-        """Advance to vehicle time `due`: step the lockstep clock, or sleep on the free-running one. A stop request
-        cuts the wait short while flying (the safe stop starts at once); the finish itself waits at the tick rate.
-        Should the link's keepalive thread have died, the heartbeats and sticks go out from here."""
-        if self.lockstep:
-            remaining = due - self.link.clock.now()
-            if remaining > 1e-6:
-                self.link.step(remaining * 1000.0)
-            return
-        while self._finishing or self.stop_requested is None:
-            if not self.link.keepalive_running:
-                self.link.keepalive()
-            now = self.link.clock.now()
-            if now >= due:
-                return
-            time.sleep(min(0.05, max(0.001, self.link.clock.wall_for(due - now))))
+        """Wait for vehicle time `due` (the clock steps or sleeps). A stop request cuts the wait short while flying
+        (the safe stop starts at once); the finish itself waits at the tick rate."""
+        self.link.clock.advance_to(self.link, due, lambda: self._finishing or self.stop_requested is None)
 
     def next_tick(self, due: float) -> Observation:
         """Wait for the tick due at vehicle time `due`, take in what arrived, observe and record the estimate."""
@@ -351,13 +339,11 @@ class Executor:
     def fly_tasks(self) -> None:
         safety = self.m.safety
         origin = self.feed.origin
-        tasks = [build_task(spec.kind, spec.options, lambda lat, lon: origin.to_ne(lat, lon)) for spec in self.m.tasks]
+        tasks = [build_task(spec.kind, spec.options, self._context(spec.kind), origin.to_ne) for spec in self.m.tasks]
         self._tasks = tasks
         due = self.link.clock.now()
         for i, task in enumerate(tasks):
             self._task = task
-            task.lockstep, task.geofence = self.lockstep, safety.geofence
-            task.emit = self._emitter(task.kind)
             obs = self.observe()
             task.start(obs)
             self.event("task_start", index=i, kind=task.kind)
@@ -386,7 +372,7 @@ class Executor:
                 cmd = task.tick(obs)
                 task_ms = (time.perf_counter() - t_task) * 1000.0
                 budget_ms = self.link.clock.wall_for(TICK_S) * 1000.0
-                if not self.lockstep and task_ms > budget_ms:
+                if self.link.clock.measures_deadlines and task_ms > budget_ms:
                     self.stats.deadline_misses += 1
                     self.event("deadline_miss", task=task.kind, ms=task_ms)
                     cmd = Command.neutral()
@@ -406,10 +392,14 @@ class Executor:
                                    "loss": obs.loss_percent, "silent": obs.link_silent_s})
             self.event("task_done", index=i, kind=task.kind, summary=_jsonable(task.summary()))
 
-    def _emitter(self, kind: str):
+    def _context(self, kind: str) -> TaskContext:
         def emit(name: str, data: dict) -> None:
             self.rec.record(f"/learning/{kind}/{name}", f"murk.learning.{name}", self.link.clock.now(), _jsonable(data))
-        return emit
+
+        def log(level: str, text: str) -> None:
+            self.rec.log(self.link.clock.now(), level, text, kind)
+
+        return TaskContext(geofence=self.m.safety.geofence, clock=self.link.clock, emit=emit, log=log, jobs=self.jobs)
 
     def _check_safety(self, obs: Observation, safety) -> None:
         if self.stop_requested:
@@ -466,6 +456,7 @@ class Executor:
         self._finishing = True
         for task in self._tasks:
             self._finish_step(f"{task.kind}.close", task.close)
+        self._finish_step("background jobs", self.jobs.close)
         self._finish_step("neutral sticks", self._neutral)
         if self._finish_step("surface", self._surface_or_hold) == "surface":
             self._finish_step("surfacing wait", self._wait_surfaced)

@@ -27,14 +27,13 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
-from .vehicle_clock import ClockEvent, VehicleClock  # noqa: E402
+from .vehicle_time import ClockEvent, FreeTime, VehicleTime  # noqa: E402
 
 MANUAL_HZ = 4.0
 HEARTBEAT_HZ = 1.0
 PILOT_RELEASE_S = 1.0  # vehicle seconds without the other pilot's input before we take the sticks back
 TROUBLE_DETAIL = 5  # tracebacks kept per kind of error the link survives (all are counted)
 STALL_S = 0.2  # wall s a partial frame may wait for its next byte
-LOCKSTEP_RETRY_STEP_MS = 600.0  # vehicle ms a lockstep request steps before re-sending (lets latency pass)
 RECEIVE_THREAD, KEEPALIVE_THREAD = "murk-link-rx", "murk-link-tx"
 DECODE_ERRORS = (mavlink.MAVError, struct.error, ValueError, TypeError, IndexError, OverflowError, UnicodeError)
 LOCKSTEP_CMD = mavlink.MAV_CMD_USER_1
@@ -121,13 +120,12 @@ class _Waiter:
 
 
 class Link:
-    def __init__(self, connection: str, sysid: int = 255, compid: int = 191, lockstep: bool = False,
+    def __init__(self, connection: str, sysid: int = 255, compid: int = 191, clock: VehicleTime | None = None,
                  target_system: int = 1, target_component: int = 1, baud: int = 115200):
         self.connection = connection
         self.sysid, self.compid = sysid, compid
         self.target_system, self.target_component = target_system, target_component
-        self.lockstep = lockstep
-        self.clock = VehicleClock(lockstep=lockstep)
+        self.clock = clock if clock is not None else FreeTime()  # vehicle time, and how to wait on it
         self.stats = LinkStats()
         self.listeners: list[Callable[[Received, str], None]] = []  # (message, "in" | "out")
         self.latest: dict[str, Received] = {}
@@ -178,19 +176,14 @@ class Link:
         rx = threading.Thread(target=self._receive_loop, name=RECEIVE_THREAD, daemon=True)
         rx.start()
         self._threads.append(rx)
-        if not self.lockstep:
-            tx = threading.Thread(target=self._keepalive_loop, name=KEEPALIVE_THREAD, daemon=True)
-            tx.start()
-            self._threads.append(tx)
+        self.clock.start(self)
         deadline = time.monotonic() + heartbeat_timeout
         try:
-            if self.lockstep:
-                self.sync()
+            self.clock.settle(self)
             while not w.event.wait(0.2):
                 if time.monotonic() > deadline:
                     raise LinkError(f"no vehicle heartbeat on {self.connection} within {heartbeat_timeout:.0f} s")
-                if self.lockstep:
-                    self.step(100)  # a lockstep vehicle only speaks when stepped
+                self.clock.poll(self)
         finally:
             with self._waiters_lock:
                 self._waiters.remove(w)
@@ -202,6 +195,12 @@ class Link:
         if speedup is not None and speedup > 0:
             self.clock.speedup = speedup
         return hb
+
+    def start_keepalive_thread(self) -> None:
+        """Heartbeats and MANUAL_CONTROL from their own thread (a vehicle whose clock runs on its own)."""
+        tx = threading.Thread(target=self._keepalive_loop, name=KEEPALIVE_THREAD, daemon=True)
+        tx.start()
+        self._threads.append(tx)
 
     def close(self) -> None:
         self._running = False
@@ -389,9 +388,9 @@ class Link:
                 self._waiters.remove(w)
 
     def request(self, msg, pred, timeout: float = 1.5, retries: int = 3, advance: bool = True):
-        """Send msg and wait for the answer pred picks, re-sending up to `retries` times. In lockstep an answer
-        the link holds back in vehicle time (latency) comes only when the vehicle runs: before each re-send the
-        clock is stepped LOCKSTEP_RETRY_STEP_MS (`advance`; the step command itself does not advance)."""
+        """Send msg and wait for the answer pred picks, re-sending up to `retries` times. Before a re-send the
+        clock may let vehicle time pass (`advance`: in lockstep an answer held back by latency comes only when the
+        vehicle runs; the step command itself does not advance)."""
         w = _Waiter(pred)
         with self._waiters_lock:
             self._waiters.append(w)
@@ -400,8 +399,8 @@ class Link:
                 self.send(msg)
                 if w.event.wait(timeout):
                     return w.msg
-                if self.lockstep and advance and attempt < retries - 1:
-                    self.step(LOCKSTEP_RETRY_STEP_MS)
+                if advance and attempt < retries - 1:
+                    self.clock.before_retry(self)
                     if w.event.is_set():
                         return w.msg
             return None
@@ -479,15 +478,11 @@ class Link:
 
     def _confirm(self, check: Callable[[], bool], what: str, timeout: float) -> None:
         deadline = time.monotonic() + timeout
-        if self.lockstep:
-            self.sync()
+        self.clock.settle(self)
         while time.monotonic() < deadline:
             if check():
                 return
-            if self.lockstep:
-                self.step(100)
-            else:
-                time.sleep(0.02)
+            self.clock.poll(self)
         raise LinkError(f"{what} not confirmed by the vehicle's heartbeat")
 
     def arm(self, force: bool = False, timeout: float = 5.0) -> None:
@@ -557,10 +552,7 @@ class Link:
                         return
                     if 0 <= m.seq < len(items):
                         self.send(items[m.seq])
-                if self.lockstep:
-                    self.step(50)
-                else:
-                    time.sleep(0.01)
+                self.clock.poll(self)
             raise LinkError("mission upload timed out")
         finally:
             with self._waiters_lock:

@@ -3,6 +3,7 @@
 A static error names the file, the line, the field, what is wrong and what is allowed, e.g.
     missions/x.yaml:14: tasks[1].tolerence: unknown key 'tolerence' (did you mean 'tolerance'?)
 and `murk run` exits 2 with that one line. QGroundControl `.plan` files give waypoint lists (`survey: plan:`).
+The task kinds and their options come from one table (autonomy/tasks/registry.py), declared beside each task.
 
     name: demo
     vehicle: {connection: tcp:127.0.0.1:5760, sysid: 255, compid: 191}   # connection omitted: embedded sim
@@ -27,38 +28,18 @@ and `murk run` exits 2 with that one line. QGroundControl `.plan` files give way
 from __future__ import annotations
 
 import difflib
-import json
-import math
 import os
 from dataclasses import dataclass, field
 from typing import Any
 
 import yaml
 
+from .geofence import Geofence
+from .tasks import registry
+from .tasks.registry import NUMBERS, POINTS, RECORDS, CheckEnv, TaskKind
+from .yaml_check import BOOL, INT, NUM, STR, Checker, MissionError
 
-class MissionError(ValueError):
-    """One line for a person: file:line: field: what is wrong (what is allowed)."""
-
-    def __init__(self, path: str, line: int | None, where: str, what: str):
-        self.path, self.line, self.where, self.what = path, line, where, what
-        loc = f"{path}:{line}" if line else path
-        super().__init__(f"{loc}: {where}: {what}" if where else f"{loc}: {what}")
-
-
-@dataclass
-class Geofence:
-    radius: float | None = None
-    polygon: list[tuple[float, float]] | None = None
-
-    def contains(self, n: float, e: float, margin: float = 0.0) -> bool:
-        if self.radius is not None:
-            return math.hypot(n, e) <= self.radius - margin
-        if self.polygon:
-            inside = _point_in_polygon(n, e, self.polygon)
-            if not inside or margin <= 0:
-                return inside
-            return _distance_to_polygon(n, e, self.polygon) >= margin
-        return True
+__all__ = ["Geofence", "Mission", "MissionError", "Safety", "TaskSpec", "VehicleSpec", "load_mission"]
 
 
 @dataclass
@@ -105,7 +86,6 @@ class Mission:
 
 
 # ----------------------------------------------------------------------- the schema
-NUM, INT, STR, BOOL = "number", "integer", "string", "boolean"
 TOP_KEYS = {"name": STR, "vehicle": dict, "safety": dict, "estimator": dict, "finish": STR, "params": dict,
             "tasks": list}
 VEHICLE_KEYS = {"connection": STR, "sysid": INT, "compid": INT, "target_system": INT}
@@ -116,94 +96,13 @@ ESTIMATOR_KEYS = {"usbl_model": STR, "alpha_a": NUM, "alpha_x": NUM, "floor": NU
                   "beacon": list, "processing_delay": NUM, "dvl_sigma": NUM, "heading_sigma_deg": NUM,
                   "depth_sigma": NUM, "converged_std": NUM, "initial_std": NUM, "gate": BOOL}
 USBL_MODELS = ("eq6_11", "linear", "reported", "constant", "learned")
-TASK_KEYS: dict[str, dict[str, Any]] = {
-    "goto": {"n": NUM, "e": NUM, "lat": NUM, "lon": NUM, "depth": NUM, "tolerance": NUM, "timeout": NUM},
-    "hold": {"duration": NUM, "depth": NUM},
-    "pattern": {"steps": list, "mode": STR},
-    "survey": {"waypoints": list, "plan": STR, "depth": NUM, "tolerance": NUM, "via": STR, "timeout": NUM},
-    "surface": {"timeout": NUM},
-}
-REQUIRED = {"goto": [("depth",)], "hold": [("duration",)], "pattern": [("steps",)], "survey": [("depth",)]}
-STEP_KEYS = {"duration": NUM, "x": INT, "y": INT, "z": INT, "r": INT}
-EXTRA_TASK_KINDS: dict[str, dict[str, Any]] = {}  # learner tasks register their option schemas here
 
 
-def register_task_kind(kind: str, keys: dict[str, Any]) -> None:
-    EXTRA_TASK_KINDS[kind] = keys
-
-
-_CONSTRUCTOR = yaml.constructor.SafeConstructor()
-
-
-class _Checker:
-    def __init__(self, path: str):
-        self.path = path
-
-    def fail(self, node, where: str, what: str):
-        line = node.start_mark.line + 1 if node is not None else None
-        raise MissionError(self.path, line, where, what)
-
-    def mapping(self, node, where: str, keys: dict[str, Any]) -> dict[str, tuple[Any, Any]]:
-        if not isinstance(node, yaml.MappingNode):
-            self.fail(node, where, f"expected a mapping of {', '.join(sorted(keys))}")
-        out = {}
-        for knode, vnode in node.value:
-            key = knode.value
-            if key not in keys:
-                near = difflib.get_close_matches(key, list(keys), n=1)
-                hint = f" (did you mean '{near[0]}'?)" if near else f" (allowed: {', '.join(sorted(keys))})"
-                self.fail(knode, f"{where}.{key}" if where else key, f"unknown key '{key}'{hint}")
-            if key in out:
-                self.fail(knode, f"{where}.{key}" if where else key, "given twice")
-            out[key] = (self.value(vnode, f"{where}.{key}" if where else key, keys[key]), vnode)
-        return out
-
-    def value(self, node, where: str, kind: Any):
-        if kind is dict:
-            if not isinstance(node, yaml.MappingNode):
-                self.fail(node, where, "expected a mapping")
-            return node
-        if kind is list:
-            if not isinstance(node, yaml.SequenceNode):
-                self.fail(node, where, "expected a list")
-            return node
-        if not isinstance(node, yaml.ScalarNode):
-            self.fail(node, where, f"expected a {kind}")
-        v = _CONSTRUCTOR.construct_object(node)
-        if kind == STR:
-            if not isinstance(v, str):
-                self.fail(node, where, f"expected text, got {node.value!r}")
-            return v
-        if kind == BOOL:
-            if not isinstance(v, bool):
-                self.fail(node, where, f"expected true or false, got {node.value!r}")
-            return v
-        if isinstance(v, bool) or not isinstance(v, int | float) or (kind == INT and not isinstance(v, int)):
-            self.fail(node, where, f"expected {'an integer' if kind == INT else 'a number'}, got {node.value!r}")
-        if not math.isfinite(v):
-            self.fail(node, where, f"expected a finite number, got {node.value!r}")
-        return float(v) if kind == NUM else int(v)
-
-    def numbers(self, node, where: str, n: int | None = None) -> list[float]:
-        if not isinstance(node, yaml.SequenceNode) or (n is not None and len(node.value) != n):
-            self.fail(node, where, f"expected a list of {n} numbers" if n else "expected a list of numbers")
-        return [self.value(x, f"{where}[{i}]", NUM) for i, x in enumerate(node.value)]
-
-
-def _positive(ck: _Checker, vals: dict, key: str, where: str, allow_zero: bool = False) -> None:
+def _positive(ck: Checker, vals: dict, key: str, where: str, allow_zero: bool = False) -> None:
     if key in vals:
         v, node = vals[key]
         if v < 0 or (v == 0 and not allow_zero):
             ck.fail(node, f"{where}.{key}", f"must be {'>= 0' if allow_zero else '> 0'}, got {v:g}")
-
-
-def _depth(ck: _Checker, vals: dict, where: str, max_depth: float) -> None:
-    if "depth" in vals:
-        v, node = vals["depth"]
-        if v < 0:
-            ck.fail(node, f"{where}.depth", f"{v:g} is above the surface (depth is metres below it, >= 0)")
-        if v > max_depth:
-            ck.fail(node, f"{where}.depth", f"{v:g} m is deeper than safety.max_depth ({max_depth:g} m)")
 
 
 def load_mission(path: str) -> Mission:
@@ -215,7 +114,7 @@ def load_mission(path: str) -> Mission:
         raise MissionError(path, None, "", "no such mission file") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise MissionError(path, None, "", f"cannot read it: {exc}") from None
-    ck = _Checker(path)
+    ck = Checker(path)
     try:
         root = yaml.compose(text)
     except yaml.YAMLError as exc:
@@ -305,147 +204,52 @@ def load_mission(path: str) -> Mission:
                    finish=finish, params=params, tasks=tasks)
 
 
-def _task(ck: _Checker, node, i: int, safety: Safety, base_dir: str) -> TaskSpec:
+def _task(ck: Checker, node, i: int, safety: Safety, base_dir: str) -> TaskSpec:
+    """One task, validated from its kind's declaration in the registry: known keys, types, required options,
+    each option's check, then the kind's whole-task checks; defaults filled in."""
     where = f"tasks[{i}]"
     if not isinstance(node, yaml.MappingNode):
         ck.fail(node, where, "expected a mapping with a 'kind'")
-    from . import tasks  # noqa: F401  (importing the task plug-ins registers the learners' option schemas)
-
-    kinds = {**TASK_KEYS, **EXTRA_TASK_KINDS}
+    kinds = registry.kinds()
     kind_node = next((v for k, v in node.value if k.value == "kind"), None)
     if kind_node is None:
         ck.fail(node, f"{where}.kind", f"missing (allowed: {', '.join(sorted(kinds))})")
-    kind = ck.value(kind_node, f"{where}.kind", STR)
-    if kind not in kinds:
-        near = difflib.get_close_matches(kind, list(kinds), n=1)
+    name = ck.value(kind_node, f"{where}.kind", STR)
+    kind: TaskKind | None = kinds.get(name)
+    if kind is None:
+        near = difflib.get_close_matches(name, list(kinds), n=1)
         hint = f"did you mean '{near[0]}'?" if near else f"allowed: {', '.join(sorted(kinds))}"
-        ck.fail(kind_node, f"{where}.kind", f"unknown task kind '{kind}' ({hint})")
-    keys = {"kind": STR, **kinds[kind]}
-    vals = ck.mapping(node, where, keys)
-    for group in REQUIRED.get(kind, []):
-        if not any(k in vals for k in group):
-            ck.fail(node, f"{where}.{group[0]}", f"missing (a {kind} task needs {' or '.join(group)})")
-    _depth(ck, vals, where, safety.max_depth)
-    for key in ("tolerance", "timeout", "duration"):
-        _positive(ck, vals, key, where)
-    opts: dict[str, Any] = {k: v for k, (v, _) in vals.items() if k != "kind"}
-    if kind == "goto":
-        has_ne, has_ll = ("n" in vals or "e" in vals), ("lat" in vals or "lon" in vals)
-        if has_ne == has_ll or (has_ne and not ("n" in vals and "e" in vals)) or \
-                (has_ll and not ("lat" in vals and "lon" in vals)):
-            ck.fail(node, where, "a goto needs either n and e (local NED metres) or lat and lon")
-        if has_ll and (abs(opts["lat"]) > 90 or abs(opts["lon"]) > 180):
-            ck.fail(vals["lat"][1], f"{where}.lat", "latitude must be within +-90 and longitude within +-180")
-    if kind == "pattern":
-        steps = []
-        for j, snode in enumerate(vals["steps"][0].value):
-            sv = ck.mapping(snode, f"{where}.steps[{j}]", STEP_KEYS)
-            if "duration" not in sv:
-                ck.fail(snode, f"{where}.steps[{j}].duration", "missing (each step needs a duration)")
-            _positive(ck, sv, "duration", f"{where}.steps[{j}]")
-            for axis in "xyrz":
-                if axis in sv:
-                    lo = 0 if axis == "z" else -1000
-                    if not lo <= sv[axis][0] <= 1000:
-                        ck.fail(sv[axis][1], f"{where}.steps[{j}].{axis}", f"must be {lo}..1000")
-            steps.append({k: v for k, (v, _) in sv.items()})
-        opts["steps"] = steps
-        if "mode" in vals and vals["mode"][0] not in ("MANUAL", "STABILIZE", "ALT_HOLD"):
-            ck.fail(vals["mode"][1], f"{where}.mode", "allowed: MANUAL, STABILIZE, ALT_HOLD")
-    if kind == "survey":
-        if ("waypoints" in vals) == ("plan" in vals):
-            ck.fail(node, where, "a survey needs exactly one of waypoints or plan")
-        if "via" in vals and vals["via"][0] not in ("guided", "auto"):
-            ck.fail(vals["via"][1], f"{where}.via", f"'{vals['via'][0]}' is not allowed (allowed: guided, auto)")
-        if "waypoints" in vals:
-            wps = [tuple(ck.numbers(p, f"{where}.waypoints[{j}]", 2)) for j, p in enumerate(vals["waypoints"][0].value)]
-            if not wps:
-                ck.fail(vals["waypoints"][1], f"{where}.waypoints", "the list is empty")
-            opts["waypoints"] = [{"n": n, "e": e} for n, e in wps]
-        else:
-            plan_path = os.path.join(base_dir, vals["plan"][0])
-            opts["waypoints"] = [{"lat": lat, "lon": lon} for lat, lon, _ in load_plan(plan_path)]
-            del opts["plan"]
-    for key, value in list(opts.items()):  # list options of learner tasks: plain numbers, checked here
-        if isinstance(value, yaml.Node):
-            opts[key] = ck.numbers(value, f"{where}.{key}")
-    return TaskSpec(kind=kind, options=opts, line=node.start_mark.line + 1)
+        ck.fail(kind_node, f"{where}.kind", f"unknown task kind '{name}' ({hint})")
+    shapes = {o.name: (list if o.type in (NUMBERS, POINTS, RECORDS) else o.type) for o in kind.options}
+    vals = ck.mapping(node, where, {"kind": STR, **shapes})
+    env = CheckEnv(max_depth=safety.max_depth, base_dir=base_dir)
+    values: dict[str, Any] = {}
+    for opt in kind.options:
+        if opt.name not in vals:
+            if opt.required:
+                ck.fail(node, f"{where}.{opt.name}", f"missing (a {name} task needs {opt.name})")
+            continue
+        value, vnode = vals[opt.name]
+        at = f"{where}.{opt.name}"
+        if opt.type == NUMBERS:
+            value = ck.numbers(vnode, at, opt.length)
+        elif opt.type == POINTS:
+            value = [tuple(ck.numbers(p, f"{at}[{j}]", 2)) for j, p in enumerate(vnode.value)]
+        elif opt.type == RECORDS:
+            value = [_record(ck, r, f"{at}[{j}]", opt, env) for j, r in enumerate(vnode.value)]
+        problem = opt.check(value, env) if opt.check is not None else None
+        if problem:
+            ck.fail(vnode, at, problem)
+        values[opt.name] = value
+    if kind.validate is not None:
+        for key, problem in kind.validate(values, env):
+            ck.fail(vals[key][1] if key in vals else node, f"{where}.{key}" if key else where, problem)
+    return TaskSpec(kind=name, options={**kind.defaults(), **values}, line=node.start_mark.line + 1)
 
 
-# ----------------------------------------------------------------------- QGroundControl plans
-PLAN_FRAMES = {0: "GLOBAL", 3: "GLOBAL_RELATIVE_ALT"}
-
-
-def load_plan(path: str) -> list[tuple[float, float, float]]:
-    """A QGroundControl .plan -> [(lat, lon, depth)] of its NAV_WAYPOINT items (alt <= 0 is depth)."""
-    try:
-        with open(path, encoding="utf-8") as fh:
-            text = fh.read()
-    except FileNotFoundError:
-        raise MissionError(path, None, "", "no such plan file") from None
-    ck = _Checker(path)
-    try:
-        json.loads(text)
-        root = yaml.compose(text)  # JSON is YAML: the composer gives line numbers
-    except (ValueError, yaml.YAMLError) as exc:
-        raise MissionError(path, getattr(exc, "lineno", None), "", f"not a QGroundControl plan (JSON): {exc}") \
-            from None
-
-    def child(node, key):
-        if isinstance(node, yaml.MappingNode):
-            for k, v in node.value:
-                if k.value == key:
-                    return v
-        return None
-
-    mission = child(root, "mission")
-    items = child(mission, "items") if mission is not None else None
-    if child(root, "fileType") is None or child(root, "fileType").value != "Plan" or items is None:
-        ck.fail(root, "", "not a QGroundControl plan (needs fileType: Plan and mission.items)")
-    out = []
-    for i, item in enumerate(items.value):
-        where = f"mission.items[{i}]"
-        if (child(item, "type") or item).value != "SimpleItem":
-            ck.fail(item, where, "only SimpleItem waypoints are supported (no complex survey items)")
-        cmd = child(item, "command")
-        if cmd is None or int(cmd.value) != 16:
-            continue  # not a waypoint (speed changes etc.)
-        frame = child(item, "frame")
-        if frame is None or int(frame.value) not in PLAN_FRAMES:
-            ck.fail(frame or item, f"{where}.frame", f"frame {frame.value if frame else '?'} is not supported "
-                    f"(allowed: {', '.join(f'{k} {v}' for k, v in PLAN_FRAMES.items())})")
-        params = child(item, "params")
-        vals = [ck.value(p, f"{where}.params[{j}]", NUM) if p.value not in ("null", "") else float("nan")
-                for j, p in enumerate(params.value)] if params is not None else []
-        if len(vals) != 7 or not all(math.isfinite(v) for v in vals[4:7]):
-            ck.fail(params or item, f"{where}.params", "needs 7 numbers with finite lat, lon, alt")
-        lat, lon, alt = vals[4:7]
-        if alt > 0:
-            ck.fail(params, f"{where}.params[6]", f"altitude {alt:g} is above the surface (use 0 or a negative "
-                    "altitude: it is minus the depth)")
-        out.append((lat, lon, -alt))
-    if not out:
-        ck.fail(items, "mission.items", "no NAV_WAYPOINT (16) items")
-    return out
-
-
-def _point_in_polygon(n: float, e: float, poly: list[tuple[float, float]]) -> bool:
-    inside = False
-    j = len(poly) - 1
-    for i in range(len(poly)):
-        ni, ei = poly[i]
-        nj, ej = poly[j]
-        if (ei > e) != (ej > e) and n < (nj - ni) * (e - ei) / (ej - ei + 1e-300) + ni:
-            inside = not inside
-        j = i
-    return inside
-
-
-def _distance_to_polygon(n: float, e: float, poly: list[tuple[float, float]]) -> float:
-    best = math.inf
-    for i in range(len(poly)):
-        (n1, e1), (n2, e2) = poly[i], poly[(i + 1) % len(poly)]
-        dn, de = n2 - n1, e2 - e1
-        t = max(0.0, min(1.0, ((n - n1) * dn + (e - e1) * de) / (dn * dn + de * de + 1e-300)))
-        best = min(best, math.hypot(n - (n1 + t * dn), e - (e1 + t * de)))
-    return best
+def _record(ck: Checker, rnode, where: str, opt, env: CheckEnv) -> dict[str, Any]:
+    rv = ck.mapping(rnode, where, opt.fields)
+    record = {k: v for k, (v, _) in rv.items()}
+    for key, problem in (opt.record_check(record, env) if opt.record_check is not None else ()):
+        ck.fail(rv[key][1] if key in rv else rnode, f"{where}.{key}", problem)
+    return record

@@ -23,6 +23,7 @@ from .executor import KILLED, Executor
 from .link import Link, LinkError
 from .mission import MissionError, load_mission
 from .recorder import Recorder
+from .vehicle_time import FreeTime, LockstepTime
 
 PR_SET_PDEATHSIG = 1
 
@@ -189,7 +190,8 @@ def run_mission(opts: RunOptions, out=print, err=None) -> RunResult:
             "python": sys.version.split()[0]}
     rec = Recorder(path, meta, {os.path.basename(mission.path): mission.text.encode()}, wall_start=wall_start)
     try:
-        link = Link(connection, sysid=mission.vehicle.sysid, compid=mission.vehicle.compid, lockstep=lockstep,
+        clock = LockstepTime() if lockstep else FreeTime()
+        link = Link(connection, sysid=mission.vehicle.sysid, compid=mission.vehicle.compid, clock=clock,
                     target_system=mission.vehicle.target_system)
     except LinkError as exc:
         rec.close()
@@ -198,7 +200,7 @@ def run_mission(opts: RunOptions, out=print, err=None) -> RunResult:
             sim.kill()
         return RunResult(1, str(exc), path)
     progress = None if opts.quiet else _progress_printer(out)
-    ex = Executor(mission, link, rec, lockstep=lockstep, progress=progress)
+    ex = Executor(mission, link, rec, progress=progress)
     if sim_errors is not None:
         sim_errors.listen(lambda line: rec.log(link.clock.now(), "warning", line, "sim"))
 

@@ -25,6 +25,7 @@ from .persistence import load_npz, save_npz
 from .transition import Transition
 
 JITTER = 1e-9
+KIND = "gp_sarsa"  # the learner file's kind
 
 
 class GPSarsa:
@@ -129,17 +130,31 @@ class GPSarsa:
         V = solve_triangular(self.L[:t, :t], Kr, lower=True, check_finite=False)
         return mean, prior - (V * V).sum(0)
 
-    # ------------------------------------------------------------------ persistence (npz + JSON, no pickle)
-    def save(self, path: str) -> None:
+    # ------------------------------------------------------------------ the learner interface
+    def hyperparameters(self) -> dict[str, np.ndarray | float]:
+        return {"log_params": self.kernel.log_params.copy(), "noise_std": float(np.sqrt(self.noise_var))}
+
+    def set_hyperparameters(self, log_params: np.ndarray | None = None, noise_std: float | None = None) -> None:
+        """New kernel parameters or noise; the factor is rebuilt from the stored transitions (O(t^3))."""
+        if log_params is not None:
+            self.kernel.log_params = np.asarray(log_params, dtype=float)
+        if noise_std is not None:
+            self.noise_var = float(noise_std) ** 2
         t = self.t
-        save_npz(path, "gp_sarsa", {"dim": self.dim, "gamma": self.gamma, "noise_var": self.noise_var,
-                                    "groups": list(self.kernel.groups)},
-                 X=self.X[:t], Xn=self.Xn[:t], g=self.g[:t], r=self.r[:t], L=self.L[:t, :t], alpha=self.alpha,
-                 log_params=self.kernel.log_params)
+        history = [Transition(self.X[i].copy(), float(self.r[i]), self.Xn[i].copy(), terminal=self.g[i] == 0.0)
+                   for i in range(t)]
+        self.t, self.alpha = 0, np.zeros(0)
+        self.extend(history)
+
+    def to_arrays(self) -> tuple[dict, dict[str, np.ndarray]]:
+        """(JSON-able meta, arrays): everything that rebuilds this learner exactly (what save() stores)."""
+        t = self.t
+        meta = {"dim": self.dim, "gamma": self.gamma, "noise_var": self.noise_var, "groups": list(self.kernel.groups)}
+        return meta, dict(X=self.X[:t], Xn=self.Xn[:t], g=self.g[:t], r=self.r[:t], L=self.L[:t, :t],
+                          alpha=self.alpha, log_params=self.kernel.log_params)
 
     @classmethod
-    def load(cls, path: str) -> GPSarsa:
-        meta, z = load_npz(path, "gp_sarsa")
+    def from_arrays(cls, meta: dict, z: dict[str, np.ndarray]) -> GPSarsa:
         t = len(z["r"])
         self = cls(SEKernel(meta["groups"], z["log_params"]), meta["dim"], meta["gamma"],
                    float(np.sqrt(meta["noise_var"])), capacity=max(t, 16))
@@ -147,3 +162,11 @@ class GPSarsa:
         self.L[:t, :t] = z["L"]
         self.alpha, self.t = z["alpha"], t
         return self
+
+    # persistence: npz + JSON, no pickle
+    def save(self, path: str) -> None:
+        save_npz(path, KIND, *self.to_arrays())
+
+    @classmethod
+    def load(cls, path: str) -> GPSarsa:
+        return cls.from_arrays(*load_npz(path, KIND))

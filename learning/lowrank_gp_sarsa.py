@@ -21,6 +21,7 @@ from .persistence import load_npz, save_npz
 from .transition import Transition
 
 JITTER = 1e-9
+KIND = "lowrank_gp_sarsa"  # the learner file's kind
 
 
 class LowRankGPSarsa:
@@ -109,19 +110,31 @@ class LowRankGPSarsa:
         self.negative_variances += int((var < 0).sum())
         return A.T @ mu, var
 
-    def save(self, path: str) -> None:
+    # ------------------------------------------------------------------ the learner interface
+    def hyperparameters(self) -> dict[str, np.ndarray | float]:
+        return {"log_params": self.kernel.log_params.copy(), "noise_std": float(np.sqrt(self.noise_var))}
+
+    def set_hyperparameters(self, log_params: np.ndarray | None = None, noise_std: float | None = None) -> None:
+        """New kernel parameters or noise. Only before the first transition: the low-rank learner keeps its
+        dictionary and sufficient statistics, not the transitions it would need to redo them."""
+        if self.t:
+            raise ValueError("low-rank GP-Sarsa keeps no history: set its hyperparameters before the first update")
+        if log_params is not None:
+            self.kernel.log_params = np.asarray(log_params, dtype=float)
+        if noise_std is not None:
+            self.noise_var = float(noise_std) ** 2
+
+    def to_arrays(self) -> tuple[dict, dict[str, np.ndarray]]:
+        """(JSON-able meta, arrays): everything that rebuilds this learner exactly (what save() stores)."""
         last = self._last_next
-        save_npz(path, "lowrank_gp_sarsa", {"dim": self.dim, "nu": self.nu, "gamma": self.gamma,
-                                            "noise_var": self.noise_var, "groups": list(self.kernel.groups),
-                                            "tested": self.tested, "retained": self.retained, "t": self.t,
-                                            "negative_variances": self.negative_variances,
-                                            "has_last": last is not None},
-                 log_params=self.kernel.log_params, D=self.D, L=self.L, S=self.S, b=self.b,
-                 last_x=last[0] if last else np.zeros(0), last_a=last[1] if last else np.zeros(0))
+        meta = {"dim": self.dim, "nu": self.nu, "gamma": self.gamma, "noise_var": self.noise_var,
+                "groups": list(self.kernel.groups), "tested": self.tested, "retained": self.retained, "t": self.t,
+                "negative_variances": self.negative_variances, "has_last": last is not None}
+        return meta, dict(log_params=self.kernel.log_params, D=self.D, L=self.L, S=self.S, b=self.b,
+                          last_x=last[0] if last else np.zeros(0), last_a=last[1] if last else np.zeros(0))
 
     @classmethod
-    def load(cls, path: str) -> LowRankGPSarsa:
-        meta, z = load_npz(path, "lowrank_gp_sarsa")
+    def from_arrays(cls, meta: dict, z: dict[str, np.ndarray]) -> LowRankGPSarsa:
         self = cls(SEKernel(meta["groups"], z["log_params"]), meta["dim"], meta["nu"], meta["gamma"],
                    float(np.sqrt(meta["noise_var"])))
         self.D, self.L, self.S, self.b = z["D"], z["L"], z["S"], z["b"]
@@ -129,3 +142,10 @@ class LowRankGPSarsa:
         self.negative_variances = meta["negative_variances"]
         self._last_next = (z["last_x"], z["last_a"]) if meta["has_last"] else None
         return self
+
+    def save(self, path: str) -> None:
+        save_npz(path, KIND, *self.to_arrays())
+
+    @classmethod
+    def load(cls, path: str) -> LowRankGPSarsa:
+        return cls.from_arrays(*load_npz(path, KIND))

@@ -10,7 +10,10 @@ import json
 import numpy as np
 
 
-def save_npz(path: str, kind: str, meta: dict, **arrays: np.ndarray) -> None:
+def save_npz(path: str, kind: str, meta: dict, arrays: dict[str, np.ndarray] | None = None,
+             **more: np.ndarray) -> None:
+    """One learner's (meta, arrays) -- a learner's to_arrays() -- into `path`."""
+    arrays = {**(arrays or {}), **more}
     payload = json.dumps({"kind": kind, **meta})
     with open(path, "wb") as fh:  # a file object: numpy must not append .npz to the user's path
         np.savez(fh, __meta__=np.array(payload), **arrays)

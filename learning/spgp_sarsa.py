@@ -36,6 +36,7 @@ REFRESH = 500
 PENALTY = 0.1  # weight of the L2 penalty on log-hyperparameters (kernel log-params and log sigma)
 FIT_GTOL = 1e-5
 LOG_BOUNDS = (-9.0, 9.0)
+KIND = "spgp_sarsa"  # the learner file's kind
 
 
 @dataclass
@@ -279,18 +280,36 @@ class SPGPSarsa:
         return FitResult(before, val, projected_gradient(theta, grad, self.bounds()), int(res.nit), int(res.nfev),
                          bool(res.success), str(res.message))
 
-    # ------------------------------------------------------------------ persistence
-    def save(self, path: str) -> None:
+    # ------------------------------------------------------------------ the learner interface
+    def hyperparameters(self) -> dict[str, np.ndarray | float]:
+        """What fit() changes: the kernel's log-parameters, log sigma and the pseudo inputs Z."""
+        return {"log_params": self.kernel.log_params.copy(), "log_noise": self.log_noise, "Z": self.Z.copy()}
+
+    def set_hyperparameters(self, log_params: np.ndarray | None = None, log_noise: float | None = None,
+                            Z: np.ndarray | None = None) -> None:
+        """New hyperparameters (say, from a fit in another process); the statistics are rebuilt from the history,
+        so transitions that came in meanwhile count too."""
+        if log_params is not None:
+            self.kernel.log_params = np.asarray(log_params, dtype=float)
+        if log_noise is not None:
+            self.log_noise = float(log_noise)
+        if Z is not None:
+            Z = np.atleast_2d(np.asarray(Z, dtype=float))
+            if not np.all(np.isfinite(Z)) or Z.shape[1] != self.dim:
+                raise ValueError(f"pseudo inputs must be finite, (m, {self.dim})")
+            self.Z, self.m = Z.copy(), len(Z)
+        self.rebuild()
+
+    def to_arrays(self) -> tuple[dict, dict[str, np.ndarray]]:
+        """(JSON-able meta, arrays): everything that rebuilds this learner exactly (what save() stores)."""
         t = self.t
-        save_npz(path, "spgp_sarsa", {"gamma": self.gamma, "log_noise": self.log_noise,
-                                      "groups": list(self.kernel.groups)},
-                 Z=self.Z, log_params=self.kernel.log_params, X=self.X[:t], Xn=self.Xn[:t], g=self.g[:t],
-                 r=self.r[:t], M=self.M, Minv=self.Minv, w=self.w, beta=self.beta,
-                 since_refresh=np.array(self._since_refresh))
+        meta = {"gamma": self.gamma, "log_noise": self.log_noise, "groups": list(self.kernel.groups)}
+        return meta, dict(Z=self.Z, log_params=self.kernel.log_params, X=self.X[:t], Xn=self.Xn[:t], g=self.g[:t],
+                          r=self.r[:t], M=self.M, Minv=self.Minv, w=self.w, beta=self.beta,
+                          since_refresh=np.array(self._since_refresh))
 
     @classmethod
-    def load(cls, path: str) -> SPGPSarsa:
-        meta, z = load_npz(path, "spgp_sarsa")
+    def from_arrays(cls, meta: dict, z: dict[str, np.ndarray]) -> SPGPSarsa:
         t = len(z["r"])
         self = cls(SEKernel(meta["groups"], z["log_params"]), z["Z"], meta["gamma"], 1.0, capacity=max(t, 16))
         self.log_noise = meta["log_noise"]
@@ -300,6 +319,13 @@ class SPGPSarsa:
         self.M, self.Minv, self.w, self.beta = z["M"], z["Minv"], z["w"], z["beta"]
         self._since_refresh = int(z["since_refresh"])
         return self
+
+    def save(self, path: str) -> None:
+        save_npz(path, KIND, *self.to_arrays())
+
+    @classmethod
+    def load(cls, path: str) -> SPGPSarsa:
+        return cls.from_arrays(*load_npz(path, KIND))
 
 
 def projected_gradient(theta: np.ndarray, grad: np.ndarray, bounds) -> float:

@@ -7,12 +7,19 @@ the vehicle arrives where *our* estimate says.
 from __future__ import annotations
 
 import math
+import os
 
-from ..task_api import Command, Observation, Task, TaskFailed
+from ..plans import load_plan
+from .api import Command, Observation, Task, TaskFailed
+from .registry import INT, NUM, POINTS, RECORDS, STR, CheckEnv, Option, TaskKind, depth, one_of, positive
 
 DEFAULT_TOLERANCE = 1.5  # m
-DEFAULT_TIMEOUT = 300.0  # s
+DEFAULT_TIMEOUT = 300.0  # s (a survey: per waypoint)
 DEPTH_TOLERANCE = 0.5  # m
+SURFACE_TIMEOUT = 120.0  # s
+SURFACED_DEPTH = 0.3  # m
+PATTERN_MODES = ("MANUAL", "STABILIZE", "ALT_HOLD")
+AXIS_RANGES = {"x": (-1000, 1000), "y": (-1000, 1000), "z": (0, 1000), "r": (-1000, 1000)}
 
 
 def _arrived(obs: Observation, n: float, e: float, d: float, tol: float) -> bool:
@@ -23,11 +30,11 @@ def _arrived(obs: Observation, n: float, e: float, d: float, tol: float) -> bool
 class Goto(Task):
     kind = "goto"
 
-    def __init__(self, options):
-        super().__init__(options)
+    def __init__(self, options, ctx):
+        super().__init__(options, ctx)
         self.target = (options["n"], options["e"], options["depth"])
-        self.tolerance = options.get("tolerance", DEFAULT_TOLERANCE)
-        self.timeout = options.get("timeout", DEFAULT_TIMEOUT)
+        self.tolerance = options["tolerance"]
+        self.timeout = options["timeout"]
         self.closest = math.inf
 
     def tick(self, obs):
@@ -69,10 +76,10 @@ class Pattern(Task):
         for step in self.options["steps"]:
             if elapsed < step["duration"]:
                 axes = (step.get("x", 0), step.get("y", 0), step.get("z", 500), step.get("r", 0))
-                return Command(mode=self.options.get("mode", "ALT_HOLD"), manual=axes)
+                return Command(mode=self.options["mode"], manual=axes)
             elapsed -= step["duration"]
         self.done = True
-        return Command(mode=self.options.get("mode", "ALT_HOLD"), manual=(0, 0, 500, 0))
+        return Command(mode=self.options["mode"], manual=Command.neutral().manual)
 
 
 class Survey(Task):
@@ -80,12 +87,12 @@ class Survey(Task):
 
     kind = "survey"
 
-    def __init__(self, options):
-        super().__init__(options)
+    def __init__(self, options, ctx):
+        super().__init__(options, ctx)
         self.points = [(n, e, options["depth"]) for n, e in options["waypoints"]]
-        self.tolerance = options.get("tolerance", DEFAULT_TOLERANCE)
+        self.tolerance = options["tolerance"]
         self.timeout = options.get("timeout", DEFAULT_TIMEOUT * len(self.points))
-        self.via = options.get("via", "guided")
+        self.via = options["via"]
         self.leg = 0
         self.uploaded = False
         self.residuals: list[float] = []  # AUTO: distance of our estimate from each waypoint when reached
@@ -130,9 +137,77 @@ class Surface(Task):
     kind = "surface"
 
     def tick(self, obs):
-        depth = obs.position[2]
-        if depth < 0.3:
+        if obs.position[2] < SURFACED_DEPTH:
             self.done = True
-        elif obs.t - self.started_at > self.options.get("timeout", 120.0):
+        elif obs.t - self.started_at > self.options["timeout"]:
             raise TaskFailed("surface timed out")
-        return Command(mode="SURFACE", manual=(0, 0, 500, 0))
+        return Command(mode="SURFACE", manual=Command.neutral().manual)
+
+
+# ---------------------------------------------------------------------- the kinds, for the registry
+def _goto_checks(v: dict, env: CheckEnv) -> list[tuple[str, str]]:
+    has_ne, has_ll = ("n" in v or "e" in v), ("lat" in v or "lon" in v)
+    if has_ne == has_ll or (has_ne and not ("n" in v and "e" in v)) or (has_ll and not ("lat" in v and "lon" in v)):
+        return [("", "a goto needs either n and e (local NED metres) or lat and lon")]
+    if has_ll and (abs(v["lat"]) > 90 or abs(v["lon"]) > 180):
+        return [("lat", "latitude must be within +-90 and longitude within +-180")]
+    return []
+
+
+def _survey_checks(v: dict, env: CheckEnv) -> list[tuple[str, str]]:
+    """Exactly one of waypoints and plan; a plan is read here (its own errors name the plan file) into lat/lon
+    waypoints, waypoints become n/e points."""
+    if ("waypoints" in v) == ("plan" in v):
+        return [("", "a survey needs exactly one of waypoints or plan")]
+    if "waypoints" in v:
+        if not v["waypoints"]:
+            return [("waypoints", "the list is empty")]
+        v["waypoints"] = [{"n": n, "e": e} for n, e in v["waypoints"]]
+    else:
+        v["waypoints"] = [{"lat": lat, "lon": lon} for lat, lon, _ in load_plan(os.path.join(env.base_dir,
+                                                                                                v.pop("plan")))]
+    return []
+
+
+def _step_checks(step: dict, env: CheckEnv) -> list[tuple[str, str]]:
+    out = []
+    if "duration" not in step:
+        out.append(("duration", "missing (each step needs a duration)"))
+    elif step["duration"] <= 0:
+        out.append(("duration", f"must be > 0, got {step['duration']:g}"))
+    for axis, (lo, hi) in AXIS_RANGES.items():
+        if axis in step and not lo <= step[axis] <= hi:
+            out.append((axis, f"must be {lo}..{hi}"))
+    return out
+
+
+TOLERANCE = Option("tolerance", NUM, DEFAULT_TOLERANCE, unit="m", check=positive,
+                   doc="arrived when the estimate is this close horizontally")
+KINDS = (
+    TaskKind("goto", "autonomy.tasks.basic:Goto", "GUIDED to one point (n, e or lat, lon) at a depth", options=(
+        Option("n", NUM, unit="m", doc="north of the origin"), Option("e", NUM, unit="m", doc="east of the origin"),
+        Option("lat", NUM, unit="deg"), Option("lon", NUM, unit="deg"),
+        Option("depth", NUM, required=True, unit="m", check=depth, doc="metres below the surface"),
+        TOLERANCE,
+        Option("timeout", NUM, DEFAULT_TIMEOUT, unit="s", check=positive, doc="fail after this long")),
+        validate=_goto_checks),
+    TaskKind("hold", "autonomy.tasks.basic:Hold", "hold position (GUIDED) for a while", options=(
+        Option("duration", NUM, required=True, unit="s", check=positive),
+        Option("depth", NUM, unit="m", check=depth, doc="hold at this depth (default: where it is)"))),
+    TaskKind("pattern", "autonomy.tasks.basic:Pattern", "timed MANUAL_CONTROL steps", options=(
+        Option("steps", RECORDS, required=True, fields={"duration": NUM, "x": INT, "y": INT, "z": INT, "r": INT},
+               record_check=_step_checks, doc="[{duration, x, y, z, r}], MANUAL_CONTROL units"),
+        Option("mode", STR, "ALT_HOLD", check=one_of(*PATTERN_MODES)))),
+    TaskKind("survey", "autonomy.tasks.basic:Survey", "a waypoint list at one depth, GUIDED legs or one AUTO mission",
+             options=(
+        Option("waypoints", POINTS, unit="m", doc="[[n, e], ...]"),
+        Option("plan", STR, doc="a QGroundControl .plan, relative to the mission file"),
+        Option("depth", NUM, required=True, unit="m", check=depth),
+        TOLERANCE,
+        Option("via", STR, "guided", check=one_of("guided", "auto")),
+        Option("timeout", NUM, unit="s", check=positive, doc=f"fail after this long (default {DEFAULT_TIMEOUT:g} s "
+                                                             "per waypoint)")),
+        validate=_survey_checks),
+    TaskKind("surface", "autonomy.tasks.basic:Surface", "SURFACE mode until the vehicle is up", options=(
+        Option("timeout", NUM, SURFACE_TIMEOUT, unit="s", check=positive),)),
+)

@@ -14,34 +14,54 @@ as the change o' - o: learning/model_based_pg.DeltaModel; a transition spans `st
 one second of motion, 0.1-1.4 m, is buried in two fixes' noise of 3-7 m, while five seconds of it is not) and one
 policy step (Algorithm 10: central finite differences from model rollouts of ticks / stride steps with common
 random numbers, a fixed step along the normalised gradient). In lockstep the update is waited for at a fixed tick
-(the next batch's first start), so runs are deterministic.
+(the next batch's first start; TaskContext.jobs decides), so runs are deterministic. A failed update is logged with
+its traceback and the next batch flies the policy it had.
 The MCAP gets each trajectory, each model's noise map (predicted std of one fix over a grid) and the policy.
 Options: learn (false: fly the loaded or initial policy without exploration or updates), load, save.
 """
 
 from __future__ import annotations
 
-import concurrent.futures as cf
 import math
-import multiprocessing as mp
 import time
 from typing import Any
 
 import numpy as np
 
-from learning.hetero_gp import HeteroscedasticGP, HomoscedasticGP
 from learning.model_based_pg import DeltaModel, crn_returns
 from learning.policy_gradient import PolicyGradient, load_policy, save_policy
 
-from ..task_api import Command, Observation, Task
+from .api import Command, Observation, Task
+from .jobs import Job
 from .perturbed_start import PerturbedStart
+from .registry import BOOL, INT, NUM, NUMBERS, STR, Option, TaskKind, depth, non_negative, one_of, positive
 
 D_SAT = 10.0  # m: the forward command saturates this far from the goal
-OPTIONS = {"start": list, "goal": list, "depth": "number", "batches": "integer", "trajectories": "integer",
-           "ticks": "integer", "learn": "boolean", "load": "string", "save": "string", "seed": "integer",
-           "start_jitter": "number", "heading_jitter_deg": "number", "fence_margin": "number", "theta": list,
-           "explore": "number", "step": "number", "delta": "number", "samples": "integer", "em_iter": "integer",
-           "max_fit": "integer", "model": "string", "stride": "integer"}
+LAST_UPDATE_WAIT_S = 120.0  # wall s the end of the mission waits for the last batch's update
+KIND = TaskKind("learn_hetero_pg", "autonomy.tasks.learn_hetero_pg:LearnHeteroPG",
+                "a fix-driven policy improved by model-based policy gradient with a heteroscedastic GP model "
+                "(dissertation chapter 6)", options=(
+    Option("start", NUMBERS, [60.0, 58.0], unit="m", length=2, doc="start centre [n, e]"),
+    Option("goal", NUMBERS, [82.0, 78.0], unit="m", length=2, doc="goal [n, e]"),
+    Option("depth", NUM, 5.0, unit="m", check=depth),
+    Option("batches", INT, 3, check=positive, doc="policy updates + 1"),
+    Option("trajectories", INT, 4, check=positive, doc="N per batch"),
+    Option("ticks", INT, 60, check=positive, doc="T per trajectory"),
+    Option("learn", BOOL, True, doc="false: fly the loaded or initial policy, no exploration or updates"),
+    Option("load", STR, doc="a saved policy"), Option("save", STR, doc="where to save the policy"),
+    Option("seed", INT, 0),
+    Option("start_jitter", NUM, 4.0, unit="m", check=non_negative),
+    Option("heading_jitter_deg", NUM, 25.0, unit="deg", check=non_negative),
+    Option("fence_margin", NUM, 5.0, unit="m", check=non_negative),
+    Option("theta", NUMBERS, [0.15, 0.5], length=2, doc="initial gains (forward, yaw)"),
+    Option("explore", NUM, 0.15, check=non_negative, doc="std of each trajectory's gain perturbation"),
+    Option("step", NUM, 0.25, check=positive, doc="policy step along the normalised gradient"),
+    Option("delta", NUM, 0.1, check=positive, doc="finite-difference half width"),
+    Option("samples", INT, 8, check=positive, doc="rollout pairs per gradient"),
+    Option("em_iter", INT, 3, check=positive, doc="EM iterations per update"),
+    Option("max_fit", INT, 300, check=positive, doc="transitions the model fits at most"),
+    Option("model", STR, "hetero", check=one_of("hetero", "homo")),
+    Option("stride", INT, 5, check=positive, doc="ticks one model transition spans")))
 
 
 def wrap(a: float) -> float:
@@ -64,6 +84,8 @@ def make_policy(goal: np.ndarray):
 
 
 def new_model(kind: str):
+    from learning.hetero_gp import HeteroscedasticGP, HomoscedasticGP  # here: validation must not import scipy
+
     if kind not in ("hetero", "homo"):
         raise ValueError("model must be hetero or homo")
     cls = HeteroscedasticGP if kind == "hetero" else HomoscedasticGP
@@ -110,33 +132,32 @@ def update_job(payload: dict[str, Any]) -> dict[str, Any]:
 class LearnHeteroPG(Task):
     kind = "learn_hetero_pg"
 
-    def __init__(self, options: dict[str, Any]):
-        super().__init__(options)
+    def __init__(self, options: dict[str, Any], ctx):
+        super().__init__(options, ctx)
         o = options
-        self.start_c = np.array(o.get("start", [60.0, 58.0]), dtype=float)
-        self.goal = np.array(o.get("goal", [82.0, 78.0]), dtype=float)
-        self.depth = float(o.get("depth", 5.0))
-        self.batches = int(o.get("batches", 3))
-        self.n_traj = int(o.get("trajectories", 4))
-        self.ticks = int(o.get("ticks", 60))
-        self.learning = bool(o.get("learn", True))
-        self.jitter = float(o.get("start_jitter", 4.0))
-        self.heading_jitter = math.radians(float(o.get("heading_jitter_deg", 25.0)))
-        self.fence_margin = float(o.get("fence_margin", 5.0))
-        self.explore = float(o.get("explore", 0.15)) if self.learning else 0.0
-        self.cfg = {"step": float(o.get("step", 0.25)), "delta": float(o.get("delta", 0.1)),
-                    "samples": int(o.get("samples", 8)), "em_iter": int(o.get("em_iter", 3)),
-                    "max_fit": int(o.get("max_fit", 300))}
-        self.rng = np.random.default_rng(int(o.get("seed", 0)))
+        self.start_c = np.array(o["start"], dtype=float)
+        self.goal = np.array(o["goal"], dtype=float)
+        self.depth = float(o["depth"])
+        self.batches = int(o["batches"])
+        self.n_traj = int(o["trajectories"])
+        self.ticks = int(o["ticks"])
+        self.learning = bool(o["learn"])
+        self.jitter = float(o["start_jitter"])
+        self.heading_jitter = math.radians(float(o["heading_jitter_deg"]))
+        self.fence_margin = float(o["fence_margin"])
+        self.explore = float(o["explore"]) if self.learning else 0.0
+        self.cfg = {"step": float(o["step"]), "delta": float(o["delta"]), "samples": int(o["samples"]),
+                    "em_iter": int(o["em_iter"]), "max_fit": int(o["max_fit"])}
+        self.rng = np.random.default_rng(int(o["seed"]))
         self.action = make_policy(self.goal)
         if o.get("load"):
             self.pg = load_policy(o["load"])
         else:
-            self.pg = PolicyGradient(np.array(o.get("theta", [0.15, 0.5]), dtype=float), step=self.cfg["step"],
+            self.pg = PolicyGradient(np.array(o["theta"], dtype=float), step=self.cfg["step"],
                                      delta=self.cfg["delta"], samples=self.cfg["samples"], normalize=True)
         if len(self.pg.theta) != 2 or not np.all(np.isfinite(self.pg.theta)):
             raise ValueError("theta must be two finite gains (forward, yaw)")
-        self.model = new_model(str(o.get("model", "hetero")))
+        self.model = new_model(str(o["model"]))
         self.batch = 0
         self.traj = 0  # within the batch
         self.phase = "reposition"
@@ -144,7 +165,7 @@ class LearnHeteroPG(Task):
         self.theta_k = self.pg.theta.copy()
         self.seq_o: list[np.ndarray] = []  # this trajectory's observations and actions, tick by tick
         self.seq_a: list[np.ndarray] = []
-        self.stride = int(o.get("stride", 5))
+        self.stride = int(o["stride"])
         if not 1 <= self.stride <= self.ticks:
             raise ValueError("stride must be between 1 and ticks")
         self.X: list[np.ndarray] = []
@@ -155,8 +176,7 @@ class LearnHeteroPG(Task):
         self.traj_started = 0.0
         self.results: list[dict[str, Any]] = []
         self.updates: list[dict[str, Any]] = []
-        self._pool: cf.ProcessPoolExecutor | None = None
-        self._future: cf.Future | None = None
+        self._update: Job | None = None
         self._last_fix: tuple[float, float] | None = None
 
     # ------------------------------------------------------------------ observation and policy
@@ -170,8 +190,7 @@ class LearnHeteroPG(Task):
         return np.array([n, e, depth, wrap(float(obs.yaw)), 1.0 if stale else 0.0])
 
     def _emit(self, name: str, data: dict) -> None:
-        if self.emit is not None:
-            self.emit(name, data)
+        self.ctx.emit(name, data)
 
     def start(self, obs: Observation) -> None:
         super().start(obs)
@@ -193,10 +212,10 @@ class LearnHeteroPG(Task):
 
     def _reposition_tick(self, obs: Observation) -> Command:
         hold = self.start_pose.command()
-        if self.traj == 0 and self._future is not None:  # a batch starts only with its policy
-            if not (self.lockstep or self._future.done()):
+        if self.traj == 0 and self._update is not None:  # a batch starts only with its policy
+            if not self.ctx.jobs.ready(self._update, fixed_tick=True):  # lockstep: waited for here
                 return hold
-            self._swap(obs, self._future.result())  # lockstep: waited for here, at a fixed tick
+            self._swap(obs, self.ctx.jobs.result(self._update))
         if not self.start_pose.settled(obs, tol_m=1.0):
             return hold
         self.phase = "trajectory"
@@ -212,8 +231,8 @@ class LearnHeteroPG(Task):
             self.starts.append(o)
         self.seq_o.append(o)
         self.traj_fixes.append([float(o[0]), float(o[1]), float(o[4])])
-        near_fence = self.geofence is not None and not self.geofence.contains(
-            float(obs.position[0]), float(obs.position[1]), self.fence_margin)
+        near_fence = not self.ctx.geofence.contains(float(obs.position[0]), float(obs.position[1]),
+                                                    self.fence_margin)
         if self.step_in_traj >= self.ticks or near_fence:
             self._end_trajectory(obs, "geofence margin" if near_fence else "ticks")
             return Command(mode="GUIDED", position=(float(obs.position[0]), float(obs.position[1]), self.depth),
@@ -249,8 +268,6 @@ class LearnHeteroPG(Task):
 
     # ------------------------------------------------------------------ the update process
     def _submit(self) -> None:
-        if self._pool is None:
-            self._pool = cf.ProcessPoolExecutor(max_workers=1, mp_context=mp.get_context("spawn"))
         span = np.linspace(-30.0, 30.0, 13)
         c = (self.start_c + self.goal) / 2
         payload = {"model": self.model, "X": np.array(self.X), "Y": np.array(self.Y), "starts": np.array(self.starts),
@@ -258,10 +275,15 @@ class LearnHeteroPG(Task):
                    "ticks": self.ticks // self.stride, "seed": int(self.rng.integers(1 << 31)), "depth": self.depth,
                    "grid_n": c[0] + span, "grid_e": c[1] + span, **self.cfg}
         self.X, self.Y, self.starts = [], [], []  # Algorithm 9 (ERRATA): each update fits its own batch
-        self._future = self._pool.submit(update_job, payload)
+        self._update = self.ctx.jobs.submit(f"learn_hetero_pg update {self.batch}", update_job, payload)
 
-    def _swap(self, obs: Observation, res: dict[str, Any]) -> None:
-        self._future = None
+    def _swap(self, obs: Observation, result) -> None:
+        """Take a batch's update; a failed one (logged with its traceback) leaves policy and model as they were."""
+        self._update = None
+        if not result.ok:
+            self._emit("policy", {"t": obs.t, "batch": self.batch, "error": result.error})
+            return
+        res = result.value
         before = self.pg.theta.copy()
         self.model = res["model"]
         self.pg.theta, self.pg.updates = np.asarray(res["theta"], float), int(res["updates"])
@@ -280,15 +302,13 @@ class LearnHeteroPG(Task):
                 "theta": self.pg.theta.tolist(), "learn": self.learning}
 
     def close(self) -> None:
-        if self._future is not None and self.learning:  # the last batch's update: keep what it learned
-            try:
-                res = self._future.result(timeout=120)
-                self.pg.theta, self.pg.updates = np.asarray(res["theta"], float), int(res["updates"])
-            except Exception as exc:  # noqa: BLE001 - a failed last update keeps the previous policy
-                self._emit("policy", {"error": str(exc)})
-            self._future = None
+        if self._update is not None and self.learning:  # the last batch's update: keep what it learned
+            res = self.ctx.jobs.result(self._update, timeout=LAST_UPDATE_WAIT_S)
+            if res.ok:
+                self.pg.theta, self.pg.updates = np.asarray(res.value["theta"], float), int(res.value["updates"])
+            else:  # logged with its traceback; the previous policy is kept
+                self._emit("policy", {"error": res.error})
+            self._update = None
         save = self.options.get("save")
         if save and self.learning:
             save_policy(save, self.pg)
-        if self._pool is not None:
-            self._pool.shutdown(wait=False, cancel_futures=True)

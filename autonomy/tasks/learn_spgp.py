@@ -10,78 +10,92 @@ aborts the mission). Between episodes GUIDED brings the vehicle to a perturbed s
 SPGP-Sarsa (learning/spgp_sarsa.py) takes every transition online (O(m^2)); `fit()` of its hyperparameters and
 pseudo inputs runs in a separate process while the vehicle repositions, and is swapped in between ticks, so a
 learner never causes a deadline miss. In lockstep the fit is waited for at the start of the next episode (a fixed
-tick), so runs stay deterministic. Options: learn (false: fly a loaded learner greedily), load, save.
+tick), so runs stay deterministic (the task's TaskContext.jobs decides when). A failed fit is logged with its
+traceback and the task flies on with the old hyperparameters. Options (KIND below): learn (false: fly a loaded
+learner greedily), load, save.
 """
 
 from __future__ import annotations
 
-import concurrent.futures as cf
 import math
-import multiprocessing as mp
 from typing import Any
 
 import numpy as np
 
 from learning.gp_policies import epsilon_greedy
 from learning.kernels import Featurizer, SEKernel
-from learning.spgp_sarsa import SPGPSarsa
 from learning.transition import Transition
 
-from ..task_api import Command, Observation, Task
+from .api import Command, Observation, Task
+from .jobs import Job
 from .perturbed_start import PerturbedStart
+from .registry import BOOL, INT, NUM, NUMBERS, STR, Option, TaskKind, depth, non_negative, positive
 
 ACTIONS = {0: (600, 0, 500, 0), 1: (-600, 0, 500, 0), 2: (0, 0, 500, -1000), 3: (0, 0, 500, 1000), 4: (0, 0, 500, 0)}
 ACTION_NAMES = ("forward", "backward", "yaw_left", "yaw_right", "hold")
 PROGRESS_GAIN = 1.0  # reward per metre closed towards the goal
 STEP_COST = 0.1
 GOAL_BONUS = 5.0
-OPTIONS = {"start": list, "goal": list, "ring_radius": "number", "depth": "number", "episodes": "integer",
-           "max_steps": "integer", "learn": "boolean", "load": "string", "save": "string",
-           "pseudo_inputs": "integer", "epsilon": "number", "seed": "integer", "start_jitter": "number",
-           "heading_jitter_deg": "number", "fence_margin": "number", "fit": "boolean"}
+FIT_MAX_ITER = 60
+KIND = TaskKind("learn_spgp", "autonomy.tasks.learn_spgp:LearnSPGP",
+                "SPGP-Sarsa learns to drive from the start ring to the goal ring (dissertation 5.5.4)", options=(
+    Option("start", NUMBERS, [0.0, 0.0], unit="m", length=2, doc="start ring centre [n, e]"),
+    Option("goal", NUMBERS, [10.0, 0.0], unit="m", length=2, doc="goal ring centre [n, e]"),
+    Option("ring_radius", NUM, 2.0, unit="m", check=positive),
+    Option("depth", NUM, 2.0, unit="m", check=depth),
+    Option("episodes", INT, 10, check=positive),
+    Option("max_steps", INT, 30, check=positive, doc="ticks before an episode is cut"),
+    Option("learn", BOOL, True, doc="false: fly a loaded learner greedily"),
+    Option("load", STR, doc="a saved learner (.npz) to start from"),
+    Option("save", STR, doc="where to save the learner at the end (.npz)"),
+    Option("pseudo_inputs", INT, 30, check=positive, doc="m"),
+    Option("epsilon", NUM, 0.1, check=non_negative, doc="exploration while learning"),
+    Option("seed", INT, 0),
+    Option("start_jitter", NUM, 1.0, unit="m", check=non_negative),
+    Option("heading_jitter_deg", NUM, 25.0, unit="deg", check=non_negative),
+    Option("fence_margin", NUM, 5.0, unit="m", check=non_negative, doc="episodes end this far inside the geofence"),
+    Option("fit", BOOL, False, doc="refit hyperparameters and pseudo inputs after each episode (background)")))
 
 
-def fit_job(payload: dict[str, Any]) -> dict[str, Any]:
-    """Runs in the fitting process: rebuild the learner from its arrays, fit, return the new hyperparameters."""
-    learner = SPGPSarsa(SEKernel(payload["groups"], payload["log_params"]), payload["Z"], payload["gamma"], 1.0,
-                        capacity=max(len(payload["r"]), 16))
-    learner.log_noise = payload["log_noise"]
-    t = len(payload["r"])
-    learner.X[:t], learner.Xn[:t], learner.g[:t], learner.r[:t] = (payload["X"], payload["Xn"], payload["g"],
-                                                                    payload["r"])
-    learner.t = t
-    res = learner.fit(max_iter=payload.get("max_iter", 100))
-    return {"log_params": learner.kernel.log_params, "log_noise": learner.log_noise, "Z": learner.Z,
-            "before": res.objective_before, "after": res.objective_after, "iterations": res.iterations}
+def fit_job(arrays: tuple[dict, dict[str, np.ndarray]]) -> dict[str, Any]:
+    """Runs in the background process: rebuild the learner from its arrays, fit, return what fit() changed."""
+    from learning.spgp_sarsa import SPGPSarsa  # here: validating a mission must not import scipy
+
+    learner = SPGPSarsa.from_arrays(*arrays)
+    res = learner.fit(max_iter=FIT_MAX_ITER)
+    return {"hyperparameters": learner.hyperparameters(), "before": res.objective_before,
+            "after": res.objective_after, "iterations": res.iterations}
 
 
 class LearnSPGP(Task):
     kind = "learn_spgp"
 
-    def __init__(self, options: dict[str, Any]):
-        super().__init__(options)
+    def __init__(self, options: dict[str, Any], ctx):
+        from learning.spgp_sarsa import SPGPSarsa  # here: validating a mission must not import scipy
+
+        super().__init__(options, ctx)
         o = options
-        self.start_c = np.array(o.get("start", [0.0, 0.0]), dtype=float)
-        self.goal = np.array(o.get("goal", [10.0, 0.0]), dtype=float)
-        self.radius = float(o.get("ring_radius", 2.0))
-        self.depth = float(o.get("depth", 2.0))
-        self.episodes = int(o.get("episodes", 10))
-        self.max_steps = int(o.get("max_steps", 30))
-        self.learning = bool(o.get("learn", True))
-        self.epsilon = float(o.get("epsilon", 0.1)) if self.learning else 0.0
-        self.jitter = float(o.get("start_jitter", 1.0))
-        self.heading_jitter = math.radians(float(o.get("heading_jitter_deg", 25.0)))
-        self.fence_margin = float(o.get("fence_margin", 5.0))
-        self.rng = np.random.default_rng(int(o.get("seed", 0)))
+        self.start_c = np.array(o["start"], dtype=float)
+        self.goal = np.array(o["goal"], dtype=float)
+        self.radius = float(o["ring_radius"])
+        self.depth = float(o["depth"])
+        self.episodes = int(o["episodes"])
+        self.max_steps = int(o["max_steps"])
+        self.learning = bool(o["learn"])
+        self.epsilon = float(o["epsilon"]) if self.learning else 0.0
+        self.jitter = float(o["start_jitter"])
+        self.heading_jitter = math.radians(float(o["heading_jitter_deg"]))
+        self.fence_margin = float(o["fence_margin"])
+        self.rng = np.random.default_rng(int(o["seed"]))
         self.feat = Featurizer(state_dim=4, n_actions=len(ACTIONS), angle_dims=(3,))
         if o.get("load"):
             self.learner = SPGPSarsa.load(o["load"])
         else:
-            m = int(o.get("pseudo_inputs", 30))
+            m = int(o["pseudo_inputs"])
             kern = SEKernel.for_features(self.feat, length_scales=[4.0, 4.0, 0.5, 1.0, 0.7], signal_std=3.0)
             Z = np.stack([self.feat(self._random_state(), int(self.rng.integers(len(ACTIONS)))) for _ in range(m)])
             self.learner = SPGPSarsa(kern, Z, gamma=0.9, noise_std=0.5)
-        self.do_fit = bool(o.get("fit", False)) and self.learning
+        self.do_fit = bool(o["fit"]) and self.learning
         self._fit_t = 0
         self.phase = "reposition"
         self.episode = 0
@@ -90,8 +104,7 @@ class LearnSPGP(Task):
         self.start_pose: PerturbedStart | None = None
         self.prev: tuple[np.ndarray, int, float] | None = None  # (state, action, distance)
         self.results: list[dict[str, Any]] = []
-        self._pool: cf.ProcessPoolExecutor | None = None
-        self._fit_future: cf.Future | None = None
+        self._fit: Job | None = None
         self.fits = 0
 
     # ------------------------------------------------------------------ helpers
@@ -107,8 +120,7 @@ class LearnSPGP(Task):
         return float(np.hypot(*(obs.position[:2] - self.goal)))
 
     def _emit(self, name: str, data: dict) -> None:
-        if self.emit is not None:
-            self.emit(name, data)
+        self.ctx.emit(name, data)
 
     # ------------------------------------------------------------------ episodes
     def _begin_reposition(self) -> None:
@@ -143,47 +155,38 @@ class LearnSPGP(Task):
             self._begin_reposition()
 
     def _submit_fit(self) -> None:
-        if self._fit_future is not None:
+        if self._fit is not None:
             return
-        if self._pool is None:
-            self._pool = cf.ProcessPoolExecutor(max_workers=1, mp_context=mp.get_context("spawn"))
-        L, t = self.learner, self.learner.t
-        payload = {"groups": list(L.kernel.groups), "log_params": L.kernel.log_params.copy(), "Z": L.Z.copy(),
-                   "gamma": L.gamma, "log_noise": L.log_noise, "X": L.X[:t].copy(), "Xn": L.Xn[:t].copy(),
-                   "g": L.g[:t].copy(), "r": L.r[:t].copy(), "max_iter": 60}
-        self._fit_future = self._pool.submit(fit_job, payload)
-        self._fit_t = t
+        self._fit = self.ctx.jobs.submit("learn_spgp fit", fit_job, self.learner.to_arrays())
+        self._fit_t = self.learner.t
 
-    def _maybe_swap_fit(self, obs: Observation, wait: bool) -> None:
-        fut = self._fit_future
-        if fut is None or (not wait and not fut.done()):
+    def _maybe_swap_fit(self, obs: Observation, fixed_tick: bool) -> None:
+        """Take a finished fit between ticks; `fixed_tick`: the episode's start, where lockstep waits for it."""
+        job = self._fit
+        if job is None or not self.ctx.jobs.ready(job, fixed_tick):
             return
-        self._fit_future = None
-        try:
-            res = fut.result()
-        except Exception as exc:  # a failed fit keeps the old hyperparameters; the task goes on
-            self._emit("model", {"t": obs.t, "error": str(exc)})
+        self._fit = None
+        res = self.ctx.jobs.result(job)
+        if not res.ok:  # logged with its traceback; the old hyperparameters stay and the task goes on
+            self._emit("model", {"t": obs.t, "error": res.error})
             return
         L = self.learner
-        L.kernel.log_params, L.log_noise, L.Z = res["log_params"], res["log_noise"], res["Z"]
-        L.m = len(L.Z)
-        L.rebuild()  # the transitions that came in during the fit are in the history too
+        L.set_hyperparameters(**res.value["hyperparameters"])  # rebuilt: transitions since the fit count too
         self.fits += 1
-        self._emit("model", {"t": obs.t, **self.model_record(), "objective_before": res["before"],
-                             "objective_after": res["after"], "iterations": res["iterations"],
+        self._emit("model", {"t": obs.t, **self.model_record(), "objective_before": res.value["before"],
+                             "objective_after": res.value["after"], "iterations": res.value["iterations"],
                              "transitions_at_fit": self._fit_t, "transitions_at_swap": L.t})
 
     # ------------------------------------------------------------------ the tick
     def tick(self, obs: Observation) -> Command:
-        self._maybe_swap_fit(obs, wait=False)
+        self._maybe_swap_fit(obs, fixed_tick=False)
         if self.phase == "reposition":
             return self._reposition_tick(obs)
         return self._learning_tick(obs)
 
     def _reposition_tick(self, obs: Observation) -> Command:
         if self.start_pose.settled(obs, tol_m=0.8):
-            if self.lockstep:
-                self._maybe_swap_fit(obs, wait=True)  # a fixed tick: lockstep runs stay deterministic
+            self._maybe_swap_fit(obs, fixed_tick=True)  # lockstep waits here: deterministic
             self.phase = "episode"
             self.episode_started = obs.t
             self.step_in_episode = 0
@@ -223,8 +226,7 @@ class LearnSPGP(Task):
         return epsilon_greedy(self.learner, self.feat, s, len(ACTIONS), self.epsilon, self.rng)
 
     def fence_ok(self, obs: Observation) -> bool:
-        fence = self.geofence
-        return fence is None or fence.contains(float(obs.position[0]), float(obs.position[1]), self.fence_margin)
+        return self.ctx.geofence.contains(float(obs.position[0]), float(obs.position[1]), self.fence_margin)
 
     def summary(self) -> dict[str, Any]:
         reached = [r["reached"] for r in self.results]
@@ -236,5 +238,3 @@ class LearnSPGP(Task):
         save = self.options.get("save")
         if save and self.learning:
             self.learner.save(save)
-        if self._pool is not None:
-            self._pool.shutdown(wait=False, cancel_futures=True)

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..task_api import Command, Observation
+from .api import Command, Observation
 
 SETTLE_TICKS = 2  # consecutive ticks within tolerance before an episode starts
 YAW_TOL = 0.2  # rad

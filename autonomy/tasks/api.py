@@ -1,16 +1,26 @@
-"""What passes between the executor and a task every control tick: an Observation in, a Command out.
+"""What passes between the executor and a task: a TaskContext once, an Observation in and a Command out every
+control tick.
 
-A task is a plug-in (goto, survey, learn_spgp, ...): `start(obs)`, `tick(obs) -> Command`, `done`, `summary()`.
-It never touches MAVLink; the executor turns its Command into messages (GUIDED targets shifted by the autopilot's
-drift, MANUAL_CONTROL axes, mode changes). Units: metres, seconds of vehicle time, radians, NED, filter frame.
+A task is a plug-in (goto, survey, learn_spgp, ...): constructed with its validated options and its context, then
+`start(obs)`, `tick(obs) -> Command` until `done`, `summary()`, `close()`. It never touches MAVLink; the executor
+turns its Command into messages (GUIDED targets shifted by the autopilot's drift, MANUAL_CONTROL axes, mode
+changes). Everything else it may use of the mission and the executor comes through its TaskContext: the geofence,
+the log, the vehicle clock, a runner for background jobs. Units: metres, seconds of vehicle time, radians, NED,
+filter frame. docs/writing-a-task.md walks through a small complete task.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from ..geofence import Geofence
+    from ..vehicle_time import VehicleTime
+    from .jobs import JobRunner
 
 
 @dataclass(frozen=True)
@@ -61,17 +71,25 @@ class TaskFailed(RuntimeError):
     """A task could not do its job (a timeout): the executor records it and ends the mission safely."""
 
 
+@dataclass(frozen=True)
+class TaskContext:
+    """A task's one door to the mission and the executor."""
+
+    geofence: Geofence  # the mission's; the executor aborts on a breach, a task may keep a margin from it
+    clock: VehicleTime  # vehicle time (the executor waits on it; a task rarely needs it directly)
+    emit: Callable[[str, dict[str, Any]], None]  # emit(name, data) -> the log's /learning/<kind>/<name>
+    log: Callable[[str, str], None]  # log(level, text) -> the log's /log, under the task's name
+    jobs: JobRunner  # background work (a learner's fit) in another process, one error policy
+
+
 class Task:
     kind = "task"
 
-    def __init__(self, options: dict[str, Any]):
+    def __init__(self, options: dict[str, Any], ctx: TaskContext):
         self.options = options
+        self.ctx = ctx
         self.done = False
         self.started_at: float | None = None
-        # set by the executor before start(): lockstep run?, the mission's geofence, the recorder hook
-        self.lockstep = False
-        self.geofence = None
-        self.emit = None  # emit(name, data) -> /learning/<kind>/<name>
 
     def start(self, obs: Observation) -> None:
         self.started_at = obs.t

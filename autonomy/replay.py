@@ -40,11 +40,7 @@ def _featurizer(rec: dict) -> Featurizer:
 
 
 def _apply_model(learner: SPGPSarsa, rec: dict) -> None:
-    learner.kernel.log_params = np.asarray(rec["log_params"], dtype=float)
-    learner.log_noise = float(rec["log_noise"])
-    learner.Z = np.asarray(rec["Z"], dtype=float)
-    learner.m = len(learner.Z)
-    learner.rebuild()
+    learner.set_hyperparameters(log_params=rec["log_params"], log_noise=float(rec["log_noise"]), Z=rec["Z"])
 
 
 def replay(log: RunLog, task: str, load: str | None = None, learn: bool = True) -> ReplayResult:
@@ -62,8 +58,7 @@ def replay(log: RunLog, task: str, load: str | None = None, learn: bool = True) 
     else:
         learner = SPGPSarsa(SEKernel(initial["groups"], np.asarray(initial["log_params"])), np.asarray(initial["Z"]),
                             initial["gamma"], 1.0)
-        learner.log_noise = float(initial["log_noise"])
-        learner.rebuild()
+        learner.set_hyperparameters(log_noise=float(initial["log_noise"]))
         swaps = sorted((m for m in models if "transitions_at_swap" in m), key=lambda m: m["transitions_at_swap"])
     preds, rewards = [], []
     for d in steps:

@@ -16,7 +16,7 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from learning.hetero_gp import HeteroscedasticGP  # noqa: E402
+from learning.hetero_gp import EMRule, HeteroscedasticGP  # noqa: E402
 from learning.policy_gradient import finite_difference_gradient  # noqa: E402
 from learning.worlds.ship import GOAL, START, Ship, tiles  # noqa: E402
 
@@ -35,14 +35,15 @@ def batch(rng, w):
 def main() -> None:
     rng = np.random.default_rng(0)
     w = np.full(4, 0.5)
-    model = HeteroscedasticGP([0, 1, 2, 3, 4], 4, init_length=10.0, init_signal=10.0, init_noise=1.0)
+    model = HeteroscedasticGP([0, 1, 2, 3, 4], 4, init_length=10.0, init_signal=10.0, init_noise=1.0,
+                              em=EMRule(tol=0.05, max_iter=5))
     X, Y = batch(rng, w)
     t0 = time.perf_counter()
-    model.fit(X, Y, em_tol=0.05, max_iter=5)
+    model.fit(X, Y)
     cold = time.perf_counter() - t0
     X, Y = batch(rng, w)  # Algorithm 9: the next update's fresh trajectories; the hyperparameters start warm
     t0 = time.perf_counter()
-    model.fit(X, Y, em_tol=0.05, max_iter=5)
+    model.fit(X, Y)
     warm = time.perf_counter() - t0
     Xt, Yt = batch(rng, w)  # held out: the warm model must still predict the positions (a fast bad fit is no win)
     mu, var = model.predict(Xt)
@@ -59,7 +60,7 @@ def main() -> None:
     step = time.perf_counter() - t0
     print(json.dumps({"benchmark": "hetero_update", "model_update_s": round(warm, 2), "policy_step_s": round(step, 2),
                       "world": "ship", "N": N, "T": T, "model_update_cold_s": round(cold, 2),
-                      "em_iterations": model.em_iterations, "gradient_samples": SAMPLES,
+                      "em_iterations": model.diagnostics.em_iterations, "gradient_samples": SAMPLES,
                       "heldout_position_nlpd": round(nlpd, 3)}))
 
 

@@ -1,5 +1,12 @@
-"""Heteroscedastic GP transition model (dissertation section 6.1, eq. 6.1-6.9, Algorithm 8; Kersting et al. 2007),
-and the homoscedastic GP with the same interface as its baseline.
+"""GP transition models (dissertation section 6.1, eq. 6.1-6.9, Algorithm 8; Kersting et al. 2007): one model,
+`GPTransitionModel`, with a pluggable noise model, GPyTorch-style. `HeteroscedasticGP` has the learned
+input-dependent noise of chapter 6 (`LearnedNoise`), `HomoscedasticGP` the baseline's constant noise
+(`ConstantNoise`); everything else (the f kernels, the posterior, predictions, samples, persistence) is shared.
+
+The protocol every transition model here keeps (learning/model_based_pg.py relies on it): `fit(X, Y) ->
+FitDiagnostics` (X (T, d) inputs (o, a), Y (T, n) next observations), `predict(Xq) -> (mean, var)` of the next
+observation, `sample(Xq, rng)`, `noise_std(Xq)` (the aleatoric part), `save(path)` / `load(path)`, and
+`diagnostics` (EM iterations, clamps) of the last fit.
 
 Per output dimension i, the next observation o'_i = f_i(x) + eps, eps ~ N(0, exp(g_i(x))), x = (o, a):
     mean  f_i(x)   = k_f' (K_f + K_g)^-1 o'_i                                   (6.1)
@@ -18,6 +25,7 @@ states it. Log variances are clamped to [LOG_VAR_MIN, LOG_VAR_MAX] (the noise fl
 from __future__ import annotations
 
 import math
+from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -129,146 +137,254 @@ def _fit_batch(params: list[np.ndarray], X, Y, noise, groups, extra_log_noise=Fa
     return [p.copy() for p in best.reshape(len(params), -1)]
 
 
-@dataclass
-class _Dim:
-    """One output dimension: the f kernel's log-params, the noise GP's log-params, the log-variance targets."""
+@dataclass(frozen=True)
+class EMRule:
+    """When Algorithm 8 stops: the log-parameters and the log-variance targets move less than `tol` (max-norm),
+    or `max_iter` iterations; `start_iter` L-BFGS iterations for the homoscedastic start."""
 
-    f_params: np.ndarray
-    h_params: np.ndarray
-    z: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    alpha: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    chol: tuple | None = None
-    h_alpha: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    h_mean: float = 0.0
+    tol: float = EM_TOL
+    max_iter: int = EM_MAX_ITER
+    start_iter: int = 100
 
 
-class HeteroscedasticGP:
-    """Next-observation model with input-dependent noise. fit(X, Y): X (T, d) inputs (o, a), Y (T, n) next obs."""
+@dataclass(frozen=True)
+class FitDiagnostics:
+    em_iterations: int  # 0 for a noise model without EM
+    clamps: int  # log variances clamped to the noise floor, all fits so far
 
-    heteroscedastic = True
 
-    def __init__(self, groups: list[int], n_out: int, init_length: float = 1.0, init_signal: float = 1.0,
-                 init_noise: float = 0.1, min_length: list[float | None] | None = None):
+class NoiseModel(ABC):
+    """The part of the transition model that differs: how the observation noise depends on the input, how it is
+    fitted together with the f kernels, and what of it is saved."""
+
+    kind: str  # the learner file's kind
+    clamps = 0
+
+    @abstractmethod
+    def init(self, model: GPTransitionModel, init_noise: float) -> None:
+        """Initial noise parameters for each output."""
+
+    @abstractmethod
+    def fit(self, model: GPTransitionModel, X: np.ndarray, Y: np.ndarray) -> int:
+        """Take X, Y as the model's training data and fit the f kernels (model.f_params) and the noise on them;
+        returns the EM iterations used."""
+
+    @abstractmethod
+    def train_cov(self, model: GPTransitionModel, i: int, Kf: np.ndarray, signal_var: float) -> np.ndarray:
+        """K_f + the noise (+ jitter) at the training inputs, output i."""
+
+    @abstractmethod
+    def variance(self, model: GPTransitionModel, i: int, Xq: np.ndarray):
+        """The noise variance of output i at Xq (a scalar where it is constant)."""
+
+    @abstractmethod
+    def std(self, model: GPTransitionModel, Xq: np.ndarray) -> np.ndarray:
+        """The noise std per output, (n, n_out)."""
+
+    @abstractmethod
+    def to_arrays(self, model: GPTransitionModel) -> tuple[dict, dict[str, np.ndarray]]:
+        """(meta, arrays) to save, the f kernels' parameters included."""
+
+    @abstractmethod
+    def from_arrays(self, model: GPTransitionModel, meta: dict, z: dict[str, np.ndarray]) -> None:
+        """Restore what to_arrays saved (before the posterior is rebuilt)."""
+
+
+class GPTransitionModel:
+    """Per output dimension i, o'_i = f_i(x) + eps, f_i ~ GP(0, k_f), eps from the noise model; x = (o, a)."""
+
+    def __init__(self, groups: list[int], n_out: int, noise: NoiseModel, init_length: float = 1.0,
+                 init_signal: float = 1.0, init_noise: float = 0.1, min_length: list[float | None] | None = None):
         """min_length: per length-scale group, a lower bound on its length scale (None: unbounded)."""
         self.groups, self.n_out = list(groups), n_out
         n_ls = max(groups) + 1
         if min_length is not None and len(min_length) != n_ls:
             raise ValueError(f"min_length needs {n_ls} entries, one per length-scale group")
         self.min_length = None if min_length is None else list(min_length)
+        self.init_length = init_length
         f0 = np.concatenate([np.full(n_ls, math.log(init_length)), [math.log(init_signal)]])
-        h0 = np.concatenate([np.full(n_ls, math.log(init_length)), [0.0]])
-        self.dims = [_Dim(f0.copy(), h0.copy()) for _ in range(n_out)]
-        self.init_log_var = 2 * math.log(init_noise)
+        self.f_params = [f0.copy() for _ in range(n_out)]
+        self.noise = noise
+        noise.init(self, init_noise)
         self.X = np.zeros((0, len(groups)))
         self.Y = np.zeros((0, n_out))
+        self._chol: list = []
+        self._alpha: list = []
+        self.diagnostics = FitDiagnostics(0, 0)
+
+    def kernel(self, params: np.ndarray) -> SEKernel:
+        return SEKernel(self.groups, params)
+
+    # ------------------------------------------------------------------ fitting
+    def fit(self, X: np.ndarray, Y: np.ndarray) -> FitDiagnostics:
+        """The noise model's fit of kernels and noise, then the posterior. BLAS runs single-threaded here: on this
+        project's 2-core machines OpenBLAS's threads made each 400 x 400 Cholesky 5-8x slower (measured,
+        benchmarks/hetero_update), and the update shares the machine with the control loop anyway."""
+        X, Y = np.asarray(X, float), np.asarray(Y, float).reshape(len(X), -1)
+        if not (np.all(np.isfinite(X)) and np.all(np.isfinite(Y))):
+            raise ValueError("the model's training data must be finite")
+        if Y.shape[1] != self.n_out:
+            raise ValueError(f"Y must have {self.n_out} columns, got {Y.shape[1]}")
+        with threadpool_limits(1, user_api="blas"):
+            iterations = self.noise.fit(self, X, Y)
+            self._posterior()
+        self.diagnostics = FitDiagnostics(iterations, self.noise.clamps)
+        return self.diagnostics
+
+    def _posterior(self) -> None:
+        self._chol, self._alpha = [], []
+        for i in range(self.n_out):
+            kf = self.kernel(self.f_params[i])
+            cf = cho_factor(self.noise.train_cov(self, i, kf(self.X, self.X), kf.signal_var), lower=True)
+            self._chol.append(cf)
+            self._alpha.append(cho_solve(cf, self.Y[:, i]))
+
+    # ------------------------------------------------------------------ predictions
+    def _predict_dim(self, i: int, Xq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        kf = self.kernel(self.f_params[i])
+        Ks = kf(Xq, self.X)
+        v = cho_solve(self._chol[i], Ks.T)
+        var = kf.signal_var + self.noise.variance(self, i, Xq) - (Ks * v.T).sum(1)
+        return Ks @ self._alpha[i], np.maximum(var, 1e-12)
+
+    def predict(self, Xq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Mean and variance (6.1, 6.2) of the next observation for a batch of inputs: (n, n_out) each."""
+        Xq = np.atleast_2d(np.asarray(Xq, float))
+        out = [self._predict_dim(i, Xq) for i in range(self.n_out)]
+        return np.stack([m for m, _ in out], 1), np.stack([v for _, v in out], 1)
+
+    def noise_std(self, Xq: np.ndarray) -> np.ndarray:
+        """The learned aleatoric std per output, (n, n_out)."""
+        return self.noise.std(self, np.atleast_2d(np.asarray(Xq, float)))
+
+    def sample(self, Xq: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        m, v = self.predict(Xq)
+        return m + np.sqrt(v) * rng.standard_normal(m.shape)
+
+    # ------------------------------------------------------------------ persistence
+    def save(self, path: str) -> None:
+        save_npz(path, self.noise.kind, *self.noise.to_arrays(self))
+
+    @classmethod
+    def load(cls, path: str) -> GPTransitionModel:
+        kind = cls.NOISE.kind
+        meta, z = load_npz(path, kind)
+        self = cls(meta["groups"], meta["n_out"], min_length=meta.get("min_length"))
+        self.noise.from_arrays(self, meta, z)
+        self.X, self.Y = z["X"], z["Y"]
+        if len(self.X):
+            self._posterior()
+        self.noise.clamps = meta.get("clamps", 0)  # as saved, not counting the rebuild's
+        return self
+
+
+# ---------------------------------------------------------------------- heteroscedastic: the noise is learned
+@dataclass
+class _NoiseDim:
+    """One output's noise GP: its log-params, the log-variance targets z and its posterior weights."""
+
+    h_params: np.ndarray
+    z: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    h_alpha: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    h_mean: float = 0.0
+
+
+class LearnedNoise(NoiseModel):
+    """eps_i ~ N(0, exp(g_i(x))), g_i(x) = k_h' (K_h + s_h^2 I)^-1 z_i, the noise GP on log variances (6.6),
+    fitted with the f kernels by EM (Algorithm 8, module docstring)."""
+
+    kind = "hetero_gp"
+
+    def __init__(self, em: EMRule | None = None):
+        self.em = em or EMRule()
+        self.dims: list[_NoiseDim] = []
         self.clamps = 0
-        self.em_iterations = 0
         self.fitted = False  # after the first fit, hyperparameters start warm and M-steps only polish
 
-    def _kernel(self, params) -> SEKernel:
-        return SEKernel(self.groups, params)
+    def init(self, model, init_noise):
+        n_ls = max(model.groups) + 1
+        h0 = np.concatenate([np.full(n_ls, math.log(model.init_length)), [0.0]])
+        self.dims = [_NoiseDim(h0.copy()) for _ in range(model.n_out)]
+        self.init_log_var = 2 * math.log(init_noise)
 
     def _clamp(self, z: np.ndarray) -> np.ndarray:
         out = np.clip(z, LOG_VAR_MIN, LOG_VAR_MAX)
         self.clamps += int((out != z).sum())
         return out
 
-    def _noise_gp(self, d: _Dim) -> None:
-        kh = self._kernel(d.h_params)
-        K = kh(self.X, self.X) + (NOISE_GP_STD ** 2 + JITTER) * np.eye(len(self.X))
+    def _noise_gp(self, model, d: _NoiseDim) -> None:
+        kh = model.kernel(d.h_params)
+        K = kh(model.X, model.X) + (NOISE_GP_STD ** 2 + JITTER) * np.eye(len(model.X))
         d.h_alpha = cho_solve(cho_factor(K, lower=True), d.z - d.z.mean())
         d.h_mean = d.z.mean()
 
-    def log_var(self, i: int, Xq: np.ndarray) -> np.ndarray:
+    def log_var(self, model, i: int, Xq: np.ndarray) -> np.ndarray:
         """g_i at Xq (6.6), clamped (counted)."""
         d = self.dims[i]
-        kh = self._kernel(d.h_params)
-        return self._clamp(d.h_mean + kh(Xq, self.X) @ d.h_alpha)
+        return self._clamp(d.h_mean + model.kernel(d.h_params)(Xq, model.X) @ d.h_alpha)
 
-    def _posterior(self, d: _Dim, i: int) -> None:
-        kf = self._kernel(d.f_params)
-        noise = np.exp(self.log_var(i, self.X))
-        C = kf(self.X, self.X) + np.diag(noise) + JITTER * kf.signal_var * np.eye(len(self.X))
-        d.chol = cho_factor(C, lower=True)
-        d.alpha = cho_solve(d.chol, self.Y[:, i])
-
-    def fit(self, X: np.ndarray, Y: np.ndarray, em_tol: float = EM_TOL, max_iter: int = EM_MAX_ITER,
-            start_iter: int = 100) -> int:
-        """Algorithm 8 for every output dimension at once (one batched M-step for all outputs' f kernels, one for
-        their noise GPs); returns the EM iterations used. BLAS runs single-threaded here: on this project's 2-core
-        machines OpenBLAS's threads made each 400 x 400 Cholesky 5-8x slower (measured, benchmarks/hetero_update),
-        and the update shares the machine with the control loop anyway."""
-        with threadpool_limits(1, user_api="blas"):
-            return self._fit(X, Y, em_tol, max_iter, start_iter)
-
-    def _fit(self, X, Y, em_tol, max_iter, start_iter) -> int:
-        X, Y = np.asarray(X, float), np.asarray(Y, float).reshape(len(X), -1)
-        if not (np.all(np.isfinite(X)) and np.all(np.isfinite(Y))):
-            raise ValueError("the model's training data must be finite")
-        if Y.shape[1] != self.n_out:
-            raise ValueError(f"Y must have {self.n_out} columns, got {Y.shape[1]}")
-        n_out = self.n_out
+    def fit(self, model, X, Y) -> int:
+        n_out = model.n_out
         warm = self.fitted
         # warm (Algorithm 9's next update): the new data's log-variance targets start at the last noise GP's
         # prediction g(x); cold: the homoscedastic start below
-        z_warm = [self.log_var(i, X) for i in range(n_out)] if warm else None
-        self.X, self.Y = X, Y
-        D = _sq_dists(X, self.groups)
+        z_warm = [self.log_var(model, i, X) for i in range(n_out)] if warm else None
+        model.X, model.Y = X, Y
+        D = _sq_dists(X, model.groups)
         if warm:
             for d, z in zip(self.dims, z_warm, strict=True):
                 d.z = z
         elif any(len(d.z) != len(X) for d in self.dims):
-            self._start_homoscedastic(D, max_iter=start_iter)
+            self._start_homoscedastic(model, D)
         for d in self.dims:
-            self._noise_gp(d)
+            self._noise_gp(model, d)
         it = 0
-        while it < max_iter:
+        while it < self.em.max_iter:
             it += 1
-            before = np.concatenate([np.concatenate([d.f_params, d.h_params]) for d in self.dims])
+            before = np.concatenate([np.concatenate([f, d.h_params]) for f, d in zip(model.f_params, self.dims,
+                                                                                      strict=True)])
             budget = (60 if it == 1 else 15) if not warm else 5  # warm starts: later M-steps only polish
-            noise = [np.exp(self.log_var(i, X)) for i in range(n_out)]
-            fs = _fit_batch([d.f_params for d in self.dims], X, Y, noise, self.groups, max_iter=budget, D=D,
-                            min_length=self.min_length)  # (6.9)
+            noise = [np.exp(self.log_var(model, i, X)) for i in range(n_out)]
+            fs = _fit_batch(model.f_params, X, Y, noise, model.groups, max_iter=budget, D=D,
+                            min_length=model.min_length)  # (6.9)
             z_moved = 0.0
             for i, d in enumerate(self.dims):
-                d.f_params = fs[i]
-                z_moved = max(z_moved, self._e_step(d, i))
+                model.f_params[i] = fs[i]
+                z_moved = max(z_moved, self._e_step(model, d, i))
             Z = np.stack([d.z - d.z.mean() for d in self.dims], 1)
             hs = _fit_batch([d.h_params for d in self.dims], X, Z, [np.full(len(X), NOISE_GP_STD ** 2)] * n_out,
-                            self.groups, max_iter=budget, D=D, min_length=self.min_length)
+                            model.groups, max_iter=budget, D=D, min_length=model.min_length)
             for d, h in zip(self.dims, hs, strict=True):
                 d.h_params = h
-                self._noise_gp(d)
-            after = np.concatenate([np.concatenate([d.f_params, d.h_params]) for d in self.dims])
-            if np.max(np.abs(after - before)) < em_tol and z_moved < em_tol:
+                self._noise_gp(model, d)
+            after = np.concatenate([np.concatenate([f, d.h_params]) for f, d in zip(model.f_params, self.dims,
+                                                                                     strict=True)])
+            if np.max(np.abs(after - before)) < self.em.tol and z_moved < self.em.tol:
                 break
-        for i, d in enumerate(self.dims):
-            self._posterior(d, i)
-        self.em_iterations = it
         self.fitted = True
         return it
 
-    def _start_homoscedastic(self, D: np.ndarray, max_iter: int = 100) -> None:
+    def _start_homoscedastic(self, model, D: np.ndarray) -> None:
         """Kersting et al.'s start: a homoscedastic GP fixes f and one noise level first; a flexible f fitted
         against a tiny initial noise would interpolate the data and EM would stay at 'no noise anywhere'."""
-        start = [np.concatenate([d.f_params, [0.5 * self.init_log_var]]) for d in self.dims]
-        thetas = _fit_batch(start, self.X, self.Y, None, self.groups, extra_log_noise=True, max_iter=max_iter, D=D,
-                            min_length=self.min_length)
+        start = [np.concatenate([f, [0.5 * self.init_log_var]]) for f in model.f_params]
+        thetas = _fit_batch(start, model.X, model.Y, None, model.groups, extra_log_noise=True,
+                            max_iter=self.em.start_iter, D=D, min_length=model.min_length)
         for i, (d, theta) in enumerate(zip(self.dims, thetas, strict=True)):
-            d.f_params = theta[:-1]
-            d.z = np.full(len(self.X), 2.0 * theta[-1])
-            self._noise_gp(d)
-            self._e_step(d, i)
+            model.f_params[i] = theta[:-1]
+            d.z = np.full(len(model.X), 2.0 * theta[-1])
+            self._noise_gp(model, d)
+            self._e_step(model, d, i)
 
-    def _e_step(self, d: _Dim, i: int, sweeps: int = 20, tol: float = 1e-3) -> float:
+    def _e_step(self, model, d: _NoiseDim, i: int, sweeps: int = 20, tol: float = 1e-3) -> float:
         """z <- log(0.5((o - f)^2 + s^2)) (6.8, analytic) iterated to its fixed point with the hyperparameters held;
         returns how far z moved (max-norm). The kernel matrices and the noise GP's factor do not change while the
         hyperparameters are held, so they are computed once; each sweep refactors only K_f + diag(exp(g))."""
         start = d.z.copy()
-        X, y = self.X, self.Y[:, i]
-        kf = self._kernel(d.f_params)
+        X, y = model.X, model.Y[:, i]
+        kf = model.kernel(model.f_params[i])
         Kf = kf(X, X)
-        Kh = self._kernel(d.h_params)(X, X)
+        Kh = model.kernel(d.h_params)(X, X)
         ch = cho_factor(Kh + (NOISE_GP_STD ** 2 + JITTER) * np.eye(len(X)), lower=True)
         jitter = JITTER * kf.signal_var
         diag = np.arange(len(X))
@@ -289,126 +405,90 @@ class HeteroscedasticGP:
             d.z = z
             if step < tol:
                 break
-        self._noise_gp(d)
+        self._noise_gp(model, d)
         return float(np.max(np.abs(d.z - start)))
 
-    def _predict_dim(self, i: int, Xq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        d = self.dims[i]
-        kf = self._kernel(d.f_params)
-        Ks = kf(Xq, self.X)
-        mean = Ks @ d.alpha
-        v = cho_solve(d.chol, Ks.T)
-        var = kf.signal_var + np.exp(self.log_var(i, Xq)) - (Ks * v.T).sum(1)
-        return mean, np.maximum(var, 1e-12)
+    def train_cov(self, model, i, Kf, signal_var):
+        noise = np.exp(self.log_var(model, i, model.X))
+        return Kf + np.diag(noise) + JITTER * signal_var * np.eye(len(model.X))
 
-    def predict(self, Xq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Mean and variance (6.1, 6.2) of the next observation for a batch of inputs: (n, n_out) each."""
-        Xq = np.atleast_2d(np.asarray(Xq, float))
-        out = [self._predict_dim(i, Xq) for i in range(self.n_out)]
-        return np.stack([m for m, _ in out], 1), np.stack([v for _, v in out], 1)
+    def variance(self, model, i, Xq):
+        return np.exp(self.log_var(model, i, Xq))
 
-    def noise_std(self, Xq: np.ndarray) -> np.ndarray:
-        """The learned aleatoric std exp(g/2) per output, (n, n_out)."""
-        Xq = np.atleast_2d(np.asarray(Xq, float))
-        return np.stack([np.exp(0.5 * self.log_var(i, Xq)) for i in range(self.n_out)], 1)
+    def std(self, model, Xq):
+        return np.stack([np.exp(0.5 * self.log_var(model, i, Xq)) for i in range(model.n_out)], 1)
 
-    def sample(self, Xq: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-        m, v = self.predict(Xq)
-        return m + np.sqrt(v) * rng.standard_normal(m.shape)
-
-    # ------------------------------------------------------------------ persistence
-    def save(self, path: str) -> None:
-        arrays = {"X": self.X, "Y": self.Y}
+    def to_arrays(self, model):
+        arrays = {"X": model.X, "Y": model.Y}
         for i, d in enumerate(self.dims):
-            arrays.update({f"f{i}": d.f_params, f"h{i}": d.h_params, f"z{i}": d.z})
-        save_npz(path, "hetero_gp", {"groups": self.groups, "n_out": self.n_out, "clamps": self.clamps,
-                                     "init_log_var": self.init_log_var, "min_length": self.min_length}, **arrays)
+            arrays.update({f"f{i}": model.f_params[i], f"h{i}": d.h_params, f"z{i}": d.z})
+        return ({"groups": model.groups, "n_out": model.n_out, "clamps": self.clamps,
+                 "init_log_var": self.init_log_var, "min_length": model.min_length}, arrays)
 
-    @classmethod
-    def load(cls, path: str) -> HeteroscedasticGP:
-        meta, z = load_npz(path, "hetero_gp")
-        self = cls(meta["groups"], meta["n_out"], min_length=meta.get("min_length"))
+    def from_arrays(self, model, meta, z):
         self.init_log_var = meta["init_log_var"]
-        self.X, self.Y = z["X"], z["Y"]
+        model.X = z["X"]
         for i, d in enumerate(self.dims):
-            d.f_params, d.h_params, d.z = z[f"f{i}"], z[f"h{i}"], z[f"z{i}"]
-            if len(self.X):
-                self._noise_gp(d)
-                self._posterior(d, i)
-        self.clamps = meta["clamps"]
-        return self
+            model.f_params[i], d.h_params, d.z = z[f"f{i}"], z[f"h{i}"], z[f"z{i}"]
+            if len(model.X):
+                self._noise_gp(model, d)
 
 
-class HomoscedasticGP:
+class HeteroscedasticGP(GPTransitionModel):
+    """Next-observation model with input-dependent noise (chapter 6)."""
+
+    NOISE = LearnedNoise
+
+    def __init__(self, groups: list[int], n_out: int, init_length: float = 1.0, init_signal: float = 1.0,
+                 init_noise: float = 0.1, min_length: list[float | None] | None = None, em: EMRule | None = None):
+        super().__init__(groups, n_out, LearnedNoise(em), init_length, init_signal, init_noise, min_length)
+
+    def log_var(self, i: int, Xq: np.ndarray) -> np.ndarray:
+        return self.noise.log_var(self, i, Xq)
+
+
+# ---------------------------------------------------------------------- homoscedastic: one noise per output
+class ConstantNoise(NoiseModel):
+    """eps_i ~ N(0, sigma_i^2), sigma_i fitted with output i's f kernel by maximum likelihood."""
+
+    kind = "homo_gp"
+
+    def init(self, model, init_noise):
+        self.log_noise = [math.log(init_noise)] * model.n_out
+
+    def fit(self, model, X, Y) -> int:
+        model.X, model.Y = X, Y
+        params = [np.concatenate([f, [ln]]) for f, ln in zip(model.f_params, self.log_noise, strict=True)]
+        params = _fit_batch(params, X, Y, None, model.groups, extra_log_noise=True, min_length=model.min_length)
+        model.f_params = [p[:-1] for p in params]
+        self.log_noise = [p[-1] for p in params]
+        return 0
+
+    def train_cov(self, model, i, Kf, signal_var):
+        return Kf + (math.exp(2 * self.log_noise[i]) + JITTER * signal_var) * np.eye(len(model.X))
+
+    def variance(self, model, i, Xq):
+        return math.exp(2 * self.log_noise[i])
+
+    def std(self, model, Xq):
+        return np.tile([math.exp(ln) for ln in self.log_noise], (len(Xq), 1))
+
+    def to_arrays(self, model):
+        return ({"groups": model.groups, "n_out": model.n_out, "min_length": model.min_length},
+                {"X": model.X, "Y": model.Y, **{f"p{i}": np.concatenate([f, [ln]]) for i, (f, ln) in
+                                                enumerate(zip(model.f_params, self.log_noise, strict=True))}})
+
+    def from_arrays(self, model, meta, z):
+        params = [z[f"p{i}"] for i in range(meta["n_out"])]
+        model.f_params = [p[:-1] for p in params]
+        self.log_noise = [p[-1] for p in params]
+
+
+class HomoscedasticGP(GPTransitionModel):
     """The baseline: one constant noise per output dimension, fitted with the kernel by maximum likelihood."""
 
-    heteroscedastic = False
+    NOISE = ConstantNoise
 
     def __init__(self, groups: list[int], n_out: int, init_length: float = 1.0, init_signal: float = 1.0,
                  init_noise: float = 0.1, min_length: list[float | None] | None = None):
-        self.groups, self.n_out = list(groups), n_out
-        n_ls = max(groups) + 1
-        self.min_length = None if min_length is None else list(min_length)
-        self.params = [np.concatenate([np.full(n_ls, math.log(init_length)), [math.log(init_signal)],
-                                       [math.log(init_noise)]]) for _ in range(n_out)]
-        self.X = np.zeros((0, len(groups)))
-        self.Y = np.zeros((0, n_out))
-        self._chol: list = []
-        self._alpha: list = []
-
-    def fit(self, X: np.ndarray, Y: np.ndarray, **_) -> int:
-        with threadpool_limits(1, user_api="blas"):  # as HeteroscedasticGP.fit
-            return self._fit(X, Y)
-
-    def _fit(self, X: np.ndarray, Y: np.ndarray) -> int:
-        X, Y = np.asarray(X, float), np.asarray(Y, float).reshape(len(X), -1)
-        if not (np.all(np.isfinite(X)) and np.all(np.isfinite(Y))):
-            raise ValueError("the model's training data must be finite")
-        self.params = _fit_batch(self.params, X, Y, None, self.groups, extra_log_noise=True,
-                                 min_length=self.min_length)
-        self._posterior(X, Y)
-        return 1
-
-    def _posterior(self, X: np.ndarray, Y: np.ndarray) -> None:
-        self.X, self.Y = X, Y
-        self._chol, self._alpha = [], []
-        for i in range(self.n_out):
-            kern = SEKernel(self.groups, self.params[i][:-1])
-            C = kern(X, X) + (math.exp(2 * self.params[i][-1]) + JITTER * kern.signal_var) * np.eye(len(X))
-            cf = cho_factor(C, lower=True)
-            self._chol.append(cf)
-            self._alpha.append(cho_solve(cf, Y[:, i]))
-
-    def predict(self, Xq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        Xq = np.atleast_2d(np.asarray(Xq, float))
-        means, variances = [], []
-        for i in range(self.n_out):
-            kern = SEKernel(self.groups, self.params[i][:-1])
-            Ks = kern(Xq, self.X)
-            v = cho_solve(self._chol[i], Ks.T)
-            means.append(Ks @ self._alpha[i])
-            variances.append(np.maximum(kern.signal_var + math.exp(2 * self.params[i][-1]) - (Ks * v.T).sum(1),
-                                        1e-12))
-        return np.stack(means, 1), np.stack(variances, 1)
-
-    def noise_std(self, Xq: np.ndarray) -> np.ndarray:
-        Xq = np.atleast_2d(np.asarray(Xq, float))
-        return np.tile([math.exp(p[-1]) for p in self.params], (len(Xq), 1))
-
-    def sample(self, Xq: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-        m, v = self.predict(Xq)
-        return m + np.sqrt(v) * rng.standard_normal(m.shape)
-
-    def save(self, path: str) -> None:
-        save_npz(path, "homo_gp", {"groups": self.groups, "n_out": self.n_out, "min_length": self.min_length},
-                 X=self.X, Y=self.Y,
-                 **{f"p{i}": p for i, p in enumerate(self.params)})
-
-    @classmethod
-    def load(cls, path: str) -> HomoscedasticGP:
-        meta, z = load_npz(path, "homo_gp")
-        self = cls(meta["groups"], meta["n_out"], min_length=meta.get("min_length"))
-        self.params = [z[f"p{i}"] for i in range(meta["n_out"])]
-        if len(z["X"]):
-            self._posterior(z["X"], z["Y"])
-        return self
+        super().__init__(groups, n_out, ConstantNoise(), init_length, init_signal, init_noise, min_length)

@@ -52,8 +52,13 @@ class DeltaModel:
             D[:, self.angle_dims] = (D[:, self.angle_dims] + np.pi) % (2 * np.pi) - np.pi
         return D
 
-    def fit(self, X: np.ndarray, Y: np.ndarray, **kw) -> int:
-        return self.inner.fit(X, self._wrap(np.asarray(Y, float) - X[:, : self.n_obs]), **kw)
+    def fit(self, X: np.ndarray, Y: np.ndarray):
+        """The inner model's fit of o' - o; returns its FitDiagnostics."""
+        return self.inner.fit(X, self._wrap(np.asarray(Y, float) - X[:, : self.n_obs]))
+
+    @property
+    def diagnostics(self):
+        return self.inner.diagnostics
 
     def predict(self, Xq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         m, v = self.inner.predict(Xq)
@@ -153,7 +158,7 @@ def train(make_world: Callable, action: Callable, theta0: np.ndarray, model, sta
             keep = np.sort(rng.choice(len(X), cfg.max_fit, replace=False))
             X, Y = X[keep], Y[keep]
         t0 = time.perf_counter()
-        model.fit(X, Y, em_tol=0.05, max_iter=cfg.em_iter)
+        model.fit(X, Y)  # the model carries its EM rule (ch6_setups.Setup.model)
         out.model_seconds.append(time.perf_counter() - t0)
         o_starts = np.array(starts)
 

@@ -22,7 +22,7 @@ from autonomy.estimator import Estimator
 from autonomy.link import Link
 from autonomy.nav_feed import NavFeed
 from autonomy.recorder import Recorder
-from autonomy.vehicle_clock import FORWARD_SLACK_S, RATE_SLACK, VehicleClock
+from autonomy.vehicle_time import FORWARD_SLACK_S, RATE_SLACK, FreeTime
 
 FUZZ = settings(derandomize=True, max_examples=250, deadline=None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
@@ -124,7 +124,7 @@ def test_feed_filter_and_recorder_survive_any_vehicle_message(tmp_path, msgs):
 @given(stamps=st.lists(st.tuples(st.integers(0, 2 ** 32 - 1), st.sampled_from(["ATTITUDE", "SYSTEM_TIME"])),
                        min_size=2, max_size=40))
 def test_the_clock_never_runs_back_nor_jumps_on_unconfirmed_stamps(stamps):
-    clock = VehicleClock()
+    clock = FreeTime()
     wall0, last = time.monotonic(), clock.now()
     for ms, kind in stamps:
         clock.observe(ms / 1000.0, kind)

@@ -168,9 +168,8 @@ def test_spgp_takes_1e5_transitions():
         xn = 0.9 * x + 0.3 * rng.normal(size=2)
         spgp.update(Transition(x, float(np.cos(x[0])), xn))
         x = xn
-    fresh = SPGPSarsa(kernel(), spgp.Z, gamma=0.95, noise_std=0.3)
-    fresh.X, fresh.Xn, fresh.g, fresh.r, fresh.t = spgp.X, spgp.Xn, spgp.g, spgp.r, spgp.t
-    fresh.rebuild()
+    fresh = SPGPSarsa.from_arrays(*spgp.to_arrays())
+    fresh.set_hyperparameters()  # the same hyperparameters: the statistics rebuilt from the history alone
     q = rng.normal(size=(10, 2))
     assert np.allclose(spgp.predict(q)[0], fresh.predict(q)[0], rtol=1e-6, atol=1e-8)
 

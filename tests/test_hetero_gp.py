@@ -5,7 +5,7 @@ persistence, and the finite-difference policy gradient against an analytic one."
 import numpy as np
 import pytest
 
-from learning.hetero_gp import HeteroscedasticGP, HomoscedasticGP
+from learning.hetero_gp import EMRule, HeteroscedasticGP, HomoscedasticGP
 from learning.policy_gradient import PolicyGradient, finite_difference_gradient, load_policy, model_returns, save_policy
 
 
@@ -24,8 +24,8 @@ def true_std(x):
 @pytest.fixture(scope="module")
 def fitted():
     X, y, tr, te = williams()
-    het = HeteroscedasticGP([0], 1)
-    het.fit(X[tr], y[tr, None], em_tol=0.05, max_iter=5)
+    het = HeteroscedasticGP([0], 1, em=EMRule(tol=0.05, max_iter=5))
+    het.fit(X[tr], y[tr, None])
     hom = HomoscedasticGP([0], 1)
     hom.fit(X[tr], y[tr, None])
     return het, hom, X, y, tr, te
@@ -63,9 +63,9 @@ def test_the_log_noise_is_exponentiated(fitted):
 def test_deterministic_and_save_load_round_trip(fitted, tmp_path):
     het, hom, X, y, tr, _ = fitted
     q = np.linspace(0, np.pi, 11)[:, None]
-    one, two = HeteroscedasticGP([0], 1), HeteroscedasticGP([0], 1)
+    one, two = (HeteroscedasticGP([0], 1, em=EMRule(tol=0.05, max_iter=3)) for _ in range(2))
     for model in (one, two):
-        model.fit(X[tr[:60]], y[tr[:60], None], em_tol=0.05, max_iter=3)
+        model.fit(X[tr[:60]], y[tr[:60], None])
     assert np.array_equal(one.predict(q)[0], two.predict(q)[0]) and np.array_equal(one.predict(q)[1],
                                                                                     two.predict(q)[1])
     for model, cls in ((het, HeteroscedasticGP), (hom, HomoscedasticGP)):

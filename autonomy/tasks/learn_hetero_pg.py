@@ -83,17 +83,21 @@ def make_policy(goal: np.ndarray):
     return action
 
 
-def new_model(kind: str):
-    from learning.hetero_gp import HeteroscedasticGP, HomoscedasticGP  # here: validation must not import scipy
+def new_model(kind: str, em_iter: int):
+    from learning.hetero_gp import EMRule, HeteroscedasticGP, HomoscedasticGP  # here: validating must not import scipy
 
-    if kind not in ("hetero", "homo"):
-        raise ValueError("model must be hetero or homo")
-    cls = HeteroscedasticGP if kind == "hetero" else HomoscedasticGP
     # inputs (fix n, fix e, depth, heading, stale, forward, yaw): fix n/e share a length scale. The commands'
     # length scales are held above 0.5 (of their [-1, 1] range): each trajectory flies its own explored gains, and
     # a shorter one let the GP memorise each trajectory's noise by its command and predict nothing between them
-    return DeltaModel(cls([0, 0, 1, 2, 3, 4, 5], 5, init_length=10.0, init_signal=2.0, init_noise=3.0,
-                          min_length=[None, None, None, None, 0.5, 0.5]), 5, (3,))
+    common = {"init_length": 10.0, "init_signal": 2.0, "init_noise": 3.0,
+              "min_length": [None, None, None, None, 0.5, 0.5]}
+    if kind == "hetero":
+        inner = HeteroscedasticGP([0, 0, 1, 2, 3, 4, 5], 5, em=EMRule(tol=0.05, max_iter=em_iter), **common)
+    elif kind == "homo":
+        inner = HomoscedasticGP([0, 0, 1, 2, 3, 4, 5], 5, **common)
+    else:
+        raise ValueError("model must be hetero or homo")
+    return DeltaModel(inner, 5, (3,))
 
 
 def update_job(payload: dict[str, Any]) -> dict[str, Any]:
@@ -104,7 +108,7 @@ def update_job(payload: dict[str, Any]) -> dict[str, Any]:
     if len(X) > payload["max_fit"]:
         keep = np.sort(rng.choice(len(X), payload["max_fit"], replace=False))
         X, Y = X[keep], Y[keep]
-    model.fit(X, Y, em_tol=0.05, max_iter=payload["em_iter"])
+    diagnostics = model.fit(X, Y)
     fit_s = time.perf_counter() - t0
     goal = np.asarray(payload["goal"], float)
     action = make_policy(goal)
@@ -126,7 +130,7 @@ def update_job(payload: dict[str, Any]) -> dict[str, Any]:
     std = model.noise_std(q)[:, :2].mean(1) / math.sqrt(2.0)
     return {"model": model, "theta": pg.theta, "updates": pg.updates, "grad": est.grad, "stderr": est.stderr,
             "fit_s": fit_s, "total_s": time.perf_counter() - t0, "noise_std": std.reshape(gn.shape),
-            "em_iterations": getattr(model.inner, "em_iterations", 0), "clamps": getattr(model.inner, "clamps", 0)}
+            "em_iterations": diagnostics.em_iterations, "clamps": diagnostics.clamps}
 
 
 class LearnHeteroPG(Task):
@@ -157,7 +161,7 @@ class LearnHeteroPG(Task):
                                      delta=self.cfg["delta"], samples=self.cfg["samples"], normalize=True)
         if len(self.pg.theta) != 2 or not np.all(np.isfinite(self.pg.theta)):
             raise ValueError("theta must be two finite gains (forward, yaw)")
-        self.model = new_model(str(o["model"]))
+        self.model = new_model(str(o["model"]), int(o["em_iter"]))
         self.batch = 0
         self.traj = 0  # within the batch
         self.phase = "reposition"

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..hetero_gp import HeteroscedasticGP, HomoscedasticGP
+from ..hetero_gp import EMRule, HeteroscedasticGP, HomoscedasticGP
 from ..worlds import auv6, point, ship
 
 
@@ -33,9 +33,12 @@ class Setup:
             s[i] += rng.uniform(-self.spread, self.spread)
         return s
 
-    def model(self, heteroscedastic: bool):
-        cls = HeteroscedasticGP if heteroscedastic else HomoscedasticGP
-        return cls(self.groups, self.n_obs, init_length=10.0, init_signal=10.0, init_noise=1.0)
+    def model(self, heteroscedastic: bool, em_iter: int):
+        """The transition model; the heteroscedastic one stops EM at tol 0.05 or em_iter iterations."""
+        if heteroscedastic:
+            return HeteroscedasticGP(self.groups, self.n_obs, init_length=10.0, init_signal=10.0, init_noise=1.0,
+                                     em=EMRule(tol=0.05, max_iter=em_iter))
+        return HomoscedasticGP(self.groups, self.n_obs, init_length=10.0, init_signal=10.0, init_noise=1.0)
 
 
 def point_action(theta: np.ndarray, o: np.ndarray) -> np.ndarray:
@@ -70,7 +73,7 @@ def pg_trial(job: tuple) -> dict:
     s = SETUPS[world]
     cfg = PGConfig(n_traj=n_traj, horizon=s.horizon, updates=updates, samples=samples, em_iter=em_iter,
                    max_fit=max_fit)
-    res = train(s.make_world, s.action, s.theta0, s.model(het), s.start, s.pos, s.goal, cfg,
+    res = train(s.make_world, s.action, s.theta0, s.model(het, em_iter), s.start, s.pos, s.goal, cfg,
                 np.random.default_rng(seed))
     return {"world": world, "het": het, "N": n_traj, "seed": seed, "returns": res.true_returns,
             "paths": res.paths, "model_s": float(np.mean(res.model_seconds))}

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..hetero_gp import HeteroscedasticGP
+from ..hetero_gp import EMRule, HeteroscedasticGP
 from ..worlds.auv6 import AUV6
 from ..worlds.auv6 import START as A_START
 from ..worlds.point import GOAL as P_GOAL
@@ -64,8 +64,9 @@ def trial(job) -> dict:
         X.append(x)
         Y.append(y)
     X, Y = np.concatenate(X), np.concatenate(Y)
-    model = HeteroscedasticGP(groups, Y.shape[1], init_length=10.0, init_signal=10.0, init_noise=1.0)
-    model.fit(X, Y, em_tol=0.05, max_iter=em_iter, start_iter=100 if em_iter > 1 else 15)
+    model = HeteroscedasticGP(groups, Y.shape[1], init_length=10.0, init_signal=10.0, init_noise=1.0,
+                              em=EMRule(tol=0.05, max_iter=em_iter, start_iter=100 if em_iter > 1 else 15))
+    model.fit(X, Y)
     Xr, Yr = reference(world)
     mean, _ = model.predict(Xr)
     mse = ((mean[:, list(pos)] - Yr[:, list(pos)]) ** 2).mean(0)

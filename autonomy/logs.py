@@ -192,10 +192,35 @@ def open_log(path: str) -> RunLog:
     with open(path, "rb") as fh:
         if fh.read(8) != b"\x89MCAP0\r\n":
             raise LogError(f"{path}: not an MCAP file (no MCAP magic at the start)")
+    # the strategy comes from the file, as the mcap reader chooses its own: a finished log ends with a footer that
+    # points at a summary (indexed reading), a killed run's does not (read record by record to the damage)
+    if not _has_summary(path):
+        return _read_stream(path)
+    import zstandard
+
     try:
         return _read_indexed(path)
-    except (McapError, ValueError, EOFError, OSError, KeyError, AssertionError):
-        return _read_stream(path)
+    except (McapError, ValueError, struct.error, KeyError, OSError, zstandard.ZstdError) as exc:  # damage: loud
+        raise LogError(f"{path}: the log has a summary but it cannot be read ({type(exc).__name__}: {exc}); "
+                       "`murk logs recover` reads what comes before the damage") from None
+
+
+MAGIC = b"\x89MCAP0\r\n"
+_FOOTER = struct.Struct("<BQQQI")  # opcode 0x02, record length 20, summary start, summary offset start, crc
+
+
+def _has_summary(path: str) -> bool:
+    """Whether the file ends with MCAP's footer record and magic, and the footer points at a summary section."""
+    size = os.path.getsize(path)
+    if size < len(MAGIC) * 2 + _FOOTER.size:
+        return False
+    with open(path, "rb") as fh:
+        fh.seek(size - len(MAGIC) - _FOOTER.size)
+        tail = fh.read()
+    if tail[-len(MAGIC):] != MAGIC:
+        return False
+    opcode, length, summary_start, _, _ = _FOOTER.unpack_from(tail)
+    return opcode == 0x02 and length == 20 and 0 < summary_start < size
 
 
 _MSG = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
@@ -260,7 +285,8 @@ def _chunk_records(raw: bytes, zstd) -> memoryview:
 
 
 def _read_stream(path: str) -> RunLog:
-    """Read record by record up to the first damage: a killed run has no footer and maybe half a chunk."""
+    """Read record by record up to the first damage: a killed run has no footer and maybe half a chunk. The
+    damage is what the mcap stream reader raises at a cut (EndOfFile, a short struct); anything else is a bug."""
     schemas: dict[int, tuple[str, bytes]] = {}
     channels: dict[int, Channel] = {}
     metadata: dict[str, dict[str, str]] = {}
@@ -286,8 +312,8 @@ def _read_stream(path: str) -> RunLog:
                     attachments[rec.name] = rec.data
                 elif kind == "Footer":
                     complete = True
-        except Exception:
-            pass
+        except (McapError, struct.error):
+            complete = False  # the file ends mid-record: everything before the cut has been read
     return RunLog(path, metadata, attachments, channels, truncated=not complete)
 
 

@@ -6,7 +6,7 @@ generated from the dialect, channel metadata `direction`), Foxglove well-known s
 `/tf` (foxglove.FrameTransform), `/log` (foxglove.Log); `/sensors/dvl`, `/mission/events`, `/executor/tick`,
 `/learning/<task>/...` in murk's own schemas. log_time is vehicle time on the Unix epoch (wall time at the start +
 vehicle seconds since), publish_time the wall-clock receive time. The writer flushes a chunk at least every
-FLUSH_WALL_S of wall time, so a killed run reads back to about its last second (`read_tolerant`).
+FLUSH_WALL_S of wall time, so a killed run reads back to about its last second (`logs.open_log`).
 """
 
 from __future__ import annotations
@@ -16,12 +16,9 @@ import math
 import os
 import threading
 import time
-from collections.abc import Iterator
 from typing import Any
 
 os.environ.setdefault("MAVLINK20", "1")
-from mcap.records import Message  # noqa: E402
-from mcap.stream_reader import StreamReader  # noqa: E402
 from mcap.writer import CompressionType, Writer  # noqa: E402
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
@@ -240,21 +237,3 @@ def _infer_schema(data: Any, title: str | None = None) -> dict:
     if title:
         out["title"] = title
     return out
-
-
-def read_tolerant(path: str) -> Iterator[tuple[str, dict, Message]]:
-    """(topic, decoded JSON, record) for every message, in file order; stops cleanly at the last whole record of a
-    file that has no footer (a killed run) instead of raising."""
-    channels: dict[int, str] = {}
-    with open(path, "rb") as fh:
-        reader = StreamReader(fh, skip_magic=False, emit_chunks=False)
-        try:
-            for record in reader.records:
-                name = type(record).__name__
-                if name == "Channel":
-                    channels[record.id] = record.topic
-                elif name == "Message":
-                    yield channels.get(record.channel_id, "?"), json.loads(record.data), record
-        except Exception:
-            return  # truncated: everything before the damage has been yielded
-

@@ -151,7 +151,7 @@ def test_link_cut_mid_mission(tmp_path, action):
 
 
 def test_kill_9_leaves_a_readable_log_and_no_simulator(tmp_path):
-    from autonomy.recorder import read_tolerant
+    from autonomy.logs import open_log
 
     proc = subprocess.Popen([MURK, "run", DEMO, "--speedup", "10", "--log-dir", str(tmp_path), "--quiet"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE)
@@ -167,9 +167,9 @@ def test_kill_9_leaves_a_readable_log_and_no_simulator(tmp_path):
     psutil.wait_procs(children, timeout=10)
     assert not any(c.is_running() and c.status() != psutil.STATUS_ZOMBIE for c in children)
     log = glob.glob(str(tmp_path / "*.mcap"))[0]
-    msgs = list(read_tolerant(log))
-    assert len(msgs) > 100
-    last_wall = max(rec.publish_time for _, _, rec in msgs) / 1e9
+    run = open_log(log)
+    assert run.truncated and sum(run.counts.values()) > 100
+    last_wall = max(r.publish_time for r in run.records) / 1e9
     assert killed_at - last_wall < 2.5
 
 

@@ -5,6 +5,7 @@ import glob
 import json
 import math
 import os
+import struct
 import subprocess
 import sys
 
@@ -119,9 +120,10 @@ def test_export_round_trips(run_log, tmp_path, fmt):
 def test_truncated_logs_read_to_the_last_chunk_and_recover(run_log, tmp_path):
     data = open(run_log, "rb").read()
     full = open_log(run_log)
-    for frac in (0.3, 0.6, 0.9):
+    _, _, summary_start, _, _ = struct.unpack_from("<BQQQI", data, len(data) - 8 - 29)
+    for frac in (0.3, 0.6, 0.9):  # of the data section: a cut in the summary alone would lose no message
         cut = tmp_path / f"cut{frac}.mcap"
-        cut.write_bytes(data[: int(len(data) * frac)])
+        cut.write_bytes(data[: int(summary_start * frac)])
         log = open_log(str(cut))
         assert log.truncated and 0 < len(log.records) < len(full.records)
         fixed = tmp_path / f"fixed{frac}.mcap"
@@ -132,6 +134,17 @@ def test_truncated_logs_read_to_the_last_chunk_and_recover(run_log, tmp_path):
     out = subprocess.run([MURK, "logs", "recover", str(tmp_path / "cut0.6.mcap"), "-o", str(tmp_path / "r.mcap")],
                          capture_output=True, text=True, timeout=60)
     assert out.returncode == 0 and "truncated" in out.stderr and os.path.exists(tmp_path / "r.mcap")
+
+
+def test_a_bug_in_the_chunk_parser_is_an_error_not_a_truncated_log(run_log, monkeypatch):
+    import autonomy.logs as logs
+
+    def broken(raw, zstd):
+        raise ValueError("injected: chunk parser bug")
+
+    monkeypatch.setattr(logs, "_chunk_records", broken)
+    with pytest.raises(LogError, match="has a summary but it cannot be read.*injected"):
+        open_log(run_log)
 
 
 def test_compare_two_runs(run_log):

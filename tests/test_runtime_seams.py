@@ -1,0 +1,145 @@
+"""The runtime seams: Ctrl-C runs the same safe stop at the tick rate (bounded CPU), a failing keepalive is
+loud, a task kind registered in one place flies, and validating a mission imports no learner."""
+
+from __future__ import annotations
+
+import glob
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import psutil
+from logread import events, read_all
+
+from autonomy.link import Link
+from autonomy.run import RunOptions, run_mission
+from autonomy.tasks import registry
+from autonomy.tasks.api import Command, Task
+from autonomy.tasks.registry import NUM, Option, TaskKind, positive
+
+MURK = os.path.join(os.path.dirname(sys.executable), "murk")
+ROOT = os.path.dirname(os.path.dirname(__file__))
+
+
+def test_sigint_mid_mission_stops_safely_at_the_tick_rate(tmp_path):
+    proc = subprocess.Popen([MURK, "run", os.path.join(ROOT, "missions", "demo.yaml"), "--speedup", "2",
+                             "--log-dir", str(tmp_path)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    me = psutil.Process(proc.pid)
+    for line in proc.stdout:  # progress lines come every 10 ticks once the first task flies
+        if "[1/5 goto]" in line:
+            break
+    time.sleep(4.0)  # diving
+    cpu0, wall0 = sum(me.cpu_times()[:2]), time.monotonic()
+    proc.send_signal(signal.SIGINT)
+    try:
+        while proc.poll() is None:
+            cpu1, wall1 = sum(me.cpu_times()[:2]), time.monotonic()
+            time.sleep(0.2)
+    except psutil.NoSuchProcess:
+        pass
+    proc.wait(60)
+    stop_wall = wall1 - wall0
+    assert proc.returncode == 130, proc.stderr.read()
+    assert stop_wall > 1.0  # it did wait for the vehicle to come up
+    assert (cpu1 - cpu0) / stop_wall < 0.5, (cpu1 - cpu0, stop_wall)  # not spinning through the surfacing wait
+    topics = read_all(glob.glob(str(tmp_path / "*.mcap"))[0])
+    ev = events(topics)
+    assert ev[-3:] == ["finish", "disarmed", "finished"]
+    finish = [d for _, d in topics["/mission/events"] if d["event"] == "finish"][0]
+    assert finish["detail"]["action"] == "surface"
+    finished = [d for _, d in topics["/mission/events"] if d["event"] == "finished"][0]["detail"]
+    assert finished["outcome"] == "aborted: interrupted by SIGINT"
+    mc = topics["/mavlink/255/191/MANUAL_CONTROL"][-1][1]
+    assert (mc["x"], mc["y"], mc["z"], mc["r"]) == (0, 0, 500, 0)
+    depths = [d["murk"]["state_ned"][2] for _, d in topics["/nav/estimate"]]
+    assert max(depths) > 1.0 and depths[-1] < 0.3  # it had dived, and surfaced before disarming
+
+
+def test_a_failing_keepalive_is_logged_and_the_mission_goes_on(tmp_path, monkeypatch):
+    real = Link.keepalive
+    calls = [0]
+
+    def flaky(self):
+        calls[0] += 1
+        if calls[0] % 7 == 0:
+            raise OSError("injected: the socket refused a write")
+        real(self)
+
+    monkeypatch.setattr(Link, "keepalive", flaky)
+    m = tmp_path / "m.yaml"
+    m.write_text("name: flaky\nsafety: {geofence: {radius: 50}}\ntasks:\n  - {kind: hold, duration: 5, depth: 1}\n")
+    res = run_mission(RunOptions(mission=str(m), speedup=5.0, log_dir=str(tmp_path / "logs"), quiet=True),
+                      out=lambda s: None, err=lambda s: None)
+    topics = read_all(glob.glob(str(tmp_path / "logs" / "*.mcap"))[0])
+    assert res.code == 0, res.outcome
+    finished = [d for _, d in topics["/mission/events"] if d["event"] == "finished"][0]["detail"]
+    assert finished["link"]["keepalive_errors"] >= 3
+    assert any("sending heartbeat / MANUAL_CONTROL: OSError: injected" in d["message"] for _, d in topics["/log"])
+
+
+class Dip(Task):
+    """A test-only task: GUIDED down to a depth and back to 1 m, done when both were reached."""
+
+    kind = "dip"
+
+    def start(self, obs):
+        super().start(obs)
+        self.phase = "down"
+
+    def tick(self, obs):
+        target = self.options["depth"] if self.phase == "down" else 1.0
+        if abs(obs.position[2] - target) < 0.4:
+            if self.phase == "up":
+                self.done = True
+            self.phase = "up"
+        return Command(mode="GUIDED", position=(0.0, 0.0, target), info={"phase": self.phase})
+
+
+def test_a_task_kind_registered_in_one_place_validates_and_flies(tmp_path, monkeypatch):
+    monkeypatch.setitem(registry._KINDS, "dip", TaskKind("dip", f"{__name__}:Dip", "down and up again", options=(
+        Option("depth", NUM, 3.0, unit="m", check=positive),)))
+    m = tmp_path / "m.yaml"
+    m.write_text("name: dip\nsafety: {geofence: {radius: 50}}\ntasks:\n  - {kind: dip, depth: 2.5}\n")
+    res = run_mission(RunOptions(mission=str(m), lockstep=True, log_dir=str(tmp_path / "logs"), quiet=True),
+                      out=lambda s: None, err=lambda s: None)
+    assert res.code == 0, res.outcome
+    topics = read_all(glob.glob(str(tmp_path / "logs" / "*.mcap"))[0])
+    phases = [d["info"]["phase"] for _, d in topics["/tasks/dip/step"]]
+    assert "down" in phases and "up" in phases
+    assert max(d["murk"]["state_ned"][2] for _, d in topics["/nav/estimate"]) > 2.0
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("name: dip\ntasks:\n  - {kind: dip, depth: -1}\n")
+    proc = run_mission(RunOptions(mission=str(bad), lockstep=True, log_dir=str(tmp_path / "logs2"), quiet=True),
+                       out=lambda s: None, err=lambda s: None)
+    assert proc.code == 2 and "tasks[0].depth: must be > 0" in proc.outcome
+
+
+def test_validating_a_mission_imports_neither_torch_nor_scipy():
+    missions = [os.path.join(ROOT, "missions", f) for f in ("demo.yaml", "rings.yaml", "hetero_goal.yaml")]
+    code = ("import sys; from autonomy.mission import load_mission; "
+            f"[load_mission(m) for m in {missions!r}]; print('torch' in sys.modules, 'scipy' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert out.stdout.split() == ["False", "False"], out.stderr
+
+
+def test_no_code_outside_the_time_module_asks_for_the_time_mode():
+    """Option parsing (cli, run) and the simulator launch may name lockstep; no other code reads the time mode, by
+    flag, isinstance or name (Link's default clock for a real vehicle is a FreeTime it never asks about)."""
+    import ast
+
+    allowed = {"autonomy/vehicle_time.py", "autonomy/cli.py", "autonomy/run.py"}
+    offenders = []
+    for path in glob.glob(os.path.join(ROOT, "autonomy", "**", "*.py"), recursive=True):
+        rel = os.path.relpath(path, ROOT)
+        if rel in allowed:
+            continue
+        for node in ast.walk(ast.parse(open(path).read())):
+            named = (node.attr if isinstance(node, ast.Attribute) else node.id if isinstance(node, ast.Name)
+                     else node.arg if isinstance(node, ast.arg | ast.keyword) else None)
+            if named in ("lockstep", "LockstepTime") or (
+                    isinstance(node, ast.Call) and getattr(node.func, "id", "") == "isinstance"
+                    and any(getattr(a, "id", "") in ("FreeTime", "LockstepTime", "VehicleTime") for a in node.args)):
+                offenders.append(f"{rel}:{node.lineno}")
+    assert not offenders, offenders

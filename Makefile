@@ -1,5 +1,6 @@
 # murk: `make run` flies the main job on the embedded simulator, `make test` runs the test suite.
-# Both create .venv on a fresh machine: torch's CPU build first (so nothing pulls a CUDA build), then the project.
+# Both create .venv on a fresh machine: torch's CPU build first (so nothing pulls a CUDA build), then the project
+# with its test tools and Ray (the sweep tests run a real Ray cluster on loopback).
 PYTHON ?= python3
 VENV   ?= .venv
 PY     := $(VENV)/bin/python
@@ -11,7 +12,7 @@ $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet torch==2.13.0
-	$(PY) -m pip install --quiet -e '.[test]'
+	$(PY) -m pip install --quiet -e '.[test,ray]'
 	touch $(STAMP)
 
 run: $(STAMP)

@@ -150,18 +150,28 @@ def compare(a, b) -> None:
         click.echo(f"{name:22s} {fmt(x)[:30]:>30s} {fmt(y)[:30]:>30s}")
 
 
-@main.command(context_settings={"ignore_unknown_options": True, "allow_extra_args": True})
-@click.argument("figure")
+@main.command(context_settings={"ignore_unknown_options": True, "allow_extra_args": True,
+                                "help_option_names": []}, add_help_option=False)
+@click.argument("figure", required=False)
 @click.pass_context
-def reproduce(ctx: click.Context, figure: str) -> None:
-    """Reproduce a figure of the dissertation: PNG + CSV + claim table (--quick, --workers N, --out DIR)."""
-    import importlib
-
+def reproduce(ctx: click.Context, figure: str | None) -> None:
+    """Reproduce a figure of the dissertation, or all: PNG + CSV + claim table. FIGURE --help lists the options:
+    --quick | --full, --workers N, --ray local|auto|HOST:PORT, --out DIR, --cache DIR, --fresh, --quiet."""
     from learning.experiments import FIGURES
 
-    if figure not in FIGURES:
-        raise click.UsageError(f"unknown figure {figure!r} (available: {', '.join(FIGURES)})")
-    importlib.import_module(f"learning.experiments.{figure}").main(list(ctx.args))
+    from .reproduce import ReproduceError, reproduce_all, reproduce_one
+
+    if figure is None or figure in ("-h", "--help"):
+        click.echo(ctx.get_help() + f"\n\nFigures: {', '.join(FIGURES)}, or all.")
+        ctx.exit(0 if figure else 2)
+    try:
+        if figure == "all":
+            reproduce_all(list(ctx.args))
+        else:
+            reproduce_one(figure, list(ctx.args))
+    except ReproduceError as exc:
+        click.echo(f"murk reproduce: {exc}", err=True)
+        ctx.exit(exc.code)
 
 
 @main.command()

@@ -1,27 +1,48 @@
-"""Every `murk reproduce` figure runs in --quick mode through the CLI, writes its PNG and CSV and
-prints a claim table (whether a claim holds is a result, not a test)."""
+"""Every `murk reproduce` figure runs in --quick mode through the CLI (`murk reproduce all --quick`: each figure in
+turn, as one would reproduce them all), writes its PNG and CSV and prints a claim table (whether a claim holds is
+a result, not a test)."""
 
 import os
+import re
 import subprocess
 import sys
 
 import pytest
 
+from learning.experiments import FIGURES
+
 MURK = os.path.join(os.path.dirname(sys.executable), "murk")
+
+
+@pytest.fixture(scope="module")
+def quick_all(tmp_path_factory):
+    """`murk reproduce all --quick` into one folder: (that folder, stdout per figure)."""
+    out = tmp_path_factory.mktemp("all")
+    proc = subprocess.run([MURK, "reproduce", "all", "--quick", "--out", str(out)], capture_output=True, text=True,
+                          timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    assert f"all: {len(FIGURES)} of {len(FIGURES)} figures complete" in proc.stdout
+    parts = re.split(r"^== (\w+) ==$", proc.stdout, flags=re.M)
+    return out, dict(zip(parts[1::2], parts[2::2], strict=True))
 
 
 @pytest.mark.parametrize("figure", ["fig5_2", "fig5_3", "fig5_5", "fig5_6", "fig6_3", "fig6_4", "fig6_5",
                                     "fig6_6", "fig3_3", "fig3_4", "fig3_5", "fig3_6", "fig3_7", "fig4_5", "fig4_7",
                                     "fig4_8"])
-def test_quick_reproduction_writes_png_csv_and_claims(tmp_path, figure):
-    proc = subprocess.run([MURK, "reproduce", figure, "--quick", "--out", str(tmp_path)], capture_output=True,
-                          text=True, timeout=120)
-    assert proc.returncode == 0, proc.stderr
-    assert os.path.getsize(tmp_path / f"{figure}.png") > 2000
-    lines = open(tmp_path / f"{figure}.csv").read().splitlines()
+def test_quick_reproduction_writes_png_csv_and_claims(quick_all, figure):
+    out, stdout = quick_all
+    assert os.path.getsize(out / f"{figure}.png") > 2000
+    lines = open(out / f"{figure}.csv").read().splitlines()
     assert len(lines) >= 2
-    assert "| dissertation's claim | ours | holds? | mode |" in proc.stdout
-    assert "quick" in proc.stdout
+    assert "| dissertation's claim | ours | holds? | mode |" in stdout[figure]
+    assert "quick" in stdout[figure]
+    assert re.search(r"trials: \d+ computed, \d+ cached, 0 failed", stdout[figure])
+
+
+def test_figures_3_6_and_3_7_share_their_trials(quick_all):
+    _, stdout = quick_all
+    assert re.search(r"ch3_control: 10 trials: 10 computed, 0 cached", stdout["fig3_6"])
+    assert re.search(r"ch3_control: 10 trials: 0 computed, 10 cached", stdout["fig3_7"])
 
 
 def test_unknown_figure_is_a_usage_error():

@@ -17,6 +17,7 @@ from ..worlds.cliffwalk import CliffWalk
 
 BEHAVIOURS = ("egreedy", "ssd", "cvar0.05", "cvar0.25", "cvar0.45")
 EXPLORE = 0.1
+SWEEP = "ch3_control"  # the trial cache's name for these trials
 ALPHA = 1.0  # returns span -13 to -600: a quantile step of 0.1 needs thousands of visits per state
 
 
@@ -62,13 +63,18 @@ def control_trial(job) -> dict:
 def ci95(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Mean and the half-width of the normal 95% interval over trials (axis 0)."""
     x = np.asarray(x, float)
+    if not len(x):  # every trial failed (reported by the sweep)
+        return np.zeros(0), np.zeros(0)
     return x.mean(0), 1.96 * x.std(0, ddof=1) / np.sqrt(len(x)) if len(x) > 1 else np.zeros(x.shape[1])
 
 
 def run(args, quick: bool):
-    from .common import run_trials
+    """The control trials of Figs. 3.6 and 3.7: (results, mode, the sweep's report). Both figures draw the same
+    trials, so they share one sweep name (SWEEP) and one set of cached trials: the second figure computes none."""
+    from .sweep import Trial, run_trials
 
     episodes, trials = (10, 2) if quick else (100, 50)
     mode = f"{'quick' if quick else 'full'}, {trials} trials, {episodes} episodes"
     jobs = [(b, episodes, args.seed + k) for b in BEHAVIOURS for k in range(trials)]
-    return run_trials(control_trial, jobs, args.workers), mode
+    res, report = run_trials(SWEEP, control_trial, [Trial(j, seed=j[2]) for j in jobs], args.sweep)
+    return res, mode, report

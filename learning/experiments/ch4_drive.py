@@ -57,19 +57,24 @@ def split_trial(job) -> dict:
 
 
 def tpr_figure(name: str, atoms: int, argv, doc: str):
-    from .common import Claim, finish, parse, run_trials
+    from .common import Claim, finish, parse
+    from .sweep import Trial, run_trials
 
     args = parse(name, argv, doc)
     steps, seeds = (400, 1) if args.quick else (30000, 3)
     mode = f"{'quick' if args.quick else 'full'}, {seeds} seeds, {steps} steps"
-    res = run_trials(split_trial, [(k, atoms, steps, args.seed + s) for k in ("linear", "tabular")
-                                   for s in range(seeds)], args.workers)
+    jobs = [(k, atoms, steps, args.seed + s) for k in ("linear", "tabular") for s in range(seeds)]
+    res, report = run_trials(name, split_trial, [Trial(j, seed=j[3]) for j in jobs], args.sweep)
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(6, 3.8))
     rows, means = [], {}
     for k, style in (("linear", "o-"), ("tabular", "s--")):
-        t = np.nanmean(np.array([r["tpr"] for r in res if r["kind"] == k]), 0)
+        runs = [r["tpr"] for r in res if r["kind"] == k]
+        if not runs:  # every trial of this learner failed (reported above)
+            means[k] = float("nan")
+            continue
+        t = np.nanmean(np.array(runs), 0)
         means[k] = float(np.nanmean(t))
         ax.plot(range(1, atoms + 1), t, style, label=k)
         rows += [[k, j + 1, v] for j, v in enumerate(t)]
@@ -83,4 +88,4 @@ def tpr_figure(name: str, atoms: int, argv, doc: str):
                     means["linear"] < 0.9, mode),
               Claim(f"{atoms} atoms: the tabular learner classifies better than the linear one",
                     f"{means['tabular']:.2f} vs {means['linear']:.2f}", means["tabular"] > means["linear"], mode)]
-    return finish(name, args.out, fig, ["learner", "j", "tpr"], rows, claims)
+    return finish(name, args.out, fig, ["learner", "j", "tpr"], rows, claims, [report])

@@ -14,6 +14,7 @@ import numpy as np
 from ..distributional.wgf import prox_step
 from ..worlds.cliffwalk import CliffWalk
 from .common import Claim, finish, parse
+from .sweep import Trial, run_trials
 
 
 def policy_action(pos: tuple[int, int]) -> int:
@@ -42,18 +43,14 @@ def returns_from_s1(env: CliffWalk, n: int) -> np.ndarray:
     return out
 
 
-def main(argv: list[str] | None = None) -> list[Claim]:
-    import torch
-
-    torch.set_num_threads(1)
-    args = parse("fig3_3", argv, __doc__)
-    outer, max_steps, n_true = (3, 10, 500) if args.quick else (30, 50, 4000)
-    mode = f"{'quick' if args.quick else 'full'}, {outer} proximal steps, 1 run"
+def trial(job) -> dict:
+    """One WGF run of `outer` proximal steps against Monte Carlo targets (the figure is one trial)."""
+    outer, max_steps, n_true, seed = job
     env = CliffWalk("fall")
-    env.reset(seed=args.seed)
+    env.reset(seed=seed)
     truth = returns_from_s1(env, n_true)
     v_true = float(truth.mean())
-    rng = np.random.default_rng(args.seed)
+    rng = np.random.default_rng(seed)
     z = -12.0 + 1e-3 * rng.standard_normal(16)
     losses, errors, loss_first, loss_last = [], [(z.mean() - v_true) ** 2], [], []
     for _ in range(outer):
@@ -64,6 +61,20 @@ def main(argv: list[str] | None = None) -> list[Claim]:
         loss_last.append(res.losses[-1])
         z = res.z
         errors.append(float((z.mean() - v_true) ** 2))
+    return {"losses": losses, "errors": errors, "loss_first": loss_first, "loss_last": loss_last, "z": z,
+            "truth": truth, "v_true": v_true}
+
+
+def main(argv: list[str] | None = None) -> list[Claim]:
+    args = parse("fig3_3", argv, __doc__)
+    outer, max_steps, n_true = (3, 10, 500) if args.quick else (30, 50, 4000)
+    mode = f"{'quick' if args.quick else 'full'}, {outer} proximal steps, 1 run"
+    out, report = run_trials("fig3_3", trial, [Trial((outer, max_steps, n_true, args.seed), seed=args.seed)],
+                             args.sweep)
+    r = out[0]
+    losses, errors, loss_first, loss_last, v_true = (r[k] for k in ("losses", "errors", "loss_first", "loss_last",
+                                                                     "v_true"))
+    z, truth = np.asarray(r["z"]), np.asarray(r["truth"])
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
@@ -87,7 +98,7 @@ def main(argv: list[str] | None = None) -> list[Claim]:
               Claim("the particles capture the bimodal return (a fall costs -100)",
                     f"particles below -60: {np.mean(z < -60):.2f}, returns below -60: {np.mean(truth < -60):.2f}",
                     abs(np.mean(z < -60) - np.mean(truth < -60)) < 0.15, mode)]
-    return finish("fig3_3", args.out, fig, ["series", "index", "value"], rows, claims)
+    return finish("fig3_3", args.out, fig, ["series", "index", "value"], rows, claims, [report])
 
 
 if __name__ == "__main__":

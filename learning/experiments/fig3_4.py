@@ -14,7 +14,8 @@ from __future__ import annotations
 import numpy as np
 
 from ..distributional.wgf import prox_step, qr_step
-from .common import Claim, finish, parse, run_trials
+from .common import Claim, finish, parse
+from .sweep import Trial, run_trials
 
 MEANS = np.array([-5.0, -3.0, 0.0, 5.0, 6.0])
 STDS = np.array([1.0, 2.0, 1.0, 2.0, 1.0])
@@ -49,8 +50,8 @@ def main(argv: list[str] | None = None) -> list[Claim]:
     args = parse("fig3_4", argv, __doc__)
     atoms, trials, rounds, max_steps = ([5, 10], 2, 5, 8) if args.quick else ([5, 10, 20, 50], 30, 40, 30)
     mode = f"{'quick' if args.quick else 'full'}, {trials} trials, {rounds} rounds"
-    res = run_trials(trial, [(n, rounds, args.seed + 1000 * n + k, max_steps) for n in atoms for k in range(trials)],
-                     args.workers)
+    jobs = [(n, rounds, args.seed + 1000 * n + k, max_steps) for n in atoms for k in range(trials)]
+    res, report = run_trials("fig3_4", trial, [Trial(j, seed=j[2]) for j in jobs], args.sweep)
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, 2, figsize=(9, 3.6))
@@ -72,7 +73,7 @@ def main(argv: list[str] | None = None) -> list[Claim]:
                             "RMSE WGF / QR by atoms " + ", ".join(f"{n}: {a:.2f}/{b:.2f}" for n, a, b in
                                                                  zip(atoms, w, q, strict=True)),
                             bool(np.mean(w) < np.mean(q)), mode))
-    return finish("fig3_4", args.out, fig, ["moment", "method", "atoms", "rmse"], rows, claims)
+    return finish("fig3_4", args.out, fig, ["moment", "method", "atoms", "rmse"], rows, claims, [report])
 
 
 if __name__ == "__main__":

@@ -12,7 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .common import Claim, finish, parse, run_trials
+from .common import Claim, finish, parse
+from .sweep import Trial, run_trials
 
 ENVS = ("CartPole-v1", "MountainCar-v0")
 
@@ -58,7 +59,7 @@ def main(argv: list[str] | None = None) -> list[Claim]:
     steps, trials = (600, 1) if args.quick else (10_000, 3)
     mode = f"{'quick' if args.quick else 'full'}, {trials} trials, {steps} steps"
     jobs = [(e, lo, steps, args.seed + k) for e in ENVS for lo in ("wgf", "qr") for k in range(trials)]
-    res = run_trials(trial, jobs, args.workers)
+    res, report = run_trials("fig3_5", trial, [Trial(j, seed=j[3]) for j in jobs], args.sweep)
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
@@ -80,7 +81,7 @@ def main(argv: list[str] | None = None) -> list[Claim]:
                             f"mean return over the last 10 episodes: WGF {last['wgf']:.1f}, QR {last['qr']:.1f}",
                             last["wgf"] >= 0.9 * last["qr"] if last["qr"] > 0 else last["wgf"] >= 1.1 * last["qr"],
                             mode))
-    return finish("fig3_5", args.out, fig, ["env", "loss", "episode", "mean_return"], rows, claims)
+    return finish("fig3_5", args.out, fig, ["env", "loss", "episode", "mean_return"], rows, claims, [report])
 
 
 if __name__ == "__main__":

@@ -11,7 +11,7 @@ from .common import Claim, finish, parse
 
 def main(argv: list[str] | None = None) -> list[Claim]:
     args = parse("fig3_6", argv, __doc__)
-    res, mode = run(args, args.quick)
+    res, mode, report = run(args, args.quick)
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
@@ -33,7 +33,7 @@ def main(argv: list[str] | None = None) -> list[Claim]:
     claims = [Claim("SSD preserves the expected performance of the risk-neutral (epsilon-greedy) policy",
                     f"return over the last 10 episodes: SSD {s[0]:.1f} +- {s[1]:.1f}, epsilon-greedy {e[0]:.1f} "
                     f"+- {e[1]:.1f}", abs(s[0] - e[0]) <= s[1] + e[1], mode)]
-    return finish("fig3_6", args.out, fig, ["policy", "quantity", "episode", "mean", "ci95"], rows, claims)
+    return finish("fig3_6", args.out, fig, ["policy", "quantity", "episode", "mean", "ci95"], rows, claims, [report])
 
 
 if __name__ == "__main__":

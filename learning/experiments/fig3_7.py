@@ -11,7 +11,7 @@ from .common import Claim, finish, parse
 
 def main(argv: list[str] | None = None) -> list[Claim]:
     args = parse("fig3_7", argv, __doc__)
-    res, mode = run(args, args.quick)
+    res, mode, report = run(args, args.quick)
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(6, 3.8))
@@ -29,7 +29,7 @@ def main(argv: list[str] | None = None) -> list[Claim]:
     claims = [Claim(f"SSD falls off the cliff less than CVaR_{b[4:]}",
                     f"total falls SSD {s[0]:.1f} +- {s[1]:.1f} vs {totals[b][0]:.1f} +- {totals[b][1]:.1f}",
                     s[0] + s[1] < totals[b][0] - totals[b][1], mode) for b in BEHAVIOURS if b.startswith("cvar")]
-    return finish("fig3_7", args.out, fig, ["policy", "episode", "cumulative_falls", "ci95"], rows, claims)
+    return finish("fig3_7", args.out, fig, ["policy", "episode", "cumulative_falls", "ci95"], rows, claims, [report])
 
 
 if __name__ == "__main__":

@@ -9,7 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .common import Claim, finish, parse, run_trials
+from .common import Claim, finish, parse
+from .sweep import Trial, run_trials
 
 MARGIN = 0.05
 POLICIES = ("greedy", "ssd", "tolerance")
@@ -49,8 +50,8 @@ def main(argv: list[str] | None = None) -> list[Claim]:
     args = parse("fig4_5", argv, __doc__)
     steps, seeds, n_evals = (200, 1, 1) if args.quick else (100_000, 3, 10)
     mode = f"{'quick' if args.quick else 'full'}, {seeds} seeds, {steps} steps"
-    res = run_trials(drive_trial, [(p, steps, args.seed + s, n_evals) for p in POLICIES for s in range(seeds)],
-                     args.workers)
+    jobs = [(p, steps, args.seed + s, n_evals) for p in POLICIES for s in range(seeds)]
+    res, report = run_trials("fig4_5", drive_trial, [Trial(j, seed=j[2]) for j in jobs], args.sweep)
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(6, 3.8))
@@ -58,6 +59,9 @@ def main(argv: list[str] | None = None) -> list[Claim]:
     opt = res[0]["optimal"]
     for p, style in (("greedy", "o-"), ("ssd", "s--"), ("tolerance", "^:")):
         ev = np.array([[v for _, v in r["evals"]] for r in res if r["policy"] == p])
+        if not len(ev):  # every trial of this policy failed (reported above)
+            final[p] = safe[p] = float("nan")
+            continue
         ts = [t for t, _ in res[0]["evals"]]
         ax.plot(ts, ev.mean(0), style, label=p)
         rows += [[p, t, v] for t, v in zip(ts, ev.mean(0), strict=True)]
@@ -76,7 +80,7 @@ def main(argv: list[str] | None = None) -> list[Claim]:
                     f"deterministic branch at the split: tolerance {safe['tolerance']:.2f}, SSD {safe['ssd']:.2f}, "
                     f"greedy {safe['greedy']:.2f}; final return tolerance {final['tolerance']:.2f}",
                     safe["tolerance"] > safe["ssd"], mode)]
-    return finish("fig4_5", args.out, fig, ["policy", "step", "mean_evaluation_return"], rows, claims)
+    return finish("fig4_5", args.out, fig, ["policy", "step", "mean_evaluation_return"], rows, claims, [report])
 
 
 if __name__ == "__main__":

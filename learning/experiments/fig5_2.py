@@ -14,7 +14,8 @@ import numpy as np
 from ..kernels import SEKernel
 from ..spgp_sarsa import SPGPSarsa
 from ..transition import Transition
-from .common import Claim, finish, parse, run_trials
+from .common import Claim, finish, parse
+from .sweep import Trial, run_trials
 
 T, GAMMA, NOISE = 100, 0.9, 0.1
 
@@ -60,7 +61,7 @@ def main(argv: list[str] | None = None) -> list[Claim]:
     ms, subsets = ([2, 8], 3) if args.quick else ([2, 5, 10, 20, 40], 100)
     mode = f"{'quick' if args.quick else 'full'}, {subsets} subsets per m"
     jobs = [(args.seed, m, 1000 * m + s) for m in ms for s in range(subsets)]
-    res = run_trials(trial, jobs, args.workers)
+    res, report = run_trials("fig5_2", trial, [Trial(j, seed=j[2]) for j in jobs], args.sweep)
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(6, 4))
@@ -85,7 +86,7 @@ def main(argv: list[str] | None = None) -> list[Claim]:
                   f"m={m}: {abs(b - 1):.3f} -> {abs(a - 1):.3f}" for m, b, a in zip(ms, med_b, med_a, strict=True)),
               improves, mode)]
     rows = [[m, b, a] for m, b, a in res]
-    return finish("fig5_2", args.out, fig, ["m", "ratio_before", "ratio_after"], rows, claims)
+    return finish("fig5_2", args.out, fig, ["m", "ratio_before", "ratio_after"], rows, claims, [report])
 
 
 if __name__ == "__main__":

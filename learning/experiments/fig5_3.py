@@ -14,7 +14,8 @@ from ..kernels import Featurizer, SEKernel
 from ..lowrank_gp_sarsa import LowRankGPSarsa
 from ..transition import Transition
 from ..worlds.mountain_car import MountainCar
-from .common import Claim, finish, parse, run_trials
+from .common import Claim, finish, parse
+from .sweep import Trial, run_trials
 
 NUS = np.logspace(-6, 0, 13)
 
@@ -43,7 +44,7 @@ def prior_trajectory(seed: int, steps: int) -> list[Transition]:
     return [Transition(x[i], float(q[i] - 0.9 * q[i + 1] + 0.1 * rng.normal()), x[i + 1]) for i in range(steps)]
 
 
-def retention(job) -> list[float]:
+def retention(job) -> dict:
     kind, seed, steps = job
     if kind == "mountain_car":
         trs, kern = mc_trajectory(seed, steps), SEKernel([0, 1, 2, 2, 2], np.log([0.2, 0.015, 1.0, 1.0]))
@@ -56,7 +57,7 @@ def retention(job) -> list[float]:
         for tr in trs:
             low.update(tr)
         out.append(100.0 * low.retention)
-    return out
+    return {"kind": kind, "seed": seed, "retained": out}
 
 
 def main(argv: list[str] | None = None) -> list[Claim]:
@@ -64,13 +65,14 @@ def main(argv: list[str] | None = None) -> list[Claim]:
     n, steps = (8, 60) if args.quick else (100, 200)
     mode = f"{'quick' if args.quick else 'full'}, {n} trajectories of {steps} steps"
     jobs = [(kind, args.seed + i, steps) for kind in ("mountain_car", "prior") for i in range(n)]
-    res = np.array(run_trials(retention, jobs, args.workers)).reshape(2, n, len(NUS))
+    res, report = run_trials("fig5_3", retention, [Trial(j, seed=j[1]) for j in jobs], args.sweep)
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(2, 1, figsize=(6, 6), sharex=True)
     rows = []
     middle = []
-    for ax, name, data in zip(axes, ("Mountain Car", "prior"), res, strict=True):
+    for ax, name, kind in zip(axes, ("Mountain Car", "prior"), ("mountain_car", "prior"), strict=True):
+        data = np.array([r["retained"] for r in res if r["kind"] == kind]).reshape(-1, len(NUS))
         ax.boxplot(data, positions=np.log10(NUS), widths=0.3)
         ax.set_title(f"{name}: retained experience vs nu")
         ax.set_ylabel("% retained")
@@ -82,7 +84,7 @@ def main(argv: list[str] | None = None) -> list[Claim]:
     claims = [Claim("the retention adjustable by nu is limited to extreme retention or rejection (Fig. 5.3)",
                     f"median retention strictly between 10% and 90% on {middle[0]:.0%} (Mountain Car) and "
                     f"{middle[1]:.0%} (prior) of the nu grid 1e-6..1", max(middle) < 1 / 3, mode)]
-    return finish("fig5_3", args.out, fig, ["data", "nu", "median_retained_pct", "p25", "p75"], rows, claims)
+    return finish("fig5_3", args.out, fig, ["data", "nu", "median_retained_pct", "p25", "p75"], rows, claims, [report])
 
 
 if __name__ == "__main__":

@@ -17,6 +17,7 @@ from ..spgp_sarsa import SPGPSarsa
 from ..transition import Transition
 from ..worlds.mountain_car import MountainCar
 from .common import Claim, finish, parse
+from .sweep import Trial, run_trials
 
 FEAT = Featurizer(2, n_actions=3)
 LENGTHS = [0.3, 0.02, 1.0]
@@ -49,15 +50,14 @@ def landscape(learner, xs, vs) -> np.ndarray:
     return vals.max(0).reshape(len(vs), len(xs))
 
 
-def main(argv: list[str] | None = None) -> list[Claim]:
-    args = parse("fig5_5", argv, __doc__)
-    n, res = (150, 15) if args.quick else (300, 40)
-    mode = f"{'quick' if args.quick else 'full'}, {n} transitions, one seed"
-    trs = experience(args.seed, n)
+def trial(job) -> dict:
+    """The three landscapes on a res x res grid from n transitions of one seed (the figure is one trial)."""
+    n, res, seed = job
+    trs = experience(seed, n)
     kern = SEKernel.for_features(FEAT, length_scales=LENGTHS, signal_std=5.0)
     exact = GPSarsa(kern, FEAT.dim, gamma=0.95, noise_std=0.5, capacity=n)
     exact.extend(trs)
-    rng = np.random.default_rng(args.seed + 1)
+    rng = np.random.default_rng(seed + 1)
     Z = np.stack([FEAT([rng.uniform(-1.2, 0.6), rng.uniform(-0.07, 0.07)], int(rng.integers(3))) for _ in range(5)])
     sparse = SPGPSarsa(SEKernel.for_features(FEAT, length_scales=LENGTHS, signal_std=5.0), Z, 0.95, 0.5)
     for tr in trs:
@@ -66,6 +66,16 @@ def main(argv: list[str] | None = None) -> list[Claim]:
     v_exact, v_before = landscape(exact, xs, vs), landscape(sparse, xs, vs)
     fit = sparse.fit(max_iter=150, only_z=True)
     v_after = landscape(sparse, xs, vs)
+    return {"exact": v_exact, "before": v_before, "after": v_after, "z": sparse.Z, "fit_iterations": fit.iterations}
+
+
+def main(argv: list[str] | None = None) -> list[Claim]:
+    args = parse("fig5_5", argv, __doc__)
+    n, res = (150, 15) if args.quick else (300, 40)
+    mode = f"{'quick' if args.quick else 'full'}, {n} transitions, one seed"
+    out, report = run_trials("fig5_5", trial, [Trial((n, res, args.seed), seed=args.seed)], args.sweep)
+    xs, vs = np.linspace(-1.2, 0.6, res), np.linspace(-0.07, 0.07, res)
+    v_exact, v_before, v_after, Z = (np.asarray(out[0][k]) for k in ("exact", "before", "after", "z"))
 
     def compare(v):
         corr = float(np.corrcoef(v.ravel(), v_exact.ravel())[0, 1])
@@ -84,15 +94,16 @@ def main(argv: list[str] | None = None) -> list[Claim]:
         ax.set_xlabel("x")
         fig.colorbar(im, ax=ax)
     axes[0].set_ylabel("x_dot")
-    axes[2].plot(sparse.Z[:, 0], sparse.Z[:, 1], "rx")  # pseudo inputs that moved off the plot stay off it
+    axes[2].plot(Z[:, 0], Z[:, 1], "rx")  # pseudo inputs that moved off the plot stay off it
     axes[2].set_xlim(-1.2, 0.6)
     axes[2].set_ylim(-0.07, 0.07)
     claims = [Claim("with 5 pseudo inputs, after optimisation, SPGP-Sarsa nearly replicates GP-Sarsa's landscape",
                     f"correlation {ca:.2f} (before {cb:.2f}), normalised RMS difference {ea:.2f} (before {eb:.2f}); "
-                    f"fit {fit.iterations} iterations", ca > 0.9, mode)]
+                    f"fit {out[0]['fit_iterations']} iterations", ca > 0.9, mode)]
     rows = [[x, v, a, b, c] for j, v in enumerate(vs) for i, x in enumerate(xs)
             for a, b, c in [(v_exact[j, i], v_before[j, i], v_after[j, i])]]
-    return finish("fig5_5", args.out, fig, ["x", "x_dot", "gp_sarsa", "spgp_before", "spgp_after"], rows, claims)
+    return finish("fig5_5", args.out, fig, ["x", "x_dot", "gp_sarsa", "spgp_before", "spgp_after"], rows, claims,
+                  [report])
 
 
 if __name__ == "__main__":

@@ -21,9 +21,11 @@ from ..transition import Transition
 from ..worlds.asv import ASV
 from ..worlds.auv import AUV
 from ..worlds.mountain_car import MountainCar
-from .common import Claim, finish, parse, run_trials
+from .common import Claim, finish, parse
+from .sweep import Trial, run_trials
 
 EPSILON = 0.1
+DEFAULT_TRIALS, FULL_TRIALS = 5, 10  # the dissertation's protocol is 100 episodes x 10 trials (--full)
 EXACT_CAP = 3000
 FIT_ITERS = 30  # SPGP-Sarsa refits its hyperparameters and pseudo inputs after every episode (Alg. 7, T_fit)
 GAINS_ASV = np.linspace(0.0, 2.0, 21)[:, None]
@@ -104,16 +106,19 @@ def main(argv: list[str] | None = None) -> list[Claim]:
     pre.add_argument("--episodes", type=int, default=None)
     pre.add_argument("--trials", type=int, default=None)
     extra, rest = pre.parse_known_args(argv)
-    args = parse("fig5_6", rest, __doc__ + "\nAlso: --episodes N, --trials N.")
+    args = parse("fig5_6", rest, __doc__ + "\nAlso: --episodes N, --trials N (in any mode).",
+                 full=f"the dissertation's protocol: 100 episodes x {FULL_TRIALS} trials (the default runs "
+                      f"{DEFAULT_TRIALS} trials)")
     if args.quick:
-        worlds, episodes, trials, steps = ["mountain_car"], 3, 1, {"mountain_car": 60}
+        worlds, episodes, trials, steps = ["mountain_car"], extra.episodes or 3, extra.trials or 1, {"mountain_car": 60}
     else:
-        worlds, episodes, trials = list(WORLDS), extra.episodes or 100, extra.trials or 5
+        worlds, episodes = list(WORLDS), extra.episodes or 100
+        trials = extra.trials or (FULL_TRIALS if args.full else DEFAULT_TRIALS)
         steps = {"mountain_car": 500, "asv": 100, "auv": 200}
     algos = ["gp_sarsa", "spgp_sarsa", "lowrank"]
     jobs = [(w, a, args.seed + k, episodes, steps[w]) for w in worlds for a in algos for k in range(trials)]
-    res = run_trials(trial, jobs, args.workers)
-    mode = f"{'quick' if args.quick else 'full'}, {episodes} episodes x {trials} trials"
+    res, report = run_trials("fig5_6", trial, [Trial(j, seed=j[2]) for j in jobs], args.sweep)
+    mode = f"{'quick' if args.quick else 'full' if args.full else 'default'}, {episodes} episodes x {trials} trials"
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, len(worlds), figsize=(5 * len(worlds), 3.6), squeeze=False)
@@ -122,6 +127,9 @@ def main(argv: list[str] | None = None) -> list[Claim]:
         final = {}
         for a in algos:
             R = np.array([r["returns"] for r in res if r["world"] == w and r["algo"] == a])
+            if not len(R):  # every trial of this pair failed (reported above)
+                final[a] = float("nan")
+                continue
             mean, std = R.mean(0), R.std(0)
             ax.plot(mean, label=a)
             ax.fill_between(np.arange(len(mean)), mean - std, mean + std, alpha=0.2)
@@ -143,7 +151,8 @@ def main(argv: list[str] | None = None) -> list[Claim]:
                             f"exact {final['gp_sarsa']:.1f}", final["lowrank"] <= min(final["spgp_sarsa"],
                                                                                        final["gp_sarsa"]), mode))
     axes[0][0].set_ylabel("total reward per episode")
-    return finish("fig5_6", args.out, fig, ["world", "algo", "episode", "mean_return", "std_return"], rows, claims)
+    return finish("fig5_6", args.out, fig, ["world", "algo", "episode", "mean_return", "std_return"], rows, claims,
+                  [report])
 
 
 if __name__ == "__main__":

@@ -20,7 +20,8 @@ from ..worlds.point import PointRobot
 from ..worlds.ship import START as S_START
 from ..worlds.ship import Ship, tiles
 from .ch6_setups import SETUPS, auv_action
-from .common import Claim, finish, parse, run_trials
+from .common import Claim, finish, parse
+from .sweep import Trial, run_trials
 
 T = 20
 K_P, K_D, W_SHIP = 0.05, 0.5, 0.5
@@ -77,7 +78,7 @@ def main(argv: list[str] | None = None) -> list[Claim]:
     ns, trials, em_iter = ([1, 2], 1, 1) if args.quick else ([1, 2, 5, 10, 15, 20], 3, 5)
     mode = f"{'quick' if args.quick else 'full'}, {trials} trials per N, EM cap {em_iter}"
     jobs = [(w, n, args.seed + 100 * k + n, em_iter) for w in WORLDS for n in ns for k in range(trials)]
-    res = run_trials(trial, jobs, args.workers)
+    res, report = run_trials("fig6_3", trial, [Trial(j, seed=j[2]) for j in jobs], args.sweep)
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, len(WORLDS), figsize=(14, 3.6))
@@ -102,7 +103,7 @@ def main(argv: list[str] | None = None) -> list[Claim]:
             claims.append(Claim(f"{w}: accuracy settles within about 10 trajectories",
                                 f"MSE at N=10 {at10:.3g} vs N=20 {last:.3g} m^2", abs(at10 - last) <= 0.25 * at10,
                                 mode))
-    return finish("fig6_3", args.out, fig, ["world", "N", "mse_x", "mse_y"], rows, claims)
+    return finish("fig6_3", args.out, fig, ["world", "N", "mse_x", "mse_y"], rows, claims, [report])
 
 
 if __name__ == "__main__":

@@ -13,7 +13,8 @@ from __future__ import annotations
 import numpy as np
 
 from .ch6_setups import pg_trial
-from .common import Claim, finish, parse, run_trials
+from .common import Claim, finish, parse
+from .sweep import Trial, run_trials
 
 
 def main(argv: list[str] | None = None) -> list[Claim]:
@@ -25,7 +26,7 @@ def main(argv: list[str] | None = None) -> list[Claim]:
     mode = f"{'quick' if args.quick else 'full'}, {trials} trials, {updates} updates, EM cap {em_iter}"
     jobs = [(w, het, n, updates, args.seed + 1000 * k + n, em_iter, samples, 400)
             for w in ("point", "ship") for het in (True, False) for n in ns for k in range(trials)]
-    res = run_trials(pg_trial, jobs, args.workers)
+    res, report = run_trials("fig6_4", pg_trial, [Trial(j, seed=j[4]) for j in jobs], args.sweep)
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
@@ -34,6 +35,8 @@ def main(argv: list[str] | None = None) -> list[Claim]:
         for het, style in ((True, "-"), (False, "--")):
             for n in ns:
                 curves = np.array([r["returns"] for r in res if r["world"] == w and r["het"] == het and r["N"] == n])
+                if not len(curves):  # every trial of this setting failed (reported above)
+                    continue
                 mean = curves.mean(0)
                 ax.plot(range(len(mean)), mean, style, label=f"{'hetero' if het else 'homo'} N={n}")
                 rows += [[w, "hetero" if het else "homo", n, u, m] for u, m in enumerate(mean)]
@@ -52,7 +55,8 @@ def main(argv: list[str] | None = None) -> list[Claim]:
                                 h > b, mode))
             claims.append(Claim(f"{w}, N={n}: learning with the heteroscedastic model improves the return",
                                 f"{first:.0f} -> {h:.0f}", h > first, mode))
-    return finish("fig6_4", args.out, fig, ["world", "model", "N", "update", "mean_true_return"], rows, claims)
+    return finish("fig6_4", args.out, fig, ["world", "model", "N", "update", "mean_true_return"], rows, claims,
+                  [report])
 
 
 if __name__ == "__main__":

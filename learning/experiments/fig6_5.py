@@ -11,7 +11,8 @@ import numpy as np
 
 from ..worlds.usbl_observed import usbl_std
 from .ch6_setups import SETUPS, pg_trial
-from .common import Claim, finish, parse, run_trials
+from .common import Claim, finish, parse
+from .sweep import Trial, run_trials
 
 
 def path_length(p: np.ndarray) -> float:
@@ -27,15 +28,21 @@ def main(argv: list[str] | None = None) -> list[Claim]:
     updates, em_iter, samples = (2, 1, 3) if args.quick else (10, 5, 10)
     n = 5 if args.quick else 10
     mode = f"{'quick' if args.quick else 'full'}, 1 trial, {updates} updates, N={n}"
-    res = run_trials(pg_trial, [(w, True, n, updates, args.seed, em_iter, samples, 400)
-                                for w in ("point", "ship")], args.workers)
+    res, report = run_trials("fig6_5", pg_trial, [Trial((w, True, n, updates, args.seed, em_iter, samples, 400),
+                                                         seed=args.seed) for w in ("point", "ship")], args.sweep)
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, 2, figsize=(10, 4.4))
     gx, gy = np.meshgrid(np.linspace(20, 120, 60), np.linspace(20, 120, 60))
     noise = np.vectorize(usbl_std)(gx, gy)
     rows, claims = [], []
-    for ax, r in zip(axes, res, strict=True):
+    ran = {r["world"]: r for r in res}
+    for ax, w in zip(axes, ("point", "ship"), strict=True):
+        if w not in ran:  # its trial failed (reported above)
+            ax.set_title(f"{w}: the trial failed")
+            continue
+        r = ran[w]
+        r["paths"] = [np.asarray(p) for p in r["paths"]]
         goal = SETUPS[r["world"]].goal
         ax.contourf(gx, gy, noise, levels=20, cmap="Greys")
         picks = sorted({0, len(r["paths"]) // 2, len(r["paths"]) - 1})
@@ -53,7 +60,7 @@ def main(argv: list[str] | None = None) -> list[Claim]:
                             f"final distance {final_distance(first, goal):.1f} -> {final_distance(last, goal):.1f} m, "
                             f"length {path_length(first):.0f} -> {path_length(last):.0f} m",
                             final_distance(last, goal) < final_distance(first, goal), mode))
-    return finish("fig6_5", args.out, fig, ["world", "update", "t", "x", "y"], rows, claims)
+    return finish("fig6_5", args.out, fig, ["world", "update", "t", "x", "y"], rows, claims, [report])
 
 
 if __name__ == "__main__":

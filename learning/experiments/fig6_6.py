@@ -11,7 +11,8 @@ from __future__ import annotations
 import numpy as np
 
 from .ch6_setups import pg_trial
-from .common import Claim, finish, parse, run_trials
+from .common import Claim, finish, parse
+from .sweep import Trial, run_trials
 
 
 def main(argv: list[str] | None = None) -> list[Claim]:
@@ -20,14 +21,17 @@ def main(argv: list[str] | None = None) -> list[Claim]:
     mode = f"{'quick' if args.quick else 'full'}, {trials} trials, {updates} updates, N={n}, {max_fit} fit points"
     jobs = [("auv", het, n, updates, args.seed + k, em_iter, samples, max_fit) for het in (True, False)
             for k in range(trials)]
-    res = run_trials(pg_trial, jobs, args.workers)
+    res, report = run_trials("fig6_6", pg_trial, [Trial(j, seed=j[4]) for j in jobs], args.sweep)
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(6, 4))
     rows, curves = [], {}
     for het in (True, False):
-        c = np.array([r["returns"] for r in res if r["het"] == het]).mean(0)
-        curves[het] = c
+        runs = [r["returns"] for r in res if r["het"] == het]
+        if not runs:  # every trial of this model failed (reported above): nan claims, no curve
+            curves[het] = np.full(1, np.nan)
+            continue
+        c = curves[het] = np.array(runs).mean(0)
         ax.semilogy(range(len(c)), -c, "-o" if het else "--s", label="heteroscedastic" if het else "homoscedastic")
         rows += [["hetero" if het else "homo", u, v] for u, v in enumerate(c)]
     ax.set_xlabel("policy update")
@@ -44,7 +48,7 @@ def main(argv: list[str] | None = None) -> list[Claim]:
               f"final hetero {h[-1]:.3g}, homo {b[-1]:.3g} vs initial {h[0]:.3g}", h[-1] <= h[0] and b[-1] <= b[0],
               mode),
     ]
-    return finish("fig6_6", args.out, fig, ["model", "update", "mean_true_return"], rows, claims)
+    return finish("fig6_6", args.out, fig, ["model", "update", "mean_true_return"], rows, claims, [report])
 
 
 if __name__ == "__main__":

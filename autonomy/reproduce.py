@@ -1,0 +1,70 @@
+"""`murk reproduce FIG | all`: run one figure's experiment (learning/experiments/FIG.py) or every figure in turn
+on the sweep engine (learning/experiments/sweep, docs/sweeps.md). Exit status: 0 drawn; 1 a sweep that could not
+start, or a figure drawn without some failed trials (or with nothing to draw); 2 an unknown figure or bad option."""
+
+from __future__ import annotations
+
+import importlib
+import sys
+
+from learning.experiments import FIGURES
+from learning.experiments.sweep import SweepError, TrialsFailed
+
+EXIT_INCOMPLETE, EXIT_USAGE = 1, 2
+ALL_DOC = ("Every figure in turn with the same options (the figure-specific ones, such as fig5_6's --episodes, "
+           "are for one figure only). With --ray, one Ray session serves them all.")
+
+
+class ReproduceError(RuntimeError):
+    def __init__(self, message: str, code: int):
+        super().__init__(message)
+        self.code = code
+
+
+def _main(figure: str):
+    if figure not in FIGURES:
+        raise ReproduceError(f"unknown figure {figure!r} (available: {', '.join(FIGURES)}, or all)", EXIT_USAGE)
+    return importlib.import_module(f"learning.experiments.{figure}").main
+
+
+def reproduce_one(figure: str, argv: list[str]) -> None:
+    main = _main(figure)
+    try:
+        main(argv)
+    except (SweepError, TrialsFailed) as exc:
+        raise ReproduceError(str(exc), EXIT_INCOMPLETE) from exc
+
+
+def reproduce_all(argv: list[str]) -> None:
+    """Every figure with the same options. A figure with failed trials does not stop the others (its trials
+    are cached; a re-run computes only the failed ones); the exit status says which were incomplete."""
+    from learning.experiments.common import parse
+
+    args = parse("all", argv, ALL_DOC)  # the options every figure takes: --help, and bad input, stop here
+    try:
+        if args.ray is None:
+            incomplete = _each_figure(argv)
+        else:
+            from learning.experiments.sweep.ray_backend import ray_session
+
+            with ray_session(args.ray, args.workers, args.quiet):
+                incomplete = _each_figure(argv)
+    except SweepError as exc:
+        raise ReproduceError(str(exc), EXIT_INCOMPLETE) from exc
+    print(f"all: {len(FIGURES) - len(incomplete)} of {len(FIGURES)} figures complete"
+          + (f"; incomplete: {', '.join(incomplete)}" if incomplete else ""))
+    if incomplete:
+        raise ReproduceError(f"incomplete: {', '.join(incomplete)} (the failed trials are reported above)",
+                             EXIT_INCOMPLETE)
+
+
+def _each_figure(argv: list[str]) -> list[str]:
+    incomplete = []
+    for figure in FIGURES:
+        print(f"== {figure} ==", flush=True)
+        try:
+            _main(figure)(list(argv))
+        except TrialsFailed as exc:
+            print(f"{figure}: {exc}", file=sys.stderr)
+            incomplete.append(figure)
+    return incomplete

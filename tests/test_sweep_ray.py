@@ -6,6 +6,7 @@ its own pid (never `ray stop`, which would stop every Ray of this user)."""
 from __future__ import annotations
 
 import os
+import secrets
 import shutil
 import signal
 import socket
@@ -19,6 +20,8 @@ import pytest
 from sweeprun import counts, reproduce
 
 HEAD_START_TIMEOUT_S = 60
+# Ray (2.61 on) authenticates with a token; given one, it writes none to ~/.ray/auth_token
+AUTH_TOKEN = secrets.token_hex(32)
 QUICK_FIG5_2 = 6
 
 
@@ -39,9 +42,10 @@ def ray_tmp():
 def _no_cluster_env(ray_tmp: str) -> dict:
     """The environment of a user with no Ray cluster: no RAY_ADDRESS, and Ray's temp folder (where `ray start`
     notes the head it began, for `ray.init("auto")`) an empty one of our own. (`auto` also joins any gcs_server
-    running on this machine: there is none while these tests run, except the head of `ray_head`.)"""
+    running on this machine: there is none while these tests run, except the head of `ray_head`.) Usage stats
+    off, and this module's auth token, shared by the head and the drivers."""
     env = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"}
-    env.update(RAY_USAGE_STATS_ENABLED="0", RAY_TMPDIR=ray_tmp)
+    env.update(RAY_USAGE_STATS_ENABLED="0", RAY_TMPDIR=ray_tmp, RAY_AUTH_TOKEN=AUTH_TOKEN)
     return env
 
 

@@ -15,11 +15,13 @@ class Progress:
         # disable=None: tqdm shows the bar only on a terminal. smoothing=0: the ETA from the mean rate so far,
         # steadier than a moving average when trials differ in length. The rate counts computed trials only.
         self.bar = tqdm(total=total, initial=cached, desc=f"{figure} [{backend}]", unit="trial", file=sys.stderr,
-                        disable=True if quiet else None, smoothing=0, dynamic_ncols=True)
-        self._postfix()
+                        disable=True if quiet else None, smoothing=0, dynamic_ncols=True, postfix=self._counts())
+
+    def _counts(self) -> str:
+        return f"{self.cached} cached, {self.failed} failed"
 
     def _postfix(self) -> None:
-        self.bar.set_postfix_str(f"{self.cached} cached, {self.failed} failed", refresh=False)
+        self.bar.set_postfix_str(self._counts(), refresh=False)
 
     def done(self) -> None:
         self.bar.update(1)

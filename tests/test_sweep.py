@@ -182,6 +182,27 @@ def test_threads_are_pinned_to_the_cpus_a_trial_declares(workers):
     assert [r["pools"] for r in res] == [[1], [2]]
 
 
+def square(config) -> int:
+    return config * config
+
+
+def test_a_damaged_cache_file_is_reported_and_computed_again(tmp_path, caplog):
+    trials = [Trial(k, seed=k) for k in range(3)]
+    opts = SweepOptions(cache=str(tmp_path), quiet=True)
+    res, report = run_trials("squares", square, trials, opts)
+    assert res == [0, 1, 4] and report.computed == 3
+    files = sorted(_cached_files(tmp_path))
+    with open(files[0], "w") as fh:
+        fh.write('{"format": "murk-trial-1", "result": ')  # a file cut short
+    with open(files[1]) as fh:
+        text = fh.read()
+    with open(files[1], "w") as fh:  # another trial's record under this trial's name
+        fh.write(text.replace('"seed": ', '"seed": 1000'))
+    res, report = run_trials("squares", square, trials, opts)
+    assert res == [0, 1, 4] and (report.computed, report.cached) == (2, 1)
+    assert "unreadable cached trial" in caplog.text and "holds another trial" in caplog.text
+
+
 def _on_a_terminal(argv: list[str]) -> str:
     """Everything `murk reproduce ARGV` writes when stdout and stderr are a terminal (a pseudo-terminal here)."""
     master, slave = pty.openpty()

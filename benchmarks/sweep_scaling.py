@@ -1,7 +1,7 @@
 """The sweep engine's scaling: trials per second of fig6_3's full-protocol trials (the point robot, N = 5
 trajectories, EM capped at 5: about two seconds each) at 1 and 2 workers on the local backend (processes) and on
 Ray (`--ray local`: a cluster in this process with 2 CPUs), in one run; and the engine's per-trial overhead on
-Ray against a bare function call (a ~10 ms trial, fig5_3's retention on a 2-step chain, called K times directly
+Ray against a bare function call (a ~15 ms trial, fig5_3's retention on a 2-step chain, called K times directly
 and K times through the engine with one trial in flight). No cache: the numbers are the engine and its backend.
 Efficiency at 2 workers = rate(2) / (2 x rate(1)) on the same backend (the reference is measured in the same
 run). Goal: efficiency >= 0.8 for trials of >= 1 s, overhead <= 50 ms. Prints one JSON line.

@@ -5,9 +5,12 @@ wait for their COMMAND_ACK, parameters, message intervals and the mission protoc
 Identity is 255/191 by default (ArduSub takes MANUAL_CONTROL only from its GCS sysid 255; QGroundControl is
 255/190). Heartbeats go out at 1 Hz and MANUAL_CONTROL at MANUAL_HZ of *vehicle* time from connect on, neutral
 unless a task commands otherwise, and both keep going while the vehicle is silent, so ArduSub's pilot-input
-failsafe never trips. When another ground station's MANUAL_CONTROL appears (a pilot taking over), ours stops and
-`pilot_override` is set until the pilot lets go. Broken vehicle data (NaN / infinite fields, exact duplicates) is
-dropped and counted; a zero time field is stamped at receipt.
+failsafe never trips. With a free-running vehicle they come from a keepalive process of their own
+(autonomy/keepalive.py) that the executor, the recorder and the learners cannot delay, watched by the keepalive
+thread, which takes the work over should the process die; in lockstep they go out from the stepping loop. When
+another ground station's MANUAL_CONTROL appears (a pilot taking over), ours stops and `pilot_override` is set until
+the pilot lets go. Broken vehicle data (NaN / infinite fields, exact duplicates) is dropped and counted; a zero time
+field is stamped at receipt.
 """
 
 from __future__ import annotations
@@ -27,6 +30,7 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
+from .keepalive import KeepaliveProcess  # noqa: E402
 from .vehicle_time import ClockEvent, FreeTime, VehicleTime  # noqa: E402
 
 MANUAL_HZ = 4.0
@@ -34,6 +38,8 @@ HEARTBEAT_HZ = 1.0
 PILOT_RELEASE_S = 1.0  # vehicle seconds without the other pilot's input before we take the sticks back
 TROUBLE_DETAIL = 5  # tracebacks kept per kind of error the link survives (all are counted)
 STALL_S = 0.2  # wall s a partial frame may wait for its next byte
+DUPLICATE_WINDOW = 128  # frames per source searched for an exact repeat: under the 256 of a sequence-number cycle,
+# so a message whose contents do not change (an idle NAV_CONTROLLER_OUTPUT) is never taken for a repeat
 RECEIVE_THREAD, KEEPALIVE_THREAD = "murk-link-rx", "murk-link-tx"
 DECODE_ERRORS = (mavlink.MAVError, struct.error, ValueError, TypeError, IndexError, OverflowError, UnicodeError)
 LOCKSTEP_CMD = mavlink.MAV_CMD_USER_1
@@ -132,14 +138,16 @@ class Link:
         self.mode: str | None = None
         self.armed = False
         self.system_status = 0
-        self.pilot_override = False
-        self.manual_axes = (0, 0, 500, 0)  # x, y, z, r
+        self._override = False
+        self._manual_axes = (0, 0, 500, 0)  # x, y, z, r
         self._pilot_seen_at = -math.inf
+        self._ka_child: KeepaliveProcess | None = None  # the keepalive process, while it runs
+        self._ka_parser = mavlink.MAVLink(None)  # decodes what the keepalive process reports it sent
         self._send_lock = threading.Lock()
         self._waiters: list[_Waiter] = []
         self._waiters_lock = threading.Lock()
-        self._recent: deque[bytes] = deque(maxlen=512)
-        self._recent_set: set[bytes] = set()
+        self._recent: dict[tuple[int, int], deque[bytes]] = {}  # per source: its last DUPLICATE_WINDOW frames
+        self._recent_set: dict[tuple[int, int], set[bytes]] = {}
         self._last_seq: dict[tuple[int, int], int] = {}
         self._pending_seq: dict[tuple[int, int], int] = {}  # a jump waiting for the next frame to confirm it
         self.troubles: deque[LinkTrouble] = deque(maxlen=256)  # errors survived, for the executor to log
@@ -173,10 +181,10 @@ class Link:
         w = _Waiter(probably_vehicle)
         with self._waiters_lock:
             self._waiters.append(w)  # before the receiver starts: the first heartbeat must not slip past
+        self.clock.start(self)  # first: a keepalive process is forked before the receiver thread exists
         rx = threading.Thread(target=self._receive_loop, name=RECEIVE_THREAD, daemon=True)
         rx.start()
         self._threads.append(rx)
-        self.clock.start(self)
         deadline = time.monotonic() + heartbeat_timeout
         try:
             self.clock.settle(self)
@@ -189,6 +197,7 @@ class Link:
                 self._waiters.remove(w)
         hb = w.msg
         self.target_system, self.target_component = hb.get_srcSystem(), hb.get_srcComponent()
+        self._to_keepalive("target", self.target_system, self.target_component)
         if hb.type != mavlink.MAV_TYPE_SUBMARINE:
             warnings.warn(f"the vehicle is not a submarine (MAV_TYPE {hb.type})", stacklevel=2)
         speedup = self.get_param("SIM_SPEEDUP", timeout=2.0)
@@ -197,15 +206,29 @@ class Link:
         return hb
 
     def start_keepalive_thread(self) -> None:
-        """Heartbeats and MANUAL_CONTROL from their own thread (a vehicle whose clock runs on its own)."""
+        """Heartbeats and MANUAL_CONTROL for a vehicle whose clock runs on its own: from a forked keepalive process
+        (autonomy/keepalive.py) where the connection allows, watched by the keepalive thread, which sends them
+        itself where it does not or once the process has died."""
+        try:
+            self._ka_child = KeepaliveProcess.fork(self)
+        except OSError as exc:  # no fork, no socket pair: the thread does the work
+            self._trouble("starting the keepalive process", exc)
+            self._ka_child = None
         tx = threading.Thread(target=self._keepalive_loop, name=KEEPALIVE_THREAD, daemon=True)
         tx.start()
         self._threads.append(tx)
+
+    @property
+    def keepalive_process(self) -> KeepaliveProcess | None:
+        return self._ka_child
 
     def close(self) -> None:
         self._running = False
         for t in self._threads:
             t.join(timeout=2)
+        child, self._ka_child = self._ka_child, None
+        if child is not None:
+            child.stop()
         try:
             self.conn.close()
         except OSError as exc:  # closing a socket the vehicle already dropped
@@ -243,12 +266,15 @@ class Link:
 
     def _trouble(self, what: str, exc: BaseException) -> None:
         """Count and keep an error the link survived; the first few of each kind keep their traceback."""
-        key = (what, type(exc).__name__)
+        self._record_trouble(what, type(exc).__name__, f"{type(exc).__name__}: {exc}",
+                             lambda: "".join(traceback.format_exception(type(exc), exc, exc.__traceback__)))
+
+    def _record_trouble(self, what: str, kind: str, error: str, tb: Callable[[], str]) -> None:
+        key = (what, kind)
         n = self._trouble_counts.get(key, 0) + 1
         self._trouble_counts[key] = n
         if n <= TROUBLE_DETAIL:
-            tb = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))
-            self.troubles.append(LinkTrouble(what, f"{type(exc).__name__}: {exc}", tb, self.clock.now()))
+            self.troubles.append(LinkTrouble(what, error, tb(), self.clock.now()))
 
     def _sequence(self, src: tuple[int, int], seq: int) -> None:
         """Sequence accounting per source. A jump counts as loss only when the next frame continues from it; a
@@ -314,13 +340,15 @@ class Link:
             return
         src = (msg.get_srcSystem(), msg.get_srcComponent())
         buf = bytes(msg.get_msgbuf())
-        if buf in self._recent_set:
+        recent = self._recent.setdefault(src, deque(maxlen=DUPLICATE_WINDOW))
+        recent_set = self._recent_set.setdefault(src, set())
+        if buf in recent_set:
             self.stats.duplicates += 1
             return
-        if len(self._recent) == self._recent.maxlen:
-            self._recent_set.discard(self._recent[0])
-        self._recent.append(buf)
-        self._recent_set.add(buf)
+        if len(recent) == recent.maxlen:
+            recent_set.discard(recent[0])
+        recent.append(buf)
+        recent_set.add(buf)
         self._sequence(src, msg.get_seq())
         if not finite_fields(msg):
             self.stats.hostile += 1
@@ -344,7 +372,7 @@ class Link:
             self.last_critical_text = msg.text
         if kind == "MANUAL_CONTROL" and src[0] == self.sysid and src[1] != self.compid:
             self._pilot_seen_at = now  # another ground station's pilot has the sticks
-            self.pilot_override = True
+            self._set_override(True)
         rec = Received(msg, now, time.time(), time_ok)
         self.latest[kind] = rec
         self._tell_listeners(rec, "in")
@@ -415,11 +443,38 @@ class Link:
             self.stats.sent += 1
         self._tell_listeners(Received(msg, self.clock.now(), time.time()), "out")
 
+    @property
+    def manual_axes(self) -> tuple[int, int, int, int]:
+        """The sticks our MANUAL_CONTROL carries (x, y, z, r)."""
+        return self._manual_axes
+
+    @manual_axes.setter
+    def manual_axes(self, axes) -> None:
+        self._manual_axes = tuple(axes)
+        self._to_keepalive("axes", self._manual_axes)
+
+    @property
+    def pilot_override(self) -> bool:
+        """Another ground station's pilot has the sticks (until PILOT_RELEASE_S of vehicle time without theirs)."""
+        if self._override and self.clock.now() - self._pilot_seen_at > PILOT_RELEASE_S:
+            self._set_override(False)
+        return self._override
+
+    def _set_override(self, on: bool) -> None:
+        changed = on != self._override
+        self._override = on
+        if on or changed:
+            self._to_keepalive("override", on, self._pilot_seen_at)
+
+    def _to_keepalive(self, *record) -> None:
+        child = self._ka_child
+        if child is not None and not child.push(*record):
+            self._record_trouble("telling the keepalive process", "push", f"{record[0]} not delivered",
+                                 lambda: "")
+
     def keepalive(self) -> None:
         """Heartbeat at 1 Hz and MANUAL_CONTROL at MANUAL_HZ of vehicle time, whatever the vehicle is doing."""
         now = self.clock.now()
-        if self.pilot_override and now - self._pilot_seen_at > PILOT_RELEASE_S:
-            self.pilot_override = False
         if now >= self._next_hb:
             self._next_hb = max(self._next_hb + 1.0 / HEARTBEAT_HZ, now)
             self.send(mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
@@ -430,13 +485,42 @@ class Link:
             self.send(mavlink.MAVLink_manual_control_message(self.target_system, x, y, z, r, 0))
 
     def _keepalive_loop(self) -> None:
+        """The keepalive thread: it watches the keepalive process and takes in what it reports; without one (or
+        once it has died) it sends the heartbeats and sticks itself."""
         while self._running:
+            child = self._ka_child
+            if child is not None and child.alive:
+                try:
+                    child.sync(self)
+                    for rec in child.reports(0.05):
+                        self._keepalive_report(rec)
+                except Exception as exc:  # noqa: BLE001 - the process goes on sending whatever we fail at here
+                    self._trouble("watching the keepalive process", exc)
+                    time.sleep(0.05)
+                continue
+            if child is not None:
+                self._ka_child = None
+                self._record_trouble("the keepalive process", "exit", f"exited with code {child.exit_code}: "
+                                     "heartbeats and MANUAL_CONTROL go on from the keepalive thread", lambda: "")
             try:
                 self.keepalive()
             except Exception as exc:  # noqa: BLE001 - a dead socket reconnects (autoreconnect): keep trying, loudly
                 self.stats.keepalive_errors += 1
                 self._trouble("sending heartbeat / MANUAL_CONTROL", exc)
             time.sleep(max(0.002, min(0.05, self.clock.wall_for(1.0 / (4 * MANUAL_HZ)))))
+
+    def _keepalive_report(self, rec: tuple) -> None:
+        """A record from the keepalive process: a frame it sent (logged as ours), or an error it survived."""
+        if rec[0] == "sent":
+            msgs = [m for m in (self._ka_parser.parse_buffer(rec[2]) or []) if m.get_type() != "BAD_DATA"]
+            ago = max(0.0, time.monotonic() - rec[1])
+            for msg in msgs:
+                self.stats.sent += 1
+                self._tell_listeners(Received(msg, max(0.0, self.clock.now() - ago * self.clock.speedup),
+                                              time.time() - ago), "out")
+        elif rec[0] == "trouble":
+            self.stats.keepalive_errors += 1
+            self._record_trouble(rec[1], rec[2].split(":")[0], rec[2], lambda: rec[3])
 
     def sync(self) -> None:
         """Lockstep: a zero-length step. Its ACK comes after everything the vehicle sent before it, so what our

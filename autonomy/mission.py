@@ -18,7 +18,7 @@ The task kinds and their options come from one table (autonomy/tasks/registry.py
     params: {FS_PILOT_INPUT: 2}          # set at preflight
     tasks:
       - {kind: goto, n: 10, e: 0, depth: 3, tolerance: 1.5, timeout: 120}
-      - {kind: goto, lat: 47.3770, lon: 8.5418, depth: 3}
+      - {kind: goto, lat: -35.363161, lon: 149.165330, depth: 3}
       - {kind: hold, duration: 10}
       - {kind: pattern, steps: [{duration: 5, x: 300, z: 500}]}
       - {kind: survey, waypoints: [[0, 10], [10, 10]], depth: 3, via: guided}

@@ -16,7 +16,8 @@ stamps must be a SYSTEM_TIME. Either is a ClockEvent that the executor logs.
 
 What differs:
 - FreeTime extrapolates the last stamp by wall time x speed-up while the vehicle is silent (so timeouts fire
-  during a link loss); heartbeats and MANUAL_CONTROL go out from a keepalive thread; waiting is sleeping; a
+  during a link loss); heartbeats and MANUAL_CONTROL go out from a keepalive process of their own (on a timer of
+  vehicle time, autonomy/keepalive.py), watched by the link's keepalive thread; waiting is sleeping; a
   background job is collected when it is done; a task that overruns its tick is a deadline miss.
 - LockstepTime is the time murk has stepped to; heartbeats and sticks go out from the stepping loop; waiting is
   stepping; a background job is waited for where it is collected (a fixed tick: runs are deterministic); there

@@ -193,8 +193,18 @@ class Client:
         return None
 
 
-def truth_ne(msg, origin=(47.3769, 8.5417)) -> tuple[float, float]:
-    """SIM_STATE lat_int/lon_int -> NED north/east about the default origin (m)."""
+def truth_ne(msg, origin=None) -> tuple[float, float]:
+    """SIM_STATE lat_int/lon_int -> NED north/east about `origin` (lat, lon[, alt]; the simulator's default, CMAC,
+    unless given), m."""
     from vehicle_sim.geodesy import Origin
 
-    return Origin(*origin).to_ne(msg.lat_int / 1e7, msg.lon_int / 1e7)
+    o = Origin() if origin is None else Origin(*origin)
+    return o.to_ne(msg.lat_int / 1e7, msg.lon_int / 1e7)
+
+
+def truth_depth(msg, origin_alt: float | None = None) -> float:
+    """SIM_STATE alt (m AMSL) -> depth below the surface (m), the surface at the origin's altitude (the simulator's
+    default, CMAC's 584 m, unless given)."""
+    from vehicle_sim.geodesy import Origin
+
+    return (Origin().alt if origin_alt is None else origin_alt) - msg.alt

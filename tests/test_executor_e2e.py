@@ -13,6 +13,7 @@ import pytest
 from logread import channel_metadata, events, read_all
 
 from autonomy.nav_feed import Origin
+from vehicle_sim.geodesy import CMAC
 
 MURK = os.path.join(os.path.dirname(sys.executable), "murk")
 ROOT = os.path.dirname(os.path.dirname(__file__))
@@ -116,9 +117,11 @@ def test_pilot_input_failsafe_never_trips_in_guided_or_auto(tmp_path):
     assert "Pilot input failsafe" not in str(topics.get("/log"))
 
 
+# the cut silences murk's sticks too: FS_PILOT_INPUT 1 (warn) so that the GCS failsafe's depth hold is what acts
+# (ArduSub's default 2 would disarm the vehicle 3 s into the cut)
 MISSION_LINK = """
 name: link_cut
-params: {FS_GCS_ENABLE: 3}
+params: {FS_GCS_ENABLE: 3, FS_PILOT_INPUT: 1}
 safety: {geofence: {radius: 100}, link_loss: {action: ACTION, timeout: 30}}
 tasks:
   - {kind: goto, n: 0, e: 0, depth: 2, tolerance: 1.0}
@@ -205,7 +208,7 @@ tasks:
         tr = truth.get(round(t, 1))
         if tr is not None and t - t0 >= 30:
             dr_err.append((d["x"] - tr[0]) ** 2 + (d["y"] - tr[1]) ** 2)
-    origin = Origin(47.3769, 8.5417, 0.0)
+    origin = Origin(*CMAC)  # the embedded simulator's default origin
     for t, d in topics["/mavlink/1/220/GPS_INPUT"]:
         tr = truth.get(round(t, 1))
         if tr is not None and t - t0 >= 30:

@@ -147,7 +147,7 @@ def test_twenty_thousand_hostile_frames_into_the_sim():
                  mavlink.MAVLink_set_position_target_local_ned_message(0, 1, 1, 1, 0b110111111000, 5, 0, 2, 0, 0, 0,
                                                                        0, 0, 0, 0, 0),
                  mavlink.MAVLink_param_set_message(1, 1, b"SIM_BUOYANCY", 1.0, 9),
-                 mavlink.MAVLink_mission_item_int_message(1, 1, 1, 3, 16, 0, 1, 0, 0, 0, 0, 473769000, 85417000, -2,
+                 mavlink.MAVLink_mission_item_int_message(1, 1, 1, 3, 16, 0, 1, 0, 0, 0, 0, -353632610, 1491652300, -2,
                                                           0)]
         for m in valid:
             m.pack(enc)
@@ -213,7 +213,7 @@ def test_twenty_thousand_hostile_frames_into_the_link(tmp_path):
         mut = Mutator(31)
         good = [mavlink.MAVLink_attitude_message(1000, 0, 0, 0.3, 0, 0, 0),
                 mavlink.MAVLink_vision_position_delta_message(1000, 200000, [0, 0, 0], [0.1, 0, 0], 100),
-                mavlink.MAVLink_gps_input_message(0, 0, 56, 0, 0, 3, 473769000, 85417000, -2.0, 1, 1, 0, 0, 0, 0,
+                mavlink.MAVLink_gps_input_message(0, 0, 56, 0, 0, 3, -353632610, 1491652300, -2.0, 1, 1, 0, 0, 0, 0,
                                                   1.2, 1.2, 10, 0)]
         for i in range(40):
             v.send(b"".join(mut.frames(500, 1, 1 if i % 2 else 197, good)))

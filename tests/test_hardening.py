@@ -18,6 +18,8 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from simclient import Client, SimProcess
 from wireproxy import WireProxy
 
+from vehicle_sim.geodesy import CMAC
+
 MURK = os.path.join(os.path.dirname(sys.executable), "murk")
 MISSION = """
 name: hostile
@@ -174,7 +176,7 @@ def alive(c: Client) -> bool:
     return any(m.get_type() == "HEARTBEAT" for m in msgs) and c.get_param("SIM_BUOYANCY") == pytest.approx(1.5)
 
 
-@pytest.mark.parametrize("lat, lon", [(90.0, 0.0), (-90.0, 180.0), (-35.0, -170.0), (47.3770, 8.5418)])
+@pytest.mark.parametrize("lat, lon", [(90.0, 0.0), (-90.0, 180.0), (-35.0, -170.0), (-35.363161, 149.165330)])
 def test_origin_anywhere_on_earth_never_crashes_the_sim(client, lat, lon):
     client.run(2.0)
     client.send(mavlink.MAVLink_set_gps_global_origin_message(1, int(lat * 1e7), int(lon * 1e7), 0, 0))
@@ -182,7 +184,7 @@ def test_origin_anywhere_on_earth_never_crashes_the_sim(client, lat, lon):
     assert alive(client)
     origin = client.latest("GPS_GLOBAL_ORIGIN")
     moved = abs(origin.latitude - int(lat * 1e7)) < 10
-    far = abs(lat - 47.3769) > 1 or abs(lon - 8.5417) > 1
+    far = abs(lat - CMAC[0]) > 1 or abs(lon - CMAC[1]) > 1  # the default origin
     assert moved != far  # a datum 1000s of km away is refused (STATUSTEXT), a near one is taken
     if far:
         texts = [s.msg.text for s in client.of_type("STATUSTEXT")]
@@ -192,7 +194,7 @@ def test_origin_anywhere_on_earth_never_crashes_the_sim(client, lat, lon):
 def test_every_parameter_at_its_limits_and_beyond(client):
     from vehicle_sim.params import SPECS
 
-    skip = {"SYSID_THISMAV", "MAV_GCS_SYSID", "SIM_SPEEDUP"}  # identity: the client would stop being heard
+    skip = {"MAV_SYSID", "MAV_GCS_SYSID", "SIM_SPEEDUP"}  # identity: the client would stop being heard
     link_faults = {"SIM_PAUSE_S", "SIM_LOSS_UP", "SIM_LOSS_DN", "SIM_LATENCY_MS"}  # no answer while on
     client.run(1.0)
     for spec in SPECS.values():

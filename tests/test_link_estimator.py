@@ -77,7 +77,7 @@ def test_hostile_duplicate_and_zero_time_messages(fake):
         fake.send(nan_att)
         good = fake.send(mavlink.MAVLink_attitude_message(1500, 0.1, 0, 0.5, 0, 0, 0))
         fake.send(None, raw=good)  # an exact duplicate (same sequence number and payload)
-        gps = mavlink.MAVLink_gps_input_message(0, 0, 8 | 16 | 32, 0, 0, 3, 473769000, 85417000, -2.0, 1, 1, 0, 0, 0,
+        gps = mavlink.MAVLink_gps_input_message(0, 0, 8 | 16 | 32, 0, 0, 3, -353632610, 1491652300, -2.0, 1, 1, 0, 0, 0,
                                                 0, 1.2, 1.2, 10, 0)
         fake.send(gps, comp=220)
         time.sleep(0.5)

@@ -55,7 +55,7 @@ def test_malformed_mission_is_one_clear_line(tmp_path, text, line, fragments):
 
 def _plan(frame=3, alt=-3.0):
     items = [{"type": "SimpleItem", "command": 16, "frame": frame, "doJumpId": i + 1,
-              "params": [0, 0, 0, None, 47.3769 + 1e-4 * i, 8.5417, alt]} for i in range(3)]
+              "params": [0, 0, 0, None, -35.363261 + 1e-4 * i, 149.165230, alt]} for i in range(3)]
     return json.dumps({"fileType": "Plan", "version": 1, "mission": {"items": items}}, indent=2)
 
 
@@ -76,7 +76,7 @@ def test_plan_waypoints_are_read(tmp_path):
     m.write_text("name: x\ntasks:\n  - {kind: survey, plan: s.plan, depth: 3}\n")
     mission = load_mission(str(m))
     wps = mission.tasks[0].options["waypoints"]
-    assert len(wps) == 3 and wps[1]["lat"] == pytest.approx(47.3770)
+    assert len(wps) == 3 and wps[1]["lat"] == pytest.approx(-35.363161)
 
 
 def test_murk_run_exits_2_with_one_line_and_no_traceback(tmp_path):

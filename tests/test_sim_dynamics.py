@@ -4,12 +4,12 @@ import math
 
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
-from simclient import Client, SimProcess, truth_ne
+from simclient import Client, SimProcess, truth_depth, truth_ne
 
 from vehicle_sim.coefficients import HULL
-from vehicle_sim.thrusters import body_wrench, thrust_from_pwm
+from vehicle_sim.thrusters import body_wrench, motor_thrusts
 
-CALM = {"SIM_CURR_VAR": 0.0}
+CALM = {"SIM_CURR_VAR": 0.0, "FS_PILOT_INPUT": 0}  # the clients arm before they stream MANUAL_CONTROL
 
 
 def steady_speed(force: float, lin: float, quad: float) -> float:
@@ -43,7 +43,7 @@ def test_steady_surge_speed_solves_damping_equation(x):
     with SimProcess(seed=2, params=CALM) as sim:
         c = armed_client(sim)
         c.run(25.0, manual=(x, 0, 500, 0))
-        fx, fy, _, _ = body_wrench([thrust_from_pwm(p) for p in servo_pwms(c)])
+        fx, fy, _, _ = body_wrench(motor_thrusts(servo_pwms(c)))
         u_expected = steady_speed(fx, HULL.x_u, HULL.x_uu)
         u, v = body_speed(c.latest("SIM_STATE"))
         print(f"surge x={x}: thrust {fx:.2f} N, steady u {u:.3f} m/s, Wu (2018) damping root {u_expected:.3f} m/s")
@@ -57,15 +57,15 @@ def test_heave_reverse_weaker_than_forward():
         with SimProcess(seed=2, params=CALM, extra=["--start", "0,0,20"]) as sim:
             c = armed_client(sim)
             c.run(6.0, manual=(0, 0, z, 0))
-            pwm = servo_pwms(c)
-            thrust_each = thrust_from_pwm(pwm[4])
-            net_down = -2 * thrust_each - 1.5  # vertical thrusters push up for positive thrust; +1.5 N buoyancy
+            thrust_each = motor_thrusts(servo_pwms(c))[4]
+            net_down = 2 * thrust_each - 1.5  # a positive vertical output pushes down; +1.5 N buoyancy
             speeds[name] = (c.latest("SIM_STATE").vd, steady_speed(net_down, HULL.z_w, HULL.z_ww), thrust_each)
     up, down = speeds["up"], speeds["down"]
     print(f"heave: up {up[0]:.3f} vs {up[1]:.3f} m/s ({up[2]:.1f} N/thruster), "
           f"down {down[0]:.3f} vs {down[1]:.3f} m/s ({down[2]:.1f} N/thruster)")
     assert up[0] == pytest.approx(up[1], rel=0.05) and down[0] == pytest.approx(down[1], rel=0.05)
-    assert abs(down[2]) < abs(up[2]) and abs(down[0]) < abs(up[0])  # same PWM offset, reverse is weaker
+    # same PWM offset; ascending uses the thrusters' stronger direction (coefficients.Frame.efficient)
+    assert abs(down[2]) < abs(up[2]) and abs(down[0]) < abs(up[0])
 
 
 def test_deadband_near_1500us():
@@ -91,7 +91,7 @@ def test_thrust_step_response_time_constant():
         c.run(3.0, step_ms=20, manual=(1000, 0, 500, 0))
         states = [s for s in c.of_type("SIM_STATE", start)]
         pwm = servo_pwms(c)
-        x_ss = body_wrench([thrust_from_pwm(p) for p in pwm])[0]
+        x_ss = body_wrench(motor_thrusts(pwm))[0]
         m_u = HULL.mass - HULL.x_udot
         forces, prev_u = [], 0.0
         for s in states:
@@ -116,16 +116,18 @@ def test_drift_with_the_current_at_zero_thrust():
 
 
 def test_alt_hold_forward_and_yaw_clockwise_only_from_the_gcs_sysid():
+    # FS_PILOT_INPUT 0: our client stops its sticks while the other station sends its own
     with SimProcess(seed=2, params=CALM, extra=["--start", "0,0,5"]) as sim:
         c = armed_client(sim, "ALT_HOLD")
-        d0 = -c.latest("SIM_STATE").alt
+        d0 = truth_depth(c.latest("SIM_STATE"))
         c.run(15.0, manual=(500, 0, 500, 0))
         ss = c.latest("SIM_STATE")
         assert truth_ne(ss)[0] > 4.0
-        depths = [-s.msg.alt for s in c.of_type("SIM_STATE")[-150:]]
+        depths = [truth_depth(s.msg) for s in c.of_type("SIM_STATE")[-150:]]
         assert max(abs(d - d0) for d in depths) < 0.2
         yaw0 = ss.yaw
-        c.run(1.0, manual=(0, 0, 500, 500))
+        # a 0.25 rad/s yaw-rate demand for 1.5 s (no Munk moment to help the turn: vehicle_sim/dynamics.py)
+        c.run(1.5, manual=(0, 0, 500, 500))
         assert 0.2 < (c.latest("SIM_STATE").yaw - yaw0) % (2 * math.pi) < math.pi  # clockwise = yaw increases
         # the same input from another ground station's sysid is ignored
         other = Client(sim.port, sysid=254, compid=190)
@@ -154,9 +156,9 @@ def test_rc_channels_override_3_to_6():
         yaw0 = ss.yaw
         c.run(1.0, every_step=lambda cl: rc(1500, 1650, 1500, 1500))
         assert 0.2 < (c.latest("SIM_STATE").yaw - yaw0) % (2 * math.pi) < math.pi
-        d0 = -c.latest("SIM_STATE").alt
+        d0 = truth_depth(c.latest("SIM_STATE"))
         c.run(3.0, every_step=lambda cl: rc(1300, 1500, 1500, 1500))
-        assert -c.latest("SIM_STATE").alt > d0 + 0.5  # throttle below neutral dives
+        assert truth_depth(c.latest("SIM_STATE")) > d0 + 0.5  # throttle below neutral dives
 
 
 def test_guided_position_and_velocity_targets():

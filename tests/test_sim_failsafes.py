@@ -1,7 +1,7 @@
 """ArduSub's GCS and pilot-input failsafes, their actions, and which sysid they follow (lockstep)."""
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
-from simclient import Client, SimProcess
+from simclient import Client, SimProcess, truth_depth
 
 
 def armed(sim, **kw) -> Client:
@@ -26,7 +26,10 @@ def test_gcs_loss_disarms_after_timeout():
         hb = c.latest("HEARTBEAT")
         assert not hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED
         assert hb.system_status == mavlink.MAV_STATE_CRITICAL
-        assert "GCS Failsafe" in texts(c, start)
+        assert "MYGCS: 255, heartbeat lost" in texts(c, start)  # ArduSub's text (failsafe.cpp)
+        assert "Disarming motors" in texts(c, start)
+        c.run(2.0)  # the GCS is back
+        assert "GCS Failsafe Cleared" in texts(c, start)
 
 
 def test_gcs_loss_action_depth_hold():
@@ -89,6 +92,7 @@ def test_leak_failsafe_surfaces():
         c.set_param("SIM_LEAK", 1)
         c.run(15.0, manual=(0, 0, 500, 0))
         hb = c.latest("HEARTBEAT")
-        assert hb.custom_mode == 9 and hb.system_status == mavlink.MAV_STATE_CRITICAL
-        assert -c.latest("SIM_STATE").alt < 0.3
+        # a leak is not among ArduSub's any_failsafe_triggered(): the vehicle surfaces without reporting CRITICAL
+        assert hb.custom_mode == 9 and hb.system_status == mavlink.MAV_STATE_ACTIVE
+        assert truth_depth(c.latest("SIM_STATE")) < 0.3
         assert "Leak Detected" in texts(c)

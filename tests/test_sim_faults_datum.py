@@ -40,7 +40,9 @@ def test_sensor_dropout_windows(client):
 
 
 def test_battery_failsafe_surfaces():
-    with SimProcess(seed=4, params={"FS_BATT_ENABLE": 3, "SIM_BATT_DRAIN": 3000, "FS_PILOT_INPUT": 0},
+    # FS_BATT_ENABLE (ArduSub 4.5's name) is an alias of BATT_FS_LOW_ACT; ArduSub's BATT_LOW_VOLT default is 0 (off)
+    with SimProcess(seed=4, params={"FS_BATT_ENABLE": 3, "BATT_LOW_VOLT": 14.0, "SIM_BATT_DRAIN": 3000,
+                                    "FS_PILOT_INPUT": 0},
                     extra=["--start", "0,0,4"]) as sim:
         c = Client(sim.port)
         c.run(3.0)
@@ -49,24 +51,25 @@ def test_battery_failsafe_surfaces():
         c.run(40.0, manual=(0, 0, 500, 0))
         hb = c.latest("HEARTBEAT")
         assert hb.custom_mode == 9 and hb.system_status == mavlink.MAV_STATE_CRITICAL
-        assert any("Battery failsafe" in s.msg.text for s in c.of_type("STATUSTEXT"))
+        assert any(s.msg.text.startswith("Battery 1 is low") for s in c.of_type("STATUSTEXT"))
+        assert c.get_param("BATT_FS_LOW_ACT") == 3
 
 
 def test_datum_messages_and_moving_the_origin(client):
     client.drain()
-    origin = client.latest("GPS_GLOBAL_ORIGIN")  # sent to every newcomer
-    assert (origin.latitude, origin.longitude) == (473769000, 85417000)
+    origin = client.latest("GPS_GLOBAL_ORIGIN")  # sent to every newcomer: ArduPilot SITL's CMAC by default
+    assert (origin.latitude, origin.longitude, origin.altitude) == (-353632610, 1491652300, 584000)
     start = len(client.log)
     assert client.command(mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_HOME_POSITION).result == 0
-    assert client.of_type("HOME_POSITION", start)[0].msg.latitude == 473769000
+    assert client.of_type("HOME_POSITION", start)[0].msg.latitude == -353632610
     assert client.command(mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION).result == 0
     assert client.of_type("AUTOPILOT_VERSION", start)
     client.run(2.0)
     lat0 = client.latest("SIM_STATE").lat_int
     start = len(client.log)
-    client.send(mavlink.MAVLink_set_gps_global_origin_message(1, 473770000, 85417000, 0, 0))  # ~11 m north
+    client.send(mavlink.MAVLink_set_gps_global_origin_message(1, -353631610, 1491652300, 584000, 0))  # ~11 m north
     client.drain(quiet=0.3)
-    assert client.of_type("GPS_GLOBAL_ORIGIN", start)[0].msg.latitude == 473770000
+    assert client.of_type("GPS_GLOBAL_ORIGIN", start)[0].msg.latitude == -353631610
     client.run(1.0)
     ss, lp = client.latest("SIM_STATE"), client.latest("LOCAL_POSITION_NED")
     assert abs(ss.lat_int - lat0) <= 2  # the vehicle stays where it is in the world

@@ -6,13 +6,13 @@ import statistics
 import numpy as np
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
-from simclient import Client, SimProcess, truth_ne
+from simclient import Client, SimProcess, truth_depth, truth_ne
 
 from vehicle_sim.geodesy import Origin
 from vehicle_sim.sensors.usbl import SOUND_SPEED, usbl_sigma
 
 QUIET = {"SR0_EXT_STAT": 0, "SR0_RC_CHAN": 0, "SR0_RAW_SENS": 0, "SR0_EXTRA2": 0, "SR0_EXTRA3": 0,
-         "SIM_CURR_VAR": 0.0}
+         "SIM_CURR_VAR": 0.0, "FS_PILOT_INPUT": 0}  # the clients stream no MANUAL_CONTROL before they arm
 DRIFT_BAND = (1.0, 2.0)  # m after 120 s: "about 1 m of drift every 1-2 minutes" (dissertation 5.5.4)
 RUNS = 24
 
@@ -70,7 +70,7 @@ def usbl_errors(start_ned, params, seed, seconds=210.0):
         c.run(seconds, step_ms=1000)
         ss = c.latest("SIM_STATE")  # disarmed, calm: the vehicle floats where it started
         n, e = truth_ne(ss)
-        d = -ss.alt
+        d = truth_depth(ss)
         fixes = [s.msg for s in c.of_type("GPS_INPUT")]
         c.close()
     rel = (n, e, d)

@@ -5,6 +5,10 @@ the pressure sensor corrects (a complementary alpha-beta filter). Horizontal pos
 position deltas rotated by the estimated heading, so it drifts exactly as the DVL does; with SIM_AP_USBL = 1 each
 USBL fix also pulls it back by a scalar Kalman gain. A position exists once the DVL has delivered WARMUP_REPORTS
 locked reports, and is lost after LOCK_TIMEOUT s without one (GUIDED, AUTO and POSHOLD need it).
+
+The EKF's normalised velocity variance (what ArduSub's EKF failsafe compares with FS_EKF_THRESH) is modelled as the
+time since the last locked DVL report over LOCK_TIMEOUT: 0 while the DVL aids, 1 when the position is given up.
+The DVL's range to the floor (its DISTANCE_SENSOR) is the rangefinder that SURFTRAK and terrain frames use.
 """
 
 from __future__ import annotations
@@ -33,11 +37,22 @@ class ApEstimate:
         self.var = 1.0  # horizontal position variance, m^2
         self.locked_reports = 0
         self.last_lock = -math.inf
+        self.altitude: float | None = None  # m above the floor from the last locked DVL report
         self._heading_init = False
         self._depth_init = False
 
     def has_position(self, now: float) -> bool:
         return self.locked_reports >= WARMUP_REPORTS and now - self.last_lock <= LOCK_TIMEOUT
+
+    def velocity_variance(self, now: float) -> float:
+        """Normalised velocity variance: 0 before velocity aiding has started and while the DVL aids."""
+        if self.locked_reports == 0:
+            return 0.0
+        return max(0.0, now - self.last_lock) / LOCK_TIMEOUT
+
+    def rangefinder(self, now: float) -> float | None:
+        """Altitude above the floor (m) while the DVL holds bottom lock, else None."""
+        return self.altitude if now - self.last_lock <= LOCK_TIMEOUT else None
 
     def attitude(self, compass: float, gyro_r: float, dt: float) -> None:
         if not self._heading_init:
@@ -57,9 +72,10 @@ class ApEstimate:
         self.vd += DEPTH_BETA * res / dt
 
     def dvl(self, now: float, delta: tuple[float, float, float], velocity: tuple[float, float, float],
-            locked: bool, dt: float) -> None:
+            locked: bool, dt: float, altitude: float | None = None) -> None:
         if not locked:
             return
+        self.altitude = altitude
         c, s = math.cos(self.psi), math.sin(self.psi)
         self.n += c * delta[0] - s * delta[1]
         self.e += s * delta[0] + c * delta[1]

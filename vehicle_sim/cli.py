@@ -10,7 +10,7 @@ import argparse
 import signal
 import sys
 
-from .geodesy import Origin
+from .geodesy import CMAC, Origin
 from .params import SPECS, ParamError, Params, parse_assignment
 
 
@@ -58,8 +58,8 @@ def build_parser(prog: str = "murk sim") -> argparse.ArgumentParser:
                     help="TCP server address (port 0 picks a free one)")
     ap.add_argument("--out", type=_udp_out, action="append", metavar="udpout:HOST:PORT",
                     help="UDP destination, repeatable; 'none' for no UDP (default udpout:127.0.0.1:14550)")
-    ap.add_argument("--origin", type=_floats(2, 3), default=[47.3769, 8.5417, 0.0], metavar="LAT,LON[,ALT]",
-                    help="EKF origin (degrees, m AMSL of the surface)")
+    ap.add_argument("--origin", type=_floats(2, 3), default=list(CMAC), metavar="LAT,LON[,ALT]",
+                    help="EKF origin (degrees, m AMSL of the surface); ArduPilot SITL's CMAC by default")
     ap.add_argument("--start", type=_floats(3, 4), default=[0.0, 0.0, 0.0, 0.0], metavar="N,E,D[,YAW]",
                     help="start position in NED metres and heading in degrees")
     ap.add_argument("--param", action="append", default=[], metavar="NAME=VALUE", help="set a vehicle parameter")
@@ -110,9 +110,11 @@ def main(argv: list[str] | None = None, prog: str = "murk sim") -> int:
 
     signal.signal(signal.SIGTERM, on_term)
     clock = "lockstep" if args.lockstep else f"speed-up {args.speedup:g}"
-    print(f"{prog}: BlueROV2 (ArduSub-like) sysid {int(server.v.p['SYSID_THISMAV'])}, seed {args.seed}, {clock}")
+    print(f"{prog}: BlueROV2 (ArduSub-like) sysid {int(server.v.p['MAV_SYSID'])}, seed {args.seed}, {clock}")
     for line in server.endpoints():
         print(f"  {line}")
+    if not args.lockstep and args.speedup != 1.0:
+        print(f"  {speedup_warning(args.speedup, server.v.p)}", flush=True)
     print("  Ctrl-C to stop", flush=True)
     try:
         server.serve_forever()
@@ -120,5 +122,17 @@ def main(argv: list[str] | None = None, prog: str = "murk sim") -> int:
         pass
     finally:
         server.close()
-    print(f"{prog}: stopped at vehicle time {server.v.time:.1f} s", flush=True)
+    gaps = server.v.autopilot.pilot_gaps
+    print(f"{prog}: stopped at vehicle time {server.v.time:.1f} s; pilot input: {gaps.count} messages, largest gap "
+          f"while armed {gaps.largest:.2f} s (at {gaps.at:.1f} s)", flush=True)
     return 0
+
+
+def speedup_warning(speedup: float, params: Params) -> str:
+    """What a ground station on wall time does to a vehicle whose clock runs at `speedup`."""
+    gcs_s, pilot_s = params["FS_GCS_TIMEOUT"], params["FS_PILOT_TIMEOUT"]
+    return (f"warning: vehicle time runs at {speedup:g}x wall time. A ground station that keeps wall time "
+            f"(QGroundControl, MAVProxy) sends its heartbeats {speedup:g}x too rarely in vehicle time: the GCS "
+            f"failsafe (FS_GCS_TIMEOUT {gcs_s:g} s = {gcs_s / speedup:.2g} s of wall time) and the pilot-input "
+            f"failsafe (FS_PILOT_TIMEOUT {pilot_s:g} s = {pilot_s / speedup:.2g} s) will trip. Fly it with murk, "
+            f"which keeps vehicle time, or use --speedup 1 for a wall-time ground station.")

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import time
 
-MAX_DEBT_WALL_S = 0.5  # free-running and behind by more than this much wall time: drop the debt, never burst
+MAX_DEBT_S = 0.5  # vehicle s: free-running and further behind than this, drop the debt (run slower), never burst
 
 
 class FreeClock:
@@ -21,7 +21,7 @@ class FreeClock:
         """The vehicle time it should be now; re-anchors when the simulator has fallen too far behind."""
         now = time.monotonic()
         target = self._veh0 + (now - self._wall0) * self.speedup
-        if (target - vehicle_time) / self.speedup > MAX_DEBT_WALL_S:
+        if target - vehicle_time > MAX_DEBT_S:
             self._wall0, self._veh0 = now, vehicle_time
             target = vehicle_time
         return target

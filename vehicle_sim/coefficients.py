@@ -55,29 +55,34 @@ class T200:
 
 @dataclass(frozen=True)
 class Frame:
-    """The vectored frame: four horizontal thrusters at 45 degrees and two vertical ones.
+    """The vectored frame: four horizontal thrusters at 45 degrees and two vertical ones, numbered and mixed as
+    ArduSub's AP_Motors6DOF SUB_FRAME_VECTORED.
 
     Each horizontal thruster: position (x forward, y right) in metres and the unit direction (body FRD) along which
-    positive thrust pushes the vehicle. Vertical thrusters push up (-z) for positive thrust.
+    a positive motor output pushes the vehicle; the vertical thrusters push down (+z) for a positive output.
+    `efficient` is the output sign at which each T200 delivers its stronger (forward) thrust: the propellers are
+    mounted so that driving forward and ascending use the strong direction of every thruster (a mounting choice of
+    murk's: ArduSub SITL's thrusters are symmetric and need none; see docs/simulator.md).
     """
 
     horizontal: tuple = (
-        ((0.156, 0.111), (0.7071, -0.7071)),  # 1 front right
-        ((0.156, -0.111), (0.7071, 0.7071)),  # 2 front left
-        ((-0.156, 0.111), (-0.7071, -0.7071)),  # 3 rear right
-        ((-0.156, -0.111), (-0.7071, 0.7071)),  # 4 rear left
+        ((0.156, 0.111), (-0.7071, 0.7071)),  # 1 front right
+        ((0.156, -0.111), (-0.7071, -0.7071)),  # 2 front left
+        ((-0.156, 0.111), (0.7071, 0.7071)),  # 3 rear right
+        ((-0.156, -0.111), (0.7071, -0.7071)),  # 4 rear left
     )
     vertical_y: tuple = (0.218, -0.218)  # 5 right, 6 left
-    # ArduSub-style mixing factors per motor for (forward, lateral, throttle-up, yaw-clockwise), derived from the
-    # geometry above (sign of each thruster's contribution to each axis).
+    # AP_Motors6DOF's SUB_FRAME_VECTORED factors per motor, in murk's order (forward, lateral, throttle-up,
+    # yaw-clockwise); ArduSub's table lists them as (roll, pitch, yaw, throttle, forward, lateral).
     factors: tuple = field(default=(
-        (1.0, -1.0, 0.0, -1.0),
-        (1.0, 1.0, 0.0, 1.0),
-        (-1.0, -1.0, 0.0, 1.0),
-        (-1.0, 1.0, 0.0, -1.0),
-        (0.0, 0.0, 1.0, 0.0),
-        (0.0, 0.0, 1.0, 0.0),
+        (-1.0, 1.0, 0.0, 1.0),
+        (-1.0, -1.0, 0.0, -1.0),
+        (1.0, 1.0, 0.0, -1.0),
+        (1.0, -1.0, 0.0, 1.0),
+        (0.0, 0.0, -1.0, 0.0),
+        (0.0, 0.0, -1.0, 0.0),
     ))
+    efficient: tuple = (-1, -1, 1, 1, -1, -1)
 
 
 HULL = Hull()

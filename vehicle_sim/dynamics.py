@@ -1,12 +1,18 @@
 """BlueROV2-class rigid body in surge, sway, heave and yaw (roll and pitch held level), in a current.
 
-Fossen's (2011) equations with diagonal rigid-body + added mass M, the added-mass Coriolis terms, linear +
+Fossen's (2011) equations with diagonal rigid-body + added mass M, the rigid-body Coriolis terms, linear +
 quadratic damping D(nu_r) on the water-relative velocity nu_r = nu - nu_c, and the net buoyancy:
 
-    (m - X_udot) du_r/dt = X + (m - Y_vdot) v_r r + X_u u_r + X_u|u| |u_r| u_r
-    (m - Y_vdot) dv_r/dt = Y - (m - X_udot) u_r r + Y_v v_r + Y_v|v| |v_r| v_r
+    (m - X_udot) du_r/dt = X + m v_r r + X_u u_r + X_u|u| |u_r| u_r
+    (m - Y_vdot) dv_r/dt = Y - m u_r r + Y_v v_r + Y_v|v| |v_r| v_r
     (m - Z_wdot) dw/dt   = Z - B_net + Z_w w + Z_w|w| |w| w
-    (I_z - N_rdot) dr/dt = N + (Y_vdot - X_udot) u_r v_r + N_r r + N_r|r| |r| r
+    (I_z - N_rdot) dr/dt = N + N_r r + N_r|r| |r| r
+
+The added-mass Coriolis matrix C_A is left out: with Wu's (2018) added masses its Munk moment
+(Y_vdot - X_udot) u_r v_r turns a vehicle translating diagonally at about 1 rad/s (MANUAL, forward and lateral
+sticks, no heading hold), which neither ArduSub SITL's submarine model nor BlueROV2 pilots see; Wu identified each
+axis on its own, so that coupling of this bluff frame was never measured (docs/simulator.md). C_RB keeps the
+kinematic coupling of a turning body and, like C_A, does no work.
 
 The current is steady in NED plus a slow Gauss-Markov variation per horizontal axis; its own acceleration is
 neglected (it varies over minutes). Integration: fixed step, damping implicit (stable at the 50 Hz step for the
@@ -87,10 +93,10 @@ class RigidBody:
         fx, fy, fz, mz = wrench
         u_r, v_r, w, r = s.u_r, s.v_r, s.w, s.r
         # explicit coupling forces, implicit damping: m (x' - x) / dt = F - d(|x|) x'
-        cx = fx + self.m_v * v_r * r
-        cy = fy - self.m_u * u_r * r
+        cx = fx + h.mass * v_r * r
+        cy = fy - h.mass * u_r * r
         cz = fz - self.net_buoyancy
-        cn = mz + (h.y_vdot - h.x_udot) * u_r * v_r
+        cn = mz
         u_new = (self.m_u * u_r + dt * cx) / (self.m_u + dt * (-h.x_u - h.x_uu * abs(u_r)))
         v_new = (self.m_v * v_r + dt * cy) / (self.m_v + dt * (-h.y_v - h.y_vv * abs(v_r)))
         w_new = (self.m_w * w + dt * cz) / (self.m_w + dt * (-h.z_w - h.z_ww * abs(w)))

@@ -9,11 +9,17 @@ EARTH_RADIUS = 6378137.0  # m, WGS-84 equatorial
 MIN_LON_SCALE = 0.01  # ArduPilot's longitude_scale floor: east metres per degree never vanish near a pole
 
 
+CMAC = (-35.363261, 149.165230, 584.0)  # ArduPilot SITL's default location (the home of QGC's ArduSub test plan)
+
+
 @dataclass
 class Origin:
-    lat: float = 47.3769  # degrees
-    lon: float = 8.5417
-    alt: float = 0.0  # m AMSL of the water surface
+    """The EKF origin: latitude, longitude (degrees) and the altitude of the water surface (m AMSL); murk's
+    default is ArduPilot SITL's, CMAC."""
+
+    lat: float = CMAC[0]
+    lon: float = CMAC[1]
+    alt: float = CMAC[2]
 
     def to_latlon(self, n: float, e: float) -> tuple[float, float]:
         lat = self.lat + math.degrees(n / EARTH_RADIUS)

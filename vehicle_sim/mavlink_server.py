@@ -2,8 +2,15 @@
 several clients at once, MAVLink 2 (ardupilotmega), one event loop that owns vehicle time.
 
 Every client's bytes go through its own parser; bytes that are not MAVLink, frames with bad checksums and
-messages that do not decode are dropped and counted. Everything the vehicle sends goes to every client, through
-the fault injector (link pause, one-way loss, latency); the lockstep step and its acknowledgement always pass.
+messages that do not decode are dropped and counted. Telemetry and status texts go to every link; an answer
+(COMMAND_ACK, a requested PARAM_VALUE, a mission transfer, a requested message) goes only to the link the request
+came on, as ArduPilot answers on the requesting channel. Everything passes the fault injector (link pause,
+one-way loss, latency); the lockstep step and its acknowledgement always pass.
+
+Free-running, the clock never runs ahead in a burst that hides input: the messages that have arrived are taken in
+between physics steps, and a simulator that has fallen more than MAX_DEBT_S of vehicle time behind (starved of CPU)
+drops the debt and runs on slower, as ArduPilot SITL does, rather than racing through seconds of vehicle time
+without hearing its ground station.
 """
 
 from __future__ import annotations
@@ -28,6 +35,7 @@ PARSER_ERRORS = (mavlink.MAVError, struct.error, ValueError, TypeError, IndexErr
                  UnicodeError)
 FAULT_PARAMS = (b"SIM_LOSS_UP", b"SIM_LOSS_DN", b"SIM_PAUSE_S", b"SIM_LATENCY_MS")  # their reset always passes
 MAX_CLIENT_BUFFER = 8 * 1024 * 1024  # bytes queued to a slow TCP client before we drop it
+CATCH_UP_WALL_S = 0.02  # wall s of physics steps between waits on the sockets
 RECV_SIZE = 65536
 
 
@@ -45,9 +53,11 @@ class Stats:
 
 @dataclass
 class Peer:
-    """One source of bytes with its own parser: a TCP client, or one address on a UDP socket."""
+    """One source of bytes with its own parser: a TCP client, or one address on a UDP socket (`addr`: where an
+    answer to it goes)."""
 
     parser: mavlink.MAVLink = field(default_factory=lambda: _parser())
+    addr: tuple | None = None
 
 
 def _parser() -> mavlink.MAVLink:
@@ -78,7 +88,7 @@ class SimServer:
                  udp_outs: list[tuple[str, int]] | None = None, speedup: float = 1.0, lockstep: bool = False):
         self.v = vehicle
         self.tm = Telemetry(vehicle)
-        self.enc = Encoder(int(vehicle.p["SYSID_THISMAV"]))
+        self.enc = Encoder(int(vehicle.p["MAV_SYSID"]))
         self.gcs = GcsMavlink(vehicle, self.tm, self.send)
         self.lockstep = lockstep
         self.lock_clock = LockstepClock(DT)
@@ -91,7 +101,7 @@ class SimServer:
         self.udp: socket.socket | None = None
         self.udp_outs = list(udp_outs if udp_outs is not None else [("127.0.0.1", 14550)])
         self.udp_peers: dict[tuple, Peer] = {}
-        self._delayed: list[tuple[float, int, bytes]] = []  # latency-injected outbound frames
+        self._delayed: list[tuple[float, int, bytes, object]] = []  # latency-injected frames and their link
         self._delayed_n = 0
         self._running = False
         self._booted = False
@@ -125,7 +135,9 @@ class SimServer:
         return out
 
     # ------------------------------------------------------------------ outbound
-    def send(self, msg: mavlink.MAVLink_message, comp: int = COMP_AUTOPILOT, always: bool = False) -> None:
+    def send(self, msg: mavlink.MAVLink_message, comp: int = COMP_AUTOPILOT, always: bool = False,
+             to=None) -> None:
+        """Send to every link, or only to `to` (a TcpClient or a UDP Peer: the link a request came on)."""
         try:
             buf = self.enc.pack(msg, comp)
         except (struct.error, OverflowError, ValueError, TypeError) as exc:  # a value no field can carry: a bug
@@ -141,11 +153,23 @@ class SimServer:
                 return
             if p["SIM_LATENCY_MS"] > 0:
                 self._delayed_n += 1
-                heapq.heappush(self._delayed, (now + p["SIM_LATENCY_MS"] / 1000.0, self._delayed_n, buf))
+                heapq.heappush(self._delayed, (now + p["SIM_LATENCY_MS"] / 1000.0, self._delayed_n, buf, to))
                 return
-        self._write(buf)
+        self._write(buf, to)
 
-    def _write(self, buf: bytes) -> None:
+    def _write(self, buf: bytes, to=None) -> None:
+        if isinstance(to, TcpClient):
+            if to in self.clients:
+                to.out += buf
+                self._flush_client(to)
+            return
+        if isinstance(to, Peer):
+            if self.udp is not None and to.addr is not None:
+                try:
+                    self.udp.sendto(buf, to.addr)
+                except OSError:
+                    pass
+            return
         for c in list(self.clients):
             c.out += buf
             self._flush_client(c)
@@ -201,7 +225,7 @@ class SimServer:
             c.out += self.enc.pack(msg)
         self._flush_client(c)
 
-    def _receive(self, peer: Peer, data: bytes) -> None:
+    def _receive(self, peer: Peer, data: bytes, route=None) -> None:
         self.stats.bytes_in += len(data)
         try:
             msgs = peer.parser.parse_buffer(data) or []
@@ -218,20 +242,20 @@ class SimServer:
                 self.stats.unknown_in += 1
                 continue
             self.stats.messages_in += 1
-            self._dispatch(msg)
+            self._dispatch(msg, route)
 
-    def _dispatch(self, msg: mavlink.MAVLink_message) -> None:
-        if msg.get_srcSystem() == int(self.v.p["SYSID_THISMAV"]):
+    def _dispatch(self, msg: mavlink.MAVLink_message, route=None) -> None:
+        if msg.get_srcSystem() == int(self.v.p["MAV_SYSID"]):
             return  # our own echo
         if msg.get_type() == "COMMAND_LONG" and msg.command == MAV_CMD_LOCKSTEP:
-            self._lockstep_command(msg)
+            self._lockstep_command(msg, route)
             return
         p, now = self.v.p, self.v.time
         if not _fault_reset(msg) and (self.v.faults.active("pause", now) or (
                 p["SIM_LOSS_UP"] > 0 and self.v.rng_faults.random() * 100 < p["SIM_LOSS_UP"])):
             self.stats.dropped_in += 1
             return
-        self.gcs.handle(msg)
+        self.gcs.handle(msg, route)
         self._announce_state()
 
     def _announce_state(self) -> None:
@@ -249,23 +273,22 @@ class SimServer:
             self._announced = state
             self.send(self.tm.heartbeat())
 
-    def _lockstep_command(self, msg) -> None:
+    def _lockstep_command(self, msg, route=None) -> None:
         if not self.gcs.for_us(msg.target_system):
             return
-        if not self.lockstep:
-            self.gcs.ack(msg, MAV_CMD_LOCKSTEP, mavlink.MAV_RESULT_DENIED)
+        ack = mavlink.MAVLink_command_ack_message
+        if not self.lockstep or not (math.isfinite(msg.param1) and math.isfinite(msg.param2)) \
+                or not 0 <= msg.param1 <= 600_000:
+            self.send(ack(MAV_CMD_LOCKSTEP, mavlink.MAV_RESULT_DENIED, 0, 0, msg.get_srcSystem(),
+                          msg.get_srcComponent()), to=route)
             return
         ms, seq = msg.param1, msg.param2
-        if not (math.isfinite(ms) and math.isfinite(seq)) or not 0 <= ms <= 600_000:
-            self.gcs.ack(msg, MAV_CMD_LOCKSTEP, mavlink.MAV_RESULT_DENIED)
-            return
         steps = self.lock_clock.steps_for(ms, int(seq))
         for _ in range(steps or 0):
             self.physics_step()
         self._release_delayed()
-        self.send(mavlink.MAVLink_command_ack_message(MAV_CMD_LOCKSTEP, mavlink.MAV_RESULT_ACCEPTED, 0, int(seq),
-                                                      msg.get_srcSystem(), msg.get_srcComponent()),
-                  always=True)
+        self.send(ack(MAV_CMD_LOCKSTEP, mavlink.MAV_RESULT_ACCEPTED, 0, int(seq), msg.get_srcSystem(),
+                      msg.get_srcComponent()), always=True, to=route)
 
     # ------------------------------------------------------------------ time
     def physics_step(self) -> None:
@@ -288,7 +311,8 @@ class SimServer:
     def _release_delayed(self) -> None:
         now = self.v.time
         while self._delayed and self._delayed[0][0] <= now + 1e-9:
-            self._write(heapq.heappop(self._delayed)[2])
+            _, _, buf, to = heapq.heappop(self._delayed)
+            self._write(buf, to)
 
     def poll(self, timeout: float) -> None:
         for key, events in self.sel.select(timeout):
@@ -313,7 +337,7 @@ class SimServer:
         if not data:
             self._drop_client(c)
             return
-        self._receive(c.peer, data)
+        self._receive(c.peer, data, c)
 
     def _udp_read(self) -> None:
         for _ in range(64):
@@ -327,8 +351,8 @@ class SimServer:
             if peer is None:
                 if len(self.udp_peers) > 64:
                     self.udp_peers.clear()
-                peer = self.udp_peers[addr] = Peer()
-            self._receive(peer, data)
+                peer = self.udp_peers[addr] = Peer(addr=addr)
+            self._receive(peer, data, peer)
 
     def serve_forever(self) -> None:
         self._running = True
@@ -342,8 +366,9 @@ class SimServer:
             started = time.monotonic()
             while self.v.time + DT <= target + 1e-9:
                 self.physics_step()
-                if time.monotonic() - started > 0.02:
-                    break  # let I/O in; the clock catches up on the next pass
+                self.poll(0.0)  # what arrived meanwhile is heard before the next step, not after a burst
+                if time.monotonic() - started > CATCH_UP_WALL_S:
+                    break  # let the sockets breathe; the clock catches up on the next pass
             self._release_delayed()
             wait = clock.wall_until(self.v.time + DT)
             self.poll(min(max(wait, 0.0), 0.05))

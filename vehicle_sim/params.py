@@ -1,9 +1,11 @@
 """The vehicle's parameter table: one place for every tunable of the simulated ArduSub.
 
-Names follow ArduSub / ArduPilot SITL where one exists (FS_*, SR0_*, JS_*, SIM_BUOYANCY, SIM_BARO_RND,
-SIM_SPEEDUP, SIM_BATT_VOLTAGE); the rest are `SIM_*` names of our own, all at most 16 characters so they fit
-MAVLink's param_id. Every parameter is reachable over the PARAM protocol and as a `murk sim` option
-(`--param NAME=VALUE`, or the generated `--sim-usbl-aa`-style flag), so a noise model is never hidden in code.
+Names follow ArduSub / ArduPilot SITL where one exists (MAV_*, FS_*, BATT_*, FENCE_*, WP_*, SR0_*, JS_*,
+SIM_BUOYANCY, SIM_BARO_RND, SIM_SPEEDUP, SIM_BATT_VOLTAGE), as current ArduPilot (4.7) spells them; the names
+ArduSub 4.5 used are aliases (`ALIASES`: SYSID_THISMAV, SYSID_MYGCS, FS_BATT_ENABLE, WPNAV_* in cm). The rest are
+`SIM_*` names of our own, all at most 16 characters so they fit MAVLink's param_id. Every parameter is reachable
+over the PARAM protocol and as a `murk sim` option (`--param NAME=VALUE`, or the generated `--sim-usbl-aa`-style
+flag), so a noise model is never hidden in code.
 
 Units are in the descriptions: metres, seconds of vehicle time, m/s, degrees only where ArduPilot uses them.
 """
@@ -32,8 +34,8 @@ class ParamSpec:
 
 
 _SPECS: list[ParamSpec] = [
-    # --- identity and ground station -------------------------------------------------------------------------
-    ParamSpec("SYSID_THISMAV", 1, "vehicle MAVLink system id", 1, 255, True),
+    # --- identity and ground station (ArduPilot 4.7 names; the 4.5 names are aliases) ---------------------------
+    ParamSpec("MAV_SYSID", 1, "vehicle MAVLink system id (alias SYSID_THISMAV)", 1, 255, True),
     ParamSpec("MAV_GCS_SYSID", 255, "ground-station sysid: MANUAL_CONTROL and the GCS failsafe follow it "
               "(alias SYSID_MYGCS)", 1, 255, True),
     ParamSpec("ARMING_CHECK", 1, "1: run pre-arm checks, 0: skip them", 0, 1, True),
@@ -41,13 +43,27 @@ _SPECS: list[ParamSpec] = [
     # --- failsafes (ArduSub names and defaults) --------------------------------------------------------------
     ParamSpec("FS_GCS_ENABLE", 2, "GCS heartbeat loss: 0 off, 1 warn, 2 disarm, 3 depth hold, 4 surface", 0, 4, True),
     ParamSpec("FS_GCS_TIMEOUT", 5, "seconds without a GCS heartbeat before the GCS failsafe", 0.1, 120),
-    ParamSpec("FS_PILOT_INPUT", 1, "pilot-input loss: 0 off, 1 warn, 2 disarm", 0, 2, True),
+    ParamSpec("FS_PILOT_INPUT", 2, "pilot-input loss: 0 off, 1 warn, 2 disarm", 0, 2, True),
     ParamSpec("FS_PILOT_TIMEOUT", 3, "seconds without MANUAL_CONTROL / RC override before the pilot failsafe",
               0.1, 120),
     ParamSpec("FS_LEAK_ENABLE", 1, "leak: 0 off, 1 warn, 2 surface", 0, 2, True),
-    ParamSpec("FS_BATT_ENABLE", 0, "low battery: 0 off, 1 warn, 2 disarm, 3 surface", 0, 3, True),
-    ParamSpec("BATT_LOW_VOLT", 14.0, "battery failsafe voltage, V", 0, 60),
+    ParamSpec("FS_EKF_ACTION", 0, "EKF failsafe (velocity variance over FS_EKF_THRESH for 2 s, e.g. DVL lock lost): "
+              "0 off, 1 warn, 2 disarm", 0, 2, True),
+    ParamSpec("FS_EKF_THRESH", 0.8, "EKF failsafe variance threshold", 0.1, 10),
+    ParamSpec("BATT_FS_LOW_ACT", 0, "low battery: 0 none, 1 warn (murk), 2 disarm, 3 surface (alias FS_BATT_ENABLE)",
+              0, 3, True),
+    ParamSpec("BATT_LOW_VOLT", 0.0, "battery failsafe voltage, V (0: no low-voltage failsafe)", 0, 60),
+    ParamSpec("BATT_LOW_TIMER", 10, "seconds below BATT_LOW_VOLT before the battery failsafe", 0, 120),
     ParamSpec("BATT_CAPACITY", 18000, "battery capacity, mAh", 1, 1e6),
+    # --- fence (AC_Fence names and defaults; no polygon) ----------------------------------------------------
+    ParamSpec("FENCE_ENABLE", 0, "1: guided targets outside the fence are refused and a breach is reported", 0, 1,
+              True),
+    ParamSpec("FENCE_TYPE", 7, "fence types, bitmask: 1 max altitude, 2 circle about home, 4 polygon (not "
+              "simulated), 8 min altitude", 0, 15, True),
+    ParamSpec("FENCE_RADIUS", 300, "circular fence radius about home, m", 30, 10000),
+    ParamSpec("FENCE_ALT_MAX", 100, "fence maximum altitude above home, m", -1000, 1000),
+    ParamSpec("FENCE_ALT_MIN", -10, "fence minimum altitude above home, m (a depth limit)", -1000, 1000),
+    ParamSpec("FENCE_MARGIN", 2, "fence margin, m", 0, 100),
     # --- telemetry stream rates, Hz (ArduSub defaults) -------------------------------------------------------
     ParamSpec("SR0_EXT_STAT", 2, "SYS_STATUS, GPS_RAW_INT, MISSION_CURRENT rate, Hz", 0, 50),
     ParamSpec("SR0_POSITION", 3, "GLOBAL_POSITION_INT, LOCAL_POSITION_NED rate, Hz", 0, 50),
@@ -62,10 +78,20 @@ _SPECS: list[ParamSpec] = [
     ParamSpec("JS_GAIN_MIN", 0.25, "lowest joystick gain", 0.1, 1.0),
     ParamSpec("JS_GAIN_MAX", 1.0, "highest joystick gain", 0.1, 1.0),
     ParamSpec("JS_GAIN_STEPS", 4, "joystick gain steps", 1, 10, True),
-    ParamSpec("WPNAV_SPEED", 50, "horizontal waypoint / guided speed, cm/s", 5, 300),
-    ParamSpec("WPNAV_SPEED_UP", 50, "ascent speed, cm/s", 5, 300),
-    ParamSpec("WPNAV_SPEED_DN", 50, "descent speed, cm/s", 5, 300),
-    ParamSpec("WPNAV_RADIUS", 100, "waypoint acceptance radius, cm", 10, 1000),
+    ParamSpec("WP_SPD", 5.0, "horizontal waypoint / guided speed, m/s (alias WPNAV_SPEED in cm/s)", 0.05, 20),
+    ParamSpec("WP_SPD_UP", 2.5, "waypoint / guided / SURFACE ascent speed, m/s (alias WPNAV_SPEED_UP in cm/s)",
+              0.05, 10),
+    ParamSpec("WP_SPD_DN", 1.5, "waypoint / guided descent speed, m/s (alias WPNAV_SPEED_DN in cm/s)", 0.05, 10),
+    ParamSpec("WP_RADIUS_M", 2.0, "waypoint acceptance radius, m (alias WPNAV_RADIUS in cm)", 0.1, 10),
+    ParamSpec("PILOT_SPEED_UP", 500, "pilot's fastest ascent in ALT_HOLD / POSHOLD / SURFTRAK, cm/s", 10, 1000),
+    ParamSpec("PILOT_SPEED_DN", 0, "pilot's fastest descent, cm/s (0: PILOT_SPEED_UP)", 0, 1000),
+    ParamSpec("PILOT_ACCEL_Z", 250, "vertical acceleration under pilot control, cm/s/s: where the depth is held once "
+              "the throttle is released (the stopping point)", 10, 1000),
+    ParamSpec("THR_DZ", 100, "throttle dead zone about mid stick in depth-holding modes (ArduSub's control units "
+              "of 1000 per stick travel)", 0, 300),
+    ParamSpec("CIRCLE_RADIUS", 1000, "CIRCLE mode radius, cm", 0, 20000),
+    ParamSpec("CIRCLE_RATE", 20, "CIRCLE mode turn rate, deg/s (limited by WP_SPD along the circle)", -90, 90),
+    ParamSpec("MOT_THST_HOVER", 0.5, "accepted and ignored, as ArduSub ignores it", 0.0, 1.0),
     ParamSpec("SIM_AP_USBL", 0, "autopilot estimate: 0 DVL dead reckoning (EK3 ExtNav), 1 also fuse USBL fixes",
               0, 1, True),
     # --- environment and vehicle -----------------------------------------------------------------------------
@@ -125,9 +151,15 @@ _SPECS: list[ParamSpec] = [
     ParamSpec("SIM_BATT_DRAIN", 1.0, "multiplier on battery consumption (raise to force a low battery)", 0, 1e4),
 ]
 
-ALIASES = {"SYSID_MYGCS": "MAV_GCS_SYSID"}
+# old name -> (current name, old units per current unit): ArduPilot 4.5 names that 4.7 converts at boot
+ALIASES: dict[str, tuple[str, float]] = {
+    "SYSID_THISMAV": ("MAV_SYSID", 1.0), "SYSID_MYGCS": ("MAV_GCS_SYSID", 1.0),
+    "FS_BATT_ENABLE": ("BATT_FS_LOW_ACT", 1.0),
+    "WPNAV_SPEED": ("WP_SPD", 100.0), "WPNAV_SPEED_UP": ("WP_SPD_UP", 100.0), "WPNAV_SPEED_DN": ("WP_SPD_DN", 100.0),
+    "WPNAV_RADIUS": ("WP_RADIUS_M", 100.0),
+}
 SPECS: dict[str, ParamSpec] = {s.name: s for s in _SPECS}
-assert all(len(n) <= 16 for n in SPECS), "MAVLink param_id holds 16 characters"
+assert all(len(n) <= 16 for n in [*SPECS, *ALIASES]), "MAVLink param_id holds 16 characters"
 
 
 def _f32(x: float) -> float:
@@ -151,11 +183,22 @@ class Params:
     @staticmethod
     def canonical(name: str) -> str | None:
         name = name.upper()
-        name = ALIASES.get(name, name)
+        name = ALIASES[name][0] if name in ALIASES else name
         return name if name in SPECS else None
 
+    @staticmethod
+    def scale(name: str) -> float:
+        """Units of `name` per unit of its canonical parameter (1 but for a renamed parameter in old units)."""
+        return ALIASES[name.upper()][1] if name.upper() in ALIASES else 1.0
+
     def __getitem__(self, name: str) -> float:
-        return self._values[ALIASES.get(name, name)]
+        """The value of a current (canonical) name; an old alias is a KeyError here, so no caller can read a value
+        in the wrong units (use value_as)."""
+        return self._values[name]
+
+    def value_as(self, name: str) -> float:
+        """The value as `name` (a current name or an old alias) carries it."""
+        return self[self.canonical(name)] * self.scale(name)
 
     def __len__(self) -> int:
         return len(self._order)
@@ -178,6 +221,7 @@ class Params:
         value = float(value)
         if not math.isfinite(value):
             raise ParamError(f"{canon}: value must be finite, got {value}")
+        value /= self.scale(name)
         spec = SPECS[canon]
         if spec.integer:
             value = float(round(value))
@@ -202,4 +246,4 @@ def parse_assignment(text: str) -> tuple[str, float]:
         value = float(raw)
     except ValueError:
         raise ParamError(f"{canon}: {raw!r} is not a number") from None
-    return canon, value
+    return canon, value / Params.scale(name.strip())

@@ -4,6 +4,13 @@ Streams run on vehicle time at the SR0_* rates (ArduSub defaults) unless MAV_CMD
 one message. Sensor messages go out as the sensors produce them: VISION_POSITION_DELTA and DISTANCE_SENSOR per DVL
 report (component 197, as the BlueOS DVL extension), GPS_INPUT per USBL fix (component 220, as BlueOS UGPS).
 Ground truth goes out as ArduPilot SITL sends it: SIMSTATE (164) and SIM_STATE (108) at SIM_TRUTH_RATE.
+
+NAV_CONTROLLER_OUTPUT carries what ArduSub's send_nav_controller_output() does: nav_roll / nav_pitch the attitude
+target (level here), nav_bearing the heading target, target_bearing and wp_dist the bearing (deg) and distance (m)
+to the waypoint / position controller's destination, alt_error the vertical position error (m, target above the
+vehicle positive); aspd_error and xtrack_error are 0. SYS_STATUS sets the present / enabled / healthy bits as
+ArduPilot's GCS::update_sensor_status_flags and GCS_Sub do for this vehicle's sensors (the DVL is the visual
+odometry and the rangefinder, the USBL the GPS), with the geofence and pre-arm bits.
 """
 
 from __future__ import annotations
@@ -14,7 +21,7 @@ from collections.abc import Callable
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from .autopilot import MODES
+from .autopilot import DEPTH_MODES, MODES
 from .vehicle import DT, Vehicle
 
 COMP_AUTOPILOT = 1
@@ -23,14 +30,16 @@ COMP_USBL = 220  # MAV_COMP_ID_GPS
 
 STREAM_RATE_PARAM = {
     "SYS_STATUS": "SR0_EXT_STAT", "GPS_RAW_INT": "SR0_EXT_STAT", "MISSION_CURRENT": "SR0_EXT_STAT",
+    "NAV_CONTROLLER_OUTPUT": "SR0_EXT_STAT",
     "RC_CHANNELS": "SR0_RC_CHAN", "SERVO_OUTPUT_RAW": "SR0_RC_CHAN",
     "SCALED_PRESSURE2": "SR0_RAW_SENS",
     "GLOBAL_POSITION_INT": "SR0_POSITION", "LOCAL_POSITION_NED": "SR0_POSITION",
     "ATTITUDE": "SR0_EXTRA1", "VFR_HUD": "SR0_EXTRA2",
-    "SYSTEM_TIME": "SR0_EXTRA3", "BATTERY_STATUS": "SR0_EXTRA3",
+    "SYSTEM_TIME": "SR0_EXTRA3", "BATTERY_STATUS": "SR0_EXTRA3", "EKF_STATUS_REPORT": "SR0_EXTRA3",
     "SIMSTATE": "SIM_TRUTH_RATE", "SIM_STATE": "SIM_TRUTH_RATE",
 }
 HEARTBEAT_HZ = 1.0
+GPS_FRESH_S = 5.0  # a USBL fix older than this: GPS_RAW_INT reports no fix and the GPS is unhealthy
 I16, U16, I32 = (-32768, 32767), (0, 65535), (-2 ** 31, 2 ** 31 - 1)
 MSG_IDS = {name: getattr(mavlink, f"MAVLINK_MSG_ID_{name}") for name in (*STREAM_RATE_PARAM, "HEARTBEAT")}
 MSG_NAMES = {v: k for k, v in MSG_IDS.items()}
@@ -83,6 +92,7 @@ class Telemetry:
             "GLOBAL_POSITION_INT": self.global_position_int, "LOCAL_POSITION_NED": self.local_position_ned,
             "ATTITUDE": self.attitude, "VFR_HUD": self.vfr_hud, "SYSTEM_TIME": self.system_time,
             "BATTERY_STATUS": self.battery_status, "SIMSTATE": self.simstate, "SIM_STATE": self.sim_state,
+            "NAV_CONTROLLER_OUTPUT": self.nav_controller_output, "EKF_STATUS_REPORT": self.ekf_status_report,
         }
 
     # ------------------------------------------------------------------ scheduling
@@ -141,17 +151,82 @@ class Telemetry:
         return mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_SUBMARINE, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
                                                  ap.base_mode(), MODES[ap.mode], ap.system_status(), 3)
 
+    def sensor_flags(self) -> tuple[int, int, int]:
+        """SYS_STATUS (present, enabled, health) as ArduPilot's GCS and GCS_Sub set them."""
+        R, v, ap, est, now = mavlink, self.v, self.v.autopilot, self.v.estimate, self.v.time
+        always = (R.MAV_SYS_STATUS_SENSOR_3D_GYRO | R.MAV_SYS_STATUS_SENSOR_3D_ACCEL | R.MAV_SYS_STATUS_SENSOR_3D_MAG
+                  | R.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE | R.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
+                  | R.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION | R.MAV_SYS_STATUS_SENSOR_YAW_POSITION
+                  | R.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS | R.MAV_SYS_STATUS_AHRS | R.MAV_SYS_STATUS_SENSOR_BATTERY
+                  | R.MAV_SYS_STATUS_SENSOR_VISION_POSITION | R.MAV_SYS_STATUS_SENSOR_LASER_POSITION)
+        present = always | R.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL | R.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL \
+            | R.MAV_SYS_STATUS_PREARM_CHECK
+        enabled, health = always, always
+        if v.last_usbl is not None:  # a GPS (the USBL's GPS_INPUT) has reported
+            present |= R.MAV_SYS_STATUS_SENSOR_GPS
+            enabled |= R.MAV_SYS_STATUS_SENSOR_GPS
+            if now - v.last_usbl.arrives_at <= GPS_FRESH_S:
+                health |= R.MAV_SYS_STATUS_SENSOR_GPS
+        if ap.mode in DEPTH_MODES:
+            both = R.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL | R.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
+            enabled |= both
+            health |= both
+        if est.rangefinder(now) is None:  # the DVL (visual odometry and rangefinder) has no bottom lock
+            health &= ~(R.MAV_SYS_STATUS_SENSOR_VISION_POSITION | R.MAV_SYS_STATUS_SENSOR_LASER_POSITION)
+        if ap.fs.battery:
+            health &= ~R.MAV_SYS_STATUS_SENSOR_BATTERY
+        if ap.fs.ekf:
+            health &= ~R.MAV_SYS_STATUS_AHRS
+        if int(v.p["FENCE_TYPE"]):
+            present |= R.MAV_SYS_STATUS_GEOFENCE
+        if v.p["FENCE_ENABLE"]:
+            enabled |= R.MAV_SYS_STATUS_GEOFENCE
+        if not ap.fence_breached():
+            health |= R.MAV_SYS_STATUS_GEOFENCE
+        if v.p["ARMING_CHECK"]:
+            enabled |= R.MAV_SYS_STATUS_PREARM_CHECK
+            if ap.armed or ap.prearm_failure() is None:
+                health |= R.MAV_SYS_STATUS_PREARM_CHECK
+        return present, enabled, health
+
     def sys_status(self):
         b = self.v.battery
-        sensors = (mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO | mavlink.MAV_SYS_STATUS_SENSOR_3D_MAG
-                   | mavlink.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE | mavlink.MAV_SYS_STATUS_SENSOR_BATTERY)
-        return mavlink.MAVLink_sys_status_message(sensors, sensors, sensors, 250, sat(b.volts * 1000, (0, 65534)),
+        present, enabled, health = self.sensor_flags()
+        return mavlink.MAVLink_sys_status_message(present, enabled, health, 250, sat(b.volts * 1000, (0, 65534)),
                                                   sat(b.amps * 100, (-1, 32767)), sat(b.remaining * 100, (-1, 100)),
                                                   0, 0, 0, 0, 0, 0)
 
+    def nav_controller_output(self):
+        ap, est = self.v.autopilot, self.v.estimate
+        nav_bearing = math.degrees(ap.heading_target())
+        target, bearing, dist = ap.nav.target, 0.0, 0.0
+        if target is not None:
+            dn, de = target[0] - est.n, target[1] - est.e
+            dist = math.hypot(dn, de)
+            bearing = math.degrees(math.atan2(de, dn)) % 360.0 if dist > 0 else 0.0
+        depth_target = ap.nav.depth_target if ap.mode in DEPTH_MODES and ap.armed else None
+        alt_error = est.d - depth_target if depth_target is not None else 0.0
+        return mavlink.MAVLink_nav_controller_output_message(0.0, 0.0, sat(round(nav_bearing), I16),
+                                                             sat(round(bearing), I16), sat(dist, U16),
+                                                             alt_error if math.isfinite(alt_error) else 0.0, 0.0, 0.0)
+
+    def ekf_status_report(self):
+        R, est, now = mavlink, self.v.estimate, self.v.time
+        flags = R.EKF_ATTITUDE | R.EKF_VELOCITY_VERT | R.EKF_POS_VERT_ABS
+        if est.has_position(now):
+            flags |= (R.EKF_VELOCITY_HORIZ | R.EKF_POS_HORIZ_REL | R.EKF_POS_HORIZ_ABS | R.EKF_PRED_POS_HORIZ_REL
+                      | R.EKF_PRED_POS_HORIZ_ABS)
+        else:
+            flags |= R.EKF_CONST_POS_MODE
+        if est.rangefinder(now) is not None:
+            flags |= R.EKF_POS_VERT_AGL
+        vel_var = est.velocity_variance(now)
+        return mavlink.MAVLink_ekf_status_report_message(flags, vel_var, min(math.sqrt(est.var) / 10.0, 10.0), 0.1,
+                                                         0.1, 0.0, 0.0)
+
     def gps_raw_int(self):
         fix = self.v.last_usbl
-        if fix is None or self.v.time - fix.arrives_at > 5.0:
+        if fix is None or self.v.time - fix.arrives_at > GPS_FRESH_S:
             return mavlink.MAVLink_gps_raw_int_message(self.t_usec, 0, 0, 0, 0, 65535, 65535, 65535, 65535, 0)
         lat, lon = self.latlon_int(fix.n, fix.e)
         return mavlink.MAVLink_gps_raw_int_message(self.t_usec, 3, lat, lon, self.alt_mm(fix.d), 100, 100, 65535,
@@ -191,7 +266,8 @@ class Telemetry:
 
     def vfr_hud(self):
         est = self.v.estimate
-        thr = sat(abs(self.v.autopilot.pilot.throttle - 1500) / 4, U16)
+        # ArduSub's vfr_hud_throttle: the motors' throttle (0..1, 0.5 neutral) in percent
+        thr = sat(50.0 + 50.0 * self.v.demands[2], U16) if self.v.autopilot.armed else 0
         hdg = sat(math.degrees(est.psi) % 360, I16) if math.isfinite(est.psi) else 0
         return mavlink.MAVLink_vfr_hud_message(0.0, math.hypot(est.vn, est.ve), hdg, thr, self.v.origin.alt - est.d,
                                                -est.vd)

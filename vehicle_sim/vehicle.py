@@ -64,6 +64,7 @@ class Vehicle:
         self.faults = Faults(params)
         self.ticks = 0  # physics steps since boot
         self.pwm = [1500.0] * 6
+        self.demands = (0.0, 0.0, 0.0, 0.0)  # the autopilot's last (forward, lateral, throttle, yaw), normalised
         self.pressure_hpa = 0.0
         self.compass = 0.0
         self.last_dvl: DvlReport | None = None
@@ -129,8 +130,9 @@ class Vehicle:
         self.pressure_hpa = self.depth_sensor.pressure_hpa(s.d, p["SIM_BARO_RND"])
         self.estimate.depth(depth_from_pressure(self.pressure_hpa), self.imu.accel_down(s.az), DT)
         # autopilot -> mixer -> thrusters -> rigid body
-        ap.check_failsafes(now, bool(p["SIM_LEAK"]), self.battery.volts)
+        ap.check_failsafes(now, bool(p["SIM_LEAK"]), self.battery.volts, self.battery.used_ah * 1000.0)
         demands = ap.update(now, DT)
+        self.demands = demands
         if ap.armed:
             pwm = mix(*demands)
             if ap.mode != "MANUAL":
@@ -150,7 +152,7 @@ class Vehicle:
             self._next_dvl += 1.0 / p["SIM_DVL_RATE"]
             altitude = self.body.water_depth - s.d
             rep = self.dvl.report(now, altitude, not self.faults.active("dvl", now), s.psi)
-            self.estimate.dvl(now, rep.delta, rep.velocity, rep.locked, rep.dt)
+            self.estimate.dvl(now, rep.delta, rep.velocity, rep.locked, rep.dt, rep.altitude)
             self.last_dvl = out.dvl = rep
         # USBL: a ping now, its fix arrives after the acoustic and processing latency
         if now + 1e-9 >= self._next_usbl:

@@ -1,0 +1,325 @@
+"""Heartbeats and MANUAL_CONTROL from a process of their own, so that nothing murk does can delay them.
+
+ArduSub disarms when MANUAL_CONTROL stops for FS_PILOT_TIMEOUT (3 s of vehicle time) and holds, surfaces or
+disarms when heartbeats stop for FS_GCS_TIMEOUT. At a speed-up of 20, 3 s of vehicle time are 150 ms of wall time:
+a keepalive thread inside `murk run` shares the interpreter lock with the executor, the recorder and the learners,
+and one that waits while a busy thread is descheduled under load misses that (the failure issue 20 measured). So the
+keepalive is a forked child process with its own interpreter and its own timer on vehicle time (the vehicle's
+stated speed-up x wall time, re-anchored on the parent's vehicle clock): it runs the link's own `Link.keepalive`
+on its copy of the link and writes the frames to the vehicle on the same connection (the inherited socket or serial
+port). What it sent comes back to the parent over a socket pair, record by record, for the log and the link's
+counts; errors it survived come back as troubles. The parent pushes what changes: the sticks, a pilot's override,
+the target system, the clock, and a new socket after pymavlink reconnects.
+
+It dies with `murk run`: the kernel kills it when its parent dies (PR_SET_PDEATHSIG), and it exits when the socket
+pair closes. The child touches nothing another thread could hold at the fork (no printing, no logging, no clock
+lock, no recorder): its clock, listeners and send path are its own. Where the connection is of a kind it cannot
+write (anything but TCP, UDP and serial) the link keeps the in-process keepalive thread.
+
+The keepalive's frames carry their own MAVLink sequence numbers (a receiver counting sequence gaps per link sees
+two interleaved streams from murk's sysid/compid); frames are written whole, one system call each.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+import os
+import pickle
+import select
+import signal
+import socket
+import time
+import traceback
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+if TYPE_CHECKING:
+    from .link import Link
+
+PR_SET_PDEATHSIG = 1
+CLOCK_PUSH_WALL_S = 0.2  # how often the parent re-anchors the child's vehicle clock
+RECORD_MAX = 4096  # bytes of one record on the socket pair
+IDLE_WALL_S = 0.05  # the longest the child waits between looks
+PUSH_WAIT_S = 0.5  # wall s the parent waits for room on the socket pair
+REPORTS_PER_LOOK = 256  # records taken in at one look
+
+
+@dataclass
+class ChildClock:
+    """The child's vehicle clock: the parent's vehicle time at a wall instant, run on at the stated speed-up."""
+
+    vehicle: float = 0.0
+    wall: float = 0.0
+    speedup: float = 1.0
+
+    def now(self) -> float:
+        return self.vehicle + (time.monotonic() - self.wall) * self.speedup
+
+    def wall_for(self, vehicle_seconds: float) -> float:
+        return vehicle_seconds / self.speedup if self.speedup > 0 else vehicle_seconds
+
+    def anchor(self, vehicle: float, wall: float, speedup: float) -> None:
+        ahead = self.now()
+        self.speedup = speedup
+        self.vehicle, self.wall = vehicle, wall
+        if self.now() < ahead:  # never backwards: hold the extrapolation until the parent's clock has caught up
+            self.vehicle += ahead - self.now()
+
+
+def writer_kind(conn) -> str | None:
+    """How the child can write on this pymavlink connection: "tcp", "udp", "serial", or None (keep the thread)."""
+    if isinstance(conn, mavutil.mavtcp):
+        return "tcp"
+    if isinstance(conn, mavutil.mavudp):
+        return "udp"
+    if isinstance(conn, mavutil.mavserial):
+        return "serial"
+    return None
+
+
+def _udp_state(conn) -> dict:
+    return {k: getattr(conn, k) for k in ("clients", "clients_last_alive", "destination_addr", "last_address",
+                                          "broadcast") if hasattr(conn, k)}
+
+
+def _send_record(sock: socket.socket, record: tuple, fds: list[int] | None = None) -> bool:
+    """One record on the socket pair, whole or not at all (SOCK_SEQPACKET); False when it would block."""
+    data = pickle.dumps(record)
+    try:
+        if fds:
+            socket.send_fds(sock, [data], fds)
+        else:
+            sock.send(data)
+    except (BlockingIOError, InterruptedError):
+        return False
+    return True
+
+
+class KeepaliveProcess:
+    """The parent's handle on the forked keepalive."""
+
+    def __init__(self, pid: int, sock: socket.socket, kind: str):
+        self.pid = pid
+        self.sock = sock
+        self.kind = kind
+        self.ready = False
+        self.exit_code: int | None = None
+        self.dropped_reports = 0
+        self._conn_port = None
+        self._udp: dict = {}
+        self._last_clock_push = -math.inf
+
+    @classmethod
+    def fork(cls, link: Link) -> KeepaliveProcess | None:
+        """Fork the keepalive for `link`; None where the connection is of a kind the child cannot write."""
+        kind = writer_kind(link.conn)
+        if kind is None:
+            return None
+        parent_sock, child_sock = socket.socketpair(socket.AF_UNIX, socket.SOCK_SEQPACKET)
+        parent_pid = os.getpid()
+        clock = ChildClock(link.clock.now(), time.monotonic(), link.clock.speedup)  # read before: no lock after
+        pid = os.fork()
+        if pid == 0:  # the child: never returns
+            code = 0
+            try:
+                parent_sock.close()
+                _child_main(link, child_sock, kind, parent_pid, clock)
+            except BaseException:  # noqa: BLE001 - whatever ends the child, it must leave through os._exit
+                code = 1
+            finally:
+                os._exit(code)
+        child_sock.close()
+        parent_sock.setblocking(False)
+        handle = cls(pid, parent_sock, kind)
+        handle._conn_port = getattr(link.conn, "port", None)
+        if kind == "udp":
+            handle._udp = _udp_state(link.conn)
+        return handle
+
+    # ------------------------------------------------------------------ parent -> child
+    def push(self, *record) -> bool:
+        """Send a record to the child, waiting up to PUSH_WAIT_S for room; False if it could not go."""
+        try:
+            if _send_record(self.sock, record):
+                return True
+            _, writable, _ = select.select([], [self.sock], [], PUSH_WAIT_S)
+            return bool(writable) and _send_record(self.sock, record)
+        except (OSError, ValueError):
+            return False
+
+    def sync(self, link: Link) -> None:
+        """Keep the child's clock anchored and its connection current (a reconnected socket, UDP peers)."""
+        now = time.monotonic()
+        if now - self._last_clock_push >= CLOCK_PUSH_WALL_S:
+            self._last_clock_push = now
+            self.push("clock", link.clock.now(), now, link.clock.speedup)
+        conn = link.conn
+        if self.kind == "tcp" and getattr(conn, "port", None) is not self._conn_port and conn.port is not None:
+            self._conn_port = conn.port
+            try:
+                _send_record(self.sock, ("fd",), [conn.port.fileno()])
+            except (OSError, ValueError):
+                pass
+        if self.kind == "udp":
+            state = _udp_state(conn)
+            if state != self._udp:
+                self._udp = {k: (set(v) if isinstance(v, set) else dict(v) if isinstance(v, dict) else v)
+                             for k, v in state.items()}
+                self.push("udp", self._udp)
+
+    # ------------------------------------------------------------------ child -> parent
+    def reports(self, timeout: float) -> list[tuple]:
+        """The records the child sent (waiting up to `timeout` wall s for the first)."""
+        out = []
+        try:
+            ready, _, _ = select.select([self.sock], [], [], timeout)
+        except (OSError, ValueError):
+            return out
+        while ready and len(out) < REPORTS_PER_LOOK:
+            try:
+                data = self.sock.recv(RECORD_MAX)
+            except (BlockingIOError, InterruptedError):
+                break
+            except OSError:
+                break
+            if not data:
+                break
+            try:
+                out.append(pickle.loads(data))
+            except (pickle.UnpicklingError, EOFError, ValueError):
+                continue
+        for rec in out:
+            if rec[0] == "ready":
+                self.ready = True
+            elif rec[0] == "dropped":
+                self.dropped_reports = rec[1]
+        return out
+
+    @property
+    def alive(self) -> bool:
+        if self.exit_code is not None:
+            return False
+        try:
+            pid, status = os.waitpid(self.pid, os.WNOHANG)
+        except ChildProcessError:
+            self.exit_code = -1
+            return False
+        if pid == 0:
+            return True
+        self.exit_code = os.waitstatus_to_exitcode(status)
+        return False
+
+    def stop(self, timeout: float = 2.0) -> None:
+        self.push("stop")
+        deadline = time.monotonic() + timeout
+        while self.alive and time.monotonic() < deadline:
+            time.sleep(0.01)
+        if self.alive:
+            try:
+                os.kill(self.pid, signal.SIGKILL)
+                os.waitpid(self.pid, 0)
+            except (ProcessLookupError, ChildProcessError):
+                pass
+            self.exit_code = -signal.SIGKILL
+        self.sock.close()
+
+
+# ---------------------------------------------------------------------- the child
+class _ChildWriter:
+    """Writes one frame with one system call on the inherited connection."""
+
+    def __init__(self, conn, kind: str):
+        self.conn, self.kind = conn, kind
+        self.sock = conn.port if kind == "tcp" else None
+
+    def write(self, frame: bytes) -> None:
+        if self.kind == "tcp":
+            sent = self.sock.send(frame)  # OSError (a dead socket) is the caller's trouble
+            if sent != len(frame):
+                raise OSError(f"partial write of a {len(frame)}-byte frame ({sent} bytes): the socket is full")
+        elif self.kind == "udp":
+            self.conn.write(frame)
+        else:
+            self.conn.port.write(frame)
+
+
+def _child_main(link: Link, sock: socket.socket, kind: str, parent_pid: int, clock: ChildClock) -> None:
+    try:
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
+    except OSError:
+        pass
+    if os.getppid() != parent_pid:  # the parent died before the death signal was set
+        return
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's: it stops us through the socket pair
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    sock.setblocking(False)
+    writer = _ChildWriter(link.conn, kind)
+    enc = mavlink.MAVLink(None, srcSystem=link.sysid, srcComponent=link.compid)
+    dropped = [0, 0]  # records the parent's full socket refused; the count last told
+
+    def report(record: tuple) -> None:
+        if not _send_record(sock, record):
+            dropped[0] += 1
+
+    def child_send(msg) -> None:
+        frame = bytes(msg.pack(enc))
+        enc.seq = (enc.seq + 1) % 256
+        writer.write(frame)
+        report(("sent", time.monotonic(), frame))
+
+    # the child's own copy of the link: its clock, send path and no listeners (the log is the parent's)
+    link.clock = clock
+    link.send = child_send
+    link.listeners = []
+    link._ka_child = None
+    report(("ready",))
+    while True:
+        try:
+            readable, _, _ = select.select([sock], [], [], max(0.002, min(IDLE_WALL_S,
+                                                                          clock.wall_for(0.25 / 4.0))))
+        except InterruptedError:
+            readable = []
+        if readable:
+            if _child_commands(link, sock, clock, writer) == "stop":
+                return
+        try:
+            link.keepalive()
+        except Exception as exc:  # noqa: BLE001 - a failed send is reported and retried; the child never stops
+            report(("trouble", "sending heartbeat / MANUAL_CONTROL", f"{type(exc).__name__}: {exc}",
+                    "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))[-2000:]))
+        if dropped[0] != dropped[1] and _send_record(sock, ("dropped", dropped[0])):
+            dropped[1] = dropped[0]
+
+
+def _child_commands(link: Link, sock: socket.socket, clock: ChildClock, writer: _ChildWriter) -> str | None:
+    while True:
+        try:
+            data, fds, _flags, _addr = socket.recv_fds(sock, RECORD_MAX, 4)
+        except (BlockingIOError, InterruptedError):
+            return None
+        if not data:
+            return "stop"  # the parent closed its end: it has gone
+        try:
+            rec = pickle.loads(data)
+        except (pickle.UnpicklingError, EOFError, ValueError):
+            continue
+        what = rec[0]
+        if what == "stop":
+            return "stop"
+        if what == "axes":
+            link._manual_axes = tuple(rec[1])
+        elif what == "override":
+            link._override, link._pilot_seen_at = rec[1], rec[2]
+        elif what == "target":
+            link.target_system, link.target_component = rec[1], rec[2]
+        elif what == "clock":
+            clock.anchor(rec[1], rec[2], rec[3])
+        elif what == "udp":
+            for k, v in rec[1].items():
+                setattr(link.conn, k, v)
+        elif what == "fd" and fds:
+            writer.sock = socket.socket(fileno=fds[0])

@@ -4,8 +4,8 @@ Each test is one of the autotest's functions, written from that file's steps and
 docstring), through an autotest-style ground station (tests/ardusub_gcs.py). The autotest's start location
 (SITL_START_LOCATION 33.810313, -118.393867, heading 185) and water ("Depth of water is 50m, the ground is flat") are
 the murk simulator's origin, start and SIM_WATER_DEPTH; the autotest's parameter defaults (default_parameter_list:
-FS_GCS_ENABLE 0; default_params/sub.parm: PILOT_SPEED_UP 200, PILOT_ACCEL_Z 200, SIM_BARO_RND 0.02) are set for every test; SITL's
-water is still, so murk's slow current variation is off (SIM_CURR_VAR 0).
+FS_GCS_ENABLE 0; default_params/sub.parm: PILOT_SPEED_UP 200, PILOT_ACCEL_Z 200, SIM_BARO_RND 0.02) are set for
+every test; SITL's water is still, so murk's slow current variation is off (SIM_CURR_VAR 0).
 
     pytest tests/test_ardusub_conformance.py                       # against a murk simulator it starts (lockstep)
     pytest tests/test_ardusub_conformance.py --connect tcp:127.0.0.1:5760   # against ArduSub SITL or a vehicle

@@ -1,23 +1,29 @@
 """Heartbeats and MANUAL_CONTROL from a process of their own, so that nothing murk does can delay them.
 
-ArduSub disarms when MANUAL_CONTROL stops for FS_PILOT_TIMEOUT (3 s of vehicle time) and holds, surfaces or
-disarms when heartbeats stop for FS_GCS_TIMEOUT. At a speed-up of 20, 3 s of vehicle time are 150 ms of wall time:
-a keepalive thread inside `murk run` shares the interpreter lock with the executor, the recorder and the learners,
-and one that waits while a busy thread is descheduled under load misses that (the failure issue 20 measured). So the
-keepalive is a forked child process with its own interpreter and its own timer on vehicle time (the vehicle's
-stated speed-up x wall time, re-anchored on the parent's vehicle clock): it runs the link's own `Link.keepalive`
-on its copy of the link and writes the frames to the vehicle on the same connection (the inherited socket or serial
-port). What it sent comes back to the parent over a socket pair, record by record, for the log and the link's
-counts; errors it survived come back as troubles. The parent pushes what changes: the sticks, a pilot's override,
-the target system, the clock, and a new socket after pymavlink reconnects.
+ArduSub disarms when MANUAL_CONTROL stops for FS_PILOT_TIMEOUT (3 s of vehicle time) and holds, surfaces or disarms
+when heartbeats stop for FS_GCS_TIMEOUT. At a speed-up of 20, 3 s of vehicle time are 150 ms of wall time: a
+keepalive thread inside `murk run` shares the interpreter lock with the executor, the recorder and the learners, and
+one that waits while a busy thread is descheduled under load misses that (the failure issue 20 measured). So the
+keepalive is a forked child process with its own interpreter and its own timer on vehicle time (wall time x the
+vehicle's measured rate, re-anchored on the parent's vehicle clock every CLOCK_PUSH_WALL_S): it runs the link's own
+`Link.keepalive` on its copy of the link and writes the frames to the vehicle on the same connection (the inherited
+socket or serial port). What it sent comes back to the parent over a socket pair, record by record, for the log and
+the link's counts; errors it survived come back as troubles. The parent pushes what changes: the sticks, a pilot's
+override, the target system, the clock, and a new socket after pymavlink reconnects.
+
+Where the OS allows it (root, or CAP_SYS_NICE / RLIMIT_RTPRIO), the child runs under real-time scheduling (SCHED_RR,
+the lowest real-time priority), so that a machine whose cores are all busy still wakes it on time: on a 2-core
+machine at a load average of 9 the largest gap between its wake-ups fell from about 120-200 ms to 13 ms. It blocks
+between frames and uses a few per cent of a core; RLIMIT_RTTIME bounds what a runaway loop could take (the kernel
+stops it, and the parent's keepalive thread carries on). Without the permission it runs as a normal process.
 
 It dies with `murk run`: the kernel kills it when its parent dies (PR_SET_PDEATHSIG), and it exits when the socket
 pair closes. The child touches nothing another thread could hold at the fork (no printing, no logging, no clock
 lock, no recorder): its clock, listeners and send path are its own. Where the connection is of a kind it cannot
 write (anything but TCP, UDP and serial) the link keeps the in-process keepalive thread.
 
-The keepalive's frames carry their own MAVLink sequence numbers (a receiver counting sequence gaps per link sees
-two interleaved streams from murk's sysid/compid); frames are written whole, one system call each.
+The keepalive's frames carry their own MAVLink sequence numbers (a receiver counting sequence gaps per link sees two
+interleaved streams from murk's sysid/compid); frames are written whole, one system call each.
 """
 
 from __future__ import annotations
@@ -26,6 +32,7 @@ import ctypes
 import math
 import os
 import pickle
+import resource
 import select
 import signal
 import socket
@@ -41,16 +48,19 @@ if TYPE_CHECKING:
     from .link import Link
 
 PR_SET_PDEATHSIG = 1
+RT_PRIORITY = 1  # the lowest SCHED_RR priority: above every normal process, below every real-time one
+RT_CPU_LIMIT_US = (200_000, 500_000)  # RLIMIT_RTTIME soft / hard: CPU us without blocking before the kernel stops it
 CLOCK_PUSH_WALL_S = 0.2  # how often the parent re-anchors the child's vehicle clock
 RECORD_MAX = 4096  # bytes of one record on the socket pair
 IDLE_WALL_S = 0.05  # the longest the child waits between looks
 PUSH_WAIT_S = 0.5  # wall s the parent waits for room on the socket pair
 REPORTS_PER_LOOK = 256  # records taken in at one look
+PAIR_BUFFER = 1 << 20  # bytes asked for on each side of the socket pair (the OS may cap it)
 
 
 @dataclass
 class ChildClock:
-    """The child's vehicle clock: the parent's vehicle time at a wall instant, run on at the stated speed-up."""
+    """The child's vehicle clock: the parent's vehicle time at a wall instant, run on at the vehicle's rate."""
 
     vehicle: float = 0.0
     wall: float = 0.0
@@ -107,6 +117,7 @@ class KeepaliveProcess:
         self.sock = sock
         self.kind = kind
         self.ready = False
+        self.realtime: bool | None = None  # whether the child runs under real-time scheduling (known once ready)
         self.exit_code: int | None = None
         self.dropped_reports = 0
         self._conn_port = None
@@ -120,8 +131,10 @@ class KeepaliveProcess:
         if kind is None:
             return None
         parent_sock, child_sock = socket.socketpair(socket.AF_UNIX, socket.SOCK_SEQPACKET)
+        for sock, opt in ((child_sock, socket.SO_SNDBUF), (parent_sock, socket.SO_RCVBUF)):
+            sock.setsockopt(socket.SOL_SOCKET, opt, PAIR_BUFFER)  # room for the reports of a parent that lags
         parent_pid = os.getpid()
-        clock = ChildClock(link.clock.now(), time.monotonic(), link.clock.speedup)  # read before: no lock after
+        clock = ChildClock(link.clock.now(), time.monotonic(), link.clock.rate)  # read before: no lock after
         pid = os.fork()
         if pid == 0:  # the child: never returns
             code = 0
@@ -156,7 +169,7 @@ class KeepaliveProcess:
         now = time.monotonic()
         if now - self._last_clock_push >= CLOCK_PUSH_WALL_S:
             self._last_clock_push = now
-            self.push("clock", link.clock.now(), now, link.clock.speedup)
+            self.push("clock", link.clock.now(), now, link.clock.rate)
         conn = link.conn
         if self.kind == "tcp" and getattr(conn, "port", None) is not self._conn_port and conn.port is not None:
             self._conn_port = conn.port
@@ -194,7 +207,7 @@ class KeepaliveProcess:
                 continue
         for rec in out:
             if rec[0] == "ready":
-                self.ready = True
+                self.ready, self.realtime = True, bool(rec[1])
             elif rec[0] == "dropped":
                 self.dropped_reports = rec[1]
         return out
@@ -247,6 +260,16 @@ class _ChildWriter:
             self.conn.port.write(frame)
 
 
+def _realtime() -> bool:
+    """SCHED_RR at the lowest real-time priority, bounded by RLIMIT_RTTIME; False where the OS refuses."""
+    try:
+        resource.setrlimit(resource.RLIMIT_RTTIME, RT_CPU_LIMIT_US)
+        os.sched_setscheduler(0, os.SCHED_RR, os.sched_param(RT_PRIORITY))
+    except (OSError, ValueError, AttributeError):
+        return False
+    return True
+
+
 def _child_main(link: Link, sock: socket.socket, kind: str, parent_pid: int, clock: ChildClock) -> None:
     try:
         ctypes.CDLL("libc.so.6", use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
@@ -256,6 +279,7 @@ def _child_main(link: Link, sock: socket.socket, kind: str, parent_pid: int, clo
         return
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's: it stops us through the socket pair
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    realtime = _realtime()
     sock.setblocking(False)
     writer = _ChildWriter(link.conn, kind)
     enc = mavlink.MAVLink(None, srcSystem=link.sysid, srcComponent=link.compid)
@@ -269,14 +293,14 @@ def _child_main(link: Link, sock: socket.socket, kind: str, parent_pid: int, clo
         frame = bytes(msg.pack(enc))
         enc.seq = (enc.seq + 1) % 256
         writer.write(frame)
-        report(("sent", time.monotonic(), frame))
+        report(("sent", time.monotonic(), frame, clock.now()))
 
     # the child's own copy of the link: its clock, send path and no listeners (the log is the parent's)
     link.clock = clock
     link.send = child_send
     link.listeners = []
     link._ka_child = None
-    report(("ready",))
+    report(("ready", realtime))
     while True:
         try:
             readable, _, _ = select.select([sock], [], [], max(0.002, min(IDLE_WALL_S,

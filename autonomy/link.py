@@ -81,6 +81,7 @@ class LinkStats:
     decode_errors: int = 0  # pymavlink raised while decoding
     handler_errors: int = 0  # murk's own handling of a message raised (a bug: logged with its traceback)
     keepalive_errors: int = 0  # a heartbeat / MANUAL_CONTROL send failed
+    keepalive_reports_dropped: int = 0  # what the keepalive process sent but could not report (not logged)
     last_heard: dict[tuple[int, int], float] = field(default_factory=dict)  # (sys, comp) -> vehicle time
 
     @property
@@ -494,6 +495,7 @@ class Link:
                     child.sync(self)
                     for rec in child.reports(0.05):
                         self._keepalive_report(rec)
+                    self.stats.keepalive_reports_dropped = child.dropped_reports
                 except Exception as exc:  # noqa: BLE001 - the process goes on sending whatever we fail at here
                     self._trouble("watching the keepalive process", exc)
                     time.sleep(0.05)
@@ -511,13 +513,12 @@ class Link:
 
     def _keepalive_report(self, rec: tuple) -> None:
         """A record from the keepalive process: a frame it sent (logged as ours), or an error it survived."""
-        if rec[0] == "sent":
+        if rec[0] == "sent":  # ("sent", monotonic wall s, frame, the child's vehicle time when it sent it)
             msgs = [m for m in (self._ka_parser.parse_buffer(rec[2]) or []) if m.get_type() != "BAD_DATA"]
             ago = max(0.0, time.monotonic() - rec[1])
             for msg in msgs:
                 self.stats.sent += 1
-                self._tell_listeners(Received(msg, max(0.0, self.clock.now() - ago * self.clock.speedup),
-                                              time.time() - ago), "out")
+                self._tell_listeners(Received(msg, rec[3], time.time() - ago), "out")
         elif rec[0] == "trouble":
             self.stats.keepalive_errors += 1
             self._record_trouble(rec[1], rec[2].split(":")[0], rec[2], lambda: rec[3])

@@ -90,8 +90,23 @@ class SimErrors:
             return "\n".join(self._lines)
 
 
+class SimReport:
+    """What the embedded simulator says on stdout when it stops: its vehicle time and the largest gap between the
+    pilot inputs it received while armed (the gap its pilot-input failsafe saw)."""
+
+    def __init__(self):
+        self.line: str | None = None
+        self.done = threading.Event()
+
+    def pump(self, stream) -> None:
+        for raw in stream:
+            if "stopped at vehicle time" in raw:
+                self.line = raw.strip()
+        self.done.set()
+
+
 def launch_sim(seed: int, lockstep: bool, speedup: float, params: tuple[str, ...]
-               ) -> tuple[subprocess.Popen, int, SimErrors]:
+               ) -> tuple[subprocess.Popen, int, SimErrors, SimReport]:
     args = [sys.executable, "-m", "vehicle_sim", "--tcp", "127.0.0.1:0", "--out", "none", "--seed", str(seed)]
     args += ["--lockstep"] if lockstep else ["--speedup", str(speedup)]
     for p in params:
@@ -109,9 +124,10 @@ def launch_sim(seed: int, lockstep: bool, speedup: float, params: tuple[str, ...
         if m:
             port = int(m.group(1))
             break
-    # keep reading its stdout so it never blocks on a full pipe
-    threading.Thread(target=lambda: [None for _ in proc.stdout], daemon=True).start()
-    return proc, port, errors
+    # keep reading its stdout so it never blocks on a full pipe, and keep its last word
+    report = SimReport()
+    threading.Thread(target=report.pump, args=(proc.stdout,), name="murk-sim-stdout", daemon=True).start()
+    return proc, port, errors, report
 
 
 def is_loopback(connection: str) -> bool:
@@ -172,10 +188,10 @@ def run_mission(opts: RunOptions, out=print, err=None) -> RunResult:
             return RunResult(1, "not confirmed")
     lockstep = opts.lockstep
     speedup = opts.speedup or 1.0
-    sim = sim_errors = None
+    sim = sim_errors = sim_report = None
     if embedded:
         try:
-            sim, port, sim_errors = launch_sim(opts.seed, lockstep, speedup, opts.sim_params)
+            sim, port, sim_errors, sim_report = launch_sim(opts.seed, lockstep, speedup, opts.sim_params)
         except LinkError as exc:
             err(f"murk run: {exc}")
             return RunResult(1, str(exc))
@@ -214,14 +230,17 @@ def run_mission(opts: RunOptions, out=print, err=None) -> RunResult:
     finally:
         for s, h in old.items():
             signal.signal(s, h)
+        end = link.clock.now()
         link.close()
-        rec.close()
         if sim is not None:
             sim.terminate()
             try:
                 sim.wait(10)
             except subprocess.TimeoutExpired:
                 sim.kill()
+            if sim_report is not None and sim_report.done.wait(2.0) and sim_report.line:
+                rec.log(end, "info", sim_report.line, "sim")  # the vehicle's view of our pilot input
+        rec.close()
     if progress:
         out("")
     out(f"{mission.name}: {ex.outcome}; ticks {ex.stats.ticks}, tick latency p50 {ex.stats.percentile(50):.1f} ms "

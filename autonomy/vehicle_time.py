@@ -15,10 +15,12 @@ on); forwards, a clock correction. When the vehicle streams SYSTEM_TIME (ArduSub
 stamps must be a SYSTEM_TIME. Either is a ClockEvent that the executor logs.
 
 What differs:
-- FreeTime extrapolates the last stamp by wall time x speed-up while the vehicle is silent (so timeouts fire
-  during a link loss); heartbeats and MANUAL_CONTROL go out from a keepalive process of their own (on a timer of
-  vehicle time, autonomy/keepalive.py), watched by the link's keepalive thread; waiting is sleeping; a
-  background job is collected when it is done; a task that overruns its tick is a deadline miss.
+- FreeTime extrapolates the last stamp by wall time x the vehicle's measured rate (vehicle seconds per wall second
+  over the last RATE_WINDOW_S of stamps, at most its stated speed-up: a simulator starved of CPU runs slower than
+  it says, as ArduPilot SITL does), also while the vehicle is silent (so timeouts fire during a link loss);
+  heartbeats and MANUAL_CONTROL go out from a keepalive process of their own (on a timer of vehicle time,
+  autonomy/keepalive.py), watched by the link's keepalive thread; waiting is sleeping; a background job is
+  collected when it is done; a task that overruns its tick is a deadline miss.
 - LockstepTime is the time murk has stepped to; heartbeats and sticks go out from the stepping loop; waiting is
   stepping; a background job is waited for where it is collected (a fixed tick: runs are deterministic); there
   are no deadlines (wall time says nothing about vehicle time).
@@ -30,6 +32,7 @@ import concurrent.futures as cf
 import threading
 import time
 from abc import ABC, abstractmethod
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -45,6 +48,8 @@ CONFIRM_STAMPS = 3  # stamps that must agree with a new timeline before the cloc
 POLL_WALL_S = 0.02  # FreeTime: wall s between looks while waiting for something the vehicle does
 POLL_STEP_MS = 100.0  # LockstepTime: vehicle ms stepped between looks
 RETRY_STEP_MS = 600.0  # LockstepTime: vehicle ms stepped before a request is re-sent (lets latency pass)
+RATE_WINDOW_S = 2.0  # FreeTime: wall s of stamps the vehicle's rate is measured over
+RATE_MIN_SPAN_S = 0.5  # FreeTime: wall s of stamps needed before the measured rate replaces the stated speed-up
 
 
 @dataclass(frozen=True)
@@ -141,6 +146,10 @@ class VehicleTime(ABC):
     def _anchor(self, boot_s: float, now_wall: float) -> None:
         self._stamp = boot_s
         self._stamp_wall = now_wall
+        self._on_anchor(boot_s, now_wall)
+
+    def _on_anchor(self, boot_s: float, now_wall: float) -> None:  # noqa: B027 - a hook, empty unless measured
+        """A stamp was accepted (called with the lock held)."""
 
     def _consider(self, boot_s: float, kind: str, now_wall: float) -> ClockEvent | None:
         c = self._candidate
@@ -170,9 +179,13 @@ class VehicleTime(ABC):
         else:
             self.corrections += 1
             ev = ClockEvent("correction", jump, f"vehicle clock jumped ahead {jump:.1f} s {agree}")
+        self._new_timeline()
         self._anchor(c.latest, now_wall)
         self._candidate = None
         return ev
+
+    def _new_timeline(self) -> None:  # noqa: B027 - a hook, empty unless something is measured
+        """A reboot or a correction: what was measured of the old timeline no longer applies."""
 
     # ------------------------------------------------------------------ reading the clock
     @property
@@ -196,18 +209,49 @@ class VehicleTime(ABC):
         now = self.now()
         return now - history_s <= t <= now + FORWARD_SLACK_S
 
+    @property
+    def rate(self) -> float:
+        """Vehicle seconds per wall second (the stated speed-up unless a subclass measures better)."""
+        return self.speedup
+
     def wall_for(self, vehicle_seconds: float) -> float:
-        """Wall seconds that a span of vehicle time takes at the vehicle's speed-up."""
-        return vehicle_seconds / self.speedup if self.speedup > 0 else vehicle_seconds
+        """Wall seconds that a span of vehicle time takes at the vehicle's rate."""
+        rate = self.rate
+        return vehicle_seconds / rate if rate > 0 else vehicle_seconds
 
 
 class FreeTime(VehicleTime):
     """A vehicle whose clock runs on its own (a real one, or `murk sim --speedup N`)."""
 
+    def __init__(self):
+        super().__init__()
+        self._marks: deque[tuple[float, float]] = deque()  # (wall, stamp) of the stamps of the last RATE_WINDOW_S
+        self._rate: float | None = None
+
+    @property
+    def rate(self) -> float:
+        """The vehicle's measured rate over the last RATE_WINDOW_S of stamps, at most its stated speed-up (the
+        stated speed-up until enough stamps have come)."""
+        rate = self._rate
+        return self.speedup if rate is None else min(rate, self.speedup)
+
+    def _on_anchor(self, boot_s: float, now_wall: float) -> None:
+        marks = self._marks
+        marks.append((now_wall, boot_s))
+        while len(marks) > 2 and now_wall - marks[1][0] >= RATE_WINDOW_S:
+            marks.popleft()
+        span = marks[-1][0] - marks[0][0]
+        if span >= RATE_MIN_SPAN_S:
+            self._rate = max(0.0, (marks[-1][1] - marks[0][1]) / span)
+
+    def _new_timeline(self) -> None:
+        self._marks.clear()
+        self._rate = None
+
     def _raw_now(self) -> float:
         if self._stamp is None:
             return (time.monotonic() - self._stamp_wall) * self.speedup
-        return self._stamp + self._offset + (time.monotonic() - self._stamp_wall) * self.speedup
+        return self._stamp + self._offset + (time.monotonic() - self._stamp_wall) * self.rate
 
     def _ceiling(self, now_wall: float) -> float:
         return self._stamp + (now_wall - self._stamp_wall) * self.speedup * RATE_SLACK + FORWARD_SLACK_S

@@ -9,6 +9,7 @@ estimator:
   usbl_model: eq6_11
   converged_std: 3.0
 finish: surface
+params: {WPNAV_SPEED: 50}   # survey speed, cm/s (ArduSub's default, 500, is beyond a BlueROV2's top speed)
 tasks:
   - {kind: goto, n: 0, e: 0, depth: 3, tolerance: 1.0, timeout: 60}
   - {kind: goto, n: 15, e: 5, depth: 3, tolerance: 1.0, timeout: 120}

@@ -182,6 +182,7 @@ def test_estimator_beats_dead_reckoning_and_raw_usbl_over_ten_minutes(tmp_path):
     m.write_text(f"""
 name: long
 safety: {{geofence: {{radius: 150}}, max_duration: 2000}}
+params: {{WPNAV_SPEED: 50}}
 tasks:
   - {{kind: survey, waypoints: {wps}, depth: 3, tolerance: 1.5}}
   - {{kind: hold, duration: 600}}

@@ -446,7 +446,7 @@ class GcsMavlink:
             self.broadcast(mavlink.MAVLink_statustext_message(SEV_WARNING, b"Param write denied (SIM_SPEEDUP)", 0, 0))
         else:
             try:
-                self.v.p.set(canon, msg.param_value)
+                self.v.p.set(asked, msg.param_value)  # an old alias in its own units
             except ParamError as exc:  # out of range: refused as ArduPilot refuses, the old value sent back
                 self.rejected += 1
                 self.broadcast(mavlink.MAVLink_statustext_message(

@@ -1,0 +1,58 @@
+"""The keepalive under load (issue 20): `murk run missions/demo.yaml --speedup 20` N times while a bounded burner
+keeps every core busy. Prints one JSON line: runs completed, the largest gap between our pilot inputs as the vehicle
+received them while armed (vehicle s; ArduSub's pilot-input failsafe trips at FS_PILOT_TIMEOUT, 3 s), the same
+from murk's side, and the wall time. Goal: every run completes, every gap under FS_PILOT_TIMEOUT / 2.
+
+    python benchmarks/keepalive_load.py [--runs 20] [--speedup 20] [--cores 2]
+
+On a machine shared with others, run it under `nice -n 19` as a whole: murk, its simulator and the burner then
+compete with each other as on a loaded machine of their own, and leave the others' work first.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+import time
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, os.path.join(ROOT, "tests"))
+
+from loadrun import cpu_burner, fly_demo  # noqa: E402
+
+FS_PILOT_TIMEOUT_S = 3.0
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--runs", type=int, default=20)
+    ap.add_argument("--speedup", type=float, default=20.0)
+    ap.add_argument("--cores", type=int, default=os.cpu_count() or 2, help="burner processes")
+    ap.add_argument("--timeout", type=float, default=600.0, help="wall s per run")
+    args = ap.parse_args()
+    runs = []
+    t0 = time.monotonic()
+    with tempfile.TemporaryDirectory() as tmp:
+        for i in range(args.runs):
+            with cpu_burner(args.cores, args.timeout):
+                run = fly_demo(os.path.join(tmp, str(i)), speedup=args.speedup, seed=i, timeout=args.timeout)
+            runs.append(run)
+            print(f"run {i}: {run.outcome}; vehicle gap {run.vehicle_gap_s} s, murk gap {run.logged_gap_s} s, "
+                  f"{run.wall_s:.0f} s wall", file=sys.stderr, flush=True)
+    gaps = [r.vehicle_gap_s for r in runs if r.vehicle_gap_s is not None]
+    ours = [r.logged_gap_s for r in runs if r.logged_gap_s is not None]
+    print(json.dumps({
+        "benchmark": "keepalive_load", "runs": len(runs), "speedup": args.speedup, "burner_cores": args.cores,
+        "completed": sum(r.code == 0 for r in runs),
+        "aborted": [r.outcome for r in runs if r.code != 0],
+        "max_vehicle_gap_s": max(gaps, default=None), "max_murk_gap_s": round(max(ours), 3) if ours else None,
+        "gap_limit_s": FS_PILOT_TIMEOUT_S / 2, "runs_over_limit": sum(g >= FS_PILOT_TIMEOUT_S / 2 for g in gaps),
+        "wall_s": round(time.monotonic() - t0),
+    }))
+
+
+if __name__ == "__main__":
+    main()

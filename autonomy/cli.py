@@ -54,7 +54,7 @@ def logs() -> None:
 
 
 def _open(path: str):
-    from .logs import LogError, open_log
+    from .logs.read import LogError, open_log
 
     try:
         log = open_log(path)
@@ -72,7 +72,7 @@ def _open(path: str):
 @click.argument("files", nargs=-1, required=True)
 def summary(files) -> None:
     """Mission, outcome, events and failsafes, estimator error, tick latency, per-task summaries."""
-    from .logs import summarize
+    from .logs.summary import summarize
 
     for i, f in enumerate(files):
         if i:
@@ -87,7 +87,7 @@ def summary(files) -> None:
 @click.option("--out", "out_dir", default=None, help="folder for the PNGs (default: beside the log)")
 def plot(file, out_dir) -> None:
     """PNG figures: top view, depth, estimator error, learning curves."""
-    from .log_plots import plot_all
+    from .logs.plots import plot_all
 
     log = _open(file)
     out_dir = out_dir or os.path.splitext(file)[0] + "_plots"
@@ -102,7 +102,7 @@ def plot(file, out_dir) -> None:
 @click.option("--out", "out_dir", default=".", show_default=True)
 def export(file, topics, fmt, out_dir) -> None:
     """Topics to CSV, Parquet or JSON lines (one file per topic)."""
-    from .log_tools import export as do_export
+    from .logs.export import export as do_export
 
     log = _open(file)
     missing = [t for t in topics if t not in log.counts]
@@ -119,7 +119,7 @@ def export(file, topics, fmt, out_dir) -> None:
 @click.option("-o", "--out", "out_path", default=None, help="output file (default FILE with .recovered.mcap)")
 def recover(file, out_path) -> None:
     """Rewrite a truncated log into a whole, indexed MCAP."""
-    from .log_tools import recover as do_recover
+    from .logs.export import recover as do_recover
 
     log = _open(file)
     out_path = out_path or os.path.splitext(file)[0] + ".recovered.mcap"
@@ -132,7 +132,7 @@ def recover(file, out_path) -> None:
 @click.argument("b")
 def compare(a, b) -> None:
     """Two runs side by side."""
-    from .logs import summarize
+    from .logs.summary import summarize
 
     sa, sb = summarize(_open(a)), summarize(_open(b))
 
@@ -208,8 +208,8 @@ def replay(file, task, load_path, learn, save_path, out_csv) -> None:
     """Feed a run's logged transitions to a learner offline."""
     import numpy as np
 
-    from .replay import ReplayError
-    from .replay import replay as do_replay
+    from .logs.replay import ReplayError
+    from .logs.replay import replay as do_replay
 
     log = _open(file)
     try:
@@ -244,8 +244,8 @@ def replay(file, task, load_path, learn, save_path, out_csv) -> None:
 @click.option("--quiet", is_flag=True, help="no progress bar")
 def drive(steps, atoms, policy, margin, seed, log_path, load_path, save_path, quiet) -> None:
     """Continual distributional learning on the road network (the companion driving module)."""
-    from .driving import DriveConfig
-    from .driving import drive as run_drive
+    from .drive import DriveConfig
+    from .drive import drive as run_drive
 
     log_path = log_path or os.path.join("logs", f"drive-{policy}-{seed}.mcap")
     try:

@@ -27,9 +27,9 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from .estimator import HISTORY_S, Estimator, EstimatorConfig
 from .link import Link, LinkError, Received
+from .logs.write import Recorder
 from .mission import Mission
 from .nav_feed import NavFeed
-from .recorder import Recorder
 from .tasks import build_task
 from .tasks.api import Command, Observation, Task, TaskContext, TaskFailed, UsblReading
 from .tasks.jobs import JobRunner

@@ -11,9 +11,8 @@ from __future__ import annotations
 import math
 
 from .estimator import Estimator
+from .geodesy import Origin
 
-EARTH_RADIUS = 6378137.0
-MIN_LON_SCALE = 0.01  # ArduPilot's longitude_scale floor: east metres per degree never vanish near a pole
 ATM_HPA, HPA_PER_M = 1013.25, 1000.0 * 9.80665 / 100.0
 FALLBACK_AFTER_S = 5.0
 # what a measurement can be and still be true; anything beyond is refused (counted), never fed to the filter
@@ -22,21 +21,6 @@ MAX_DEPTH = 11_000.0  # m
 MAX_RANGE = 100_000.0  # m from the origin, for a fix or a local position
 MAX_YAW = 4 * math.pi  # rad (ATTITUDE yaw is within +-pi)
 ORIGIN_SAME_M = 1.0  # a repeated origin message within this is the same origin
-
-
-class Origin:
-    def __init__(self, lat: float, lon: float, alt: float = 0.0):
-        self.lat, self.lon, self.alt = lat, lon, alt
-
-    def to_ne(self, lat: float, lon: float) -> tuple[float, float]:
-        n = math.radians(lat - self.lat) * EARTH_RADIUS
-        e = math.radians(lon - self.lon) * EARTH_RADIUS * max(math.cos(math.radians(self.lat)), MIN_LON_SCALE)
-        return n, e
-
-    def to_latlon(self, n: float, e: float) -> tuple[float, float]:
-        lat = self.lat + math.degrees(n / EARTH_RADIUS)
-        lon = self.lon + math.degrees(e / (EARTH_RADIUS * max(math.cos(math.radians(self.lat)), MIN_LON_SCALE)))
-        return lat, lon
 
 
 class NavFeed:

@@ -21,8 +21,8 @@ from importlib import metadata
 
 from .executor import KILLED, Executor
 from .link import Link, LinkError
+from .logs.write import Recorder
 from .mission import MissionError, load_mission
-from .recorder import Recorder
 from .vehicle_time import FreeTime, LockstepTime
 
 PR_SET_PDEATHSIG = 1

@@ -20,8 +20,8 @@ os.environ.setdefault("MAVLINK20", "1")
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
-from autonomy.logs import open_log  # noqa: E402
-from autonomy.recorder import Recorder  # noqa: E402
+from autonomy.logs.read import open_log  # noqa: E402
+from autonomy.logs.write import Recorder  # noqa: E402
 
 
 def write_log(path: str, payload_mb: float) -> int:

@@ -186,8 +186,8 @@ def into_link(n_frames: int, seed: int, tmp: str) -> dict:
     """Hostile frames in the vehicle's name into the executor's own link, filter and recorder, in this process."""
     from autonomy.executor import Executor
     from autonomy.link import Link
+    from autonomy.logs.write import Recorder
     from autonomy.mission import load_mission
-    from autonomy.recorder import Recorder
 
     v = FloodingVehicle()
     mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)

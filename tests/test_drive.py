@@ -8,8 +8,8 @@ import sys
 
 import numpy as np
 
-from autonomy.driving import DriveConfig, evaluate
-from autonomy.logs import open_log
+from autonomy.drive import DriveConfig, evaluate
+from autonomy.logs.read import open_log
 from learning.distributional.qtd import LinearQTD
 from learning.worlds.road_network import GAMMA, OBS_DIM, RoadNetwork
 

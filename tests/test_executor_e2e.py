@@ -12,7 +12,7 @@ import psutil
 import pytest
 from logread import channel_metadata, events, read_all
 
-from autonomy.nav_feed import Origin
+from autonomy.geodesy import Origin
 
 MURK = os.path.join(os.path.dirname(sys.executable), "murk")
 ROOT = os.path.dirname(os.path.dirname(__file__))
@@ -151,7 +151,7 @@ def test_link_cut_mid_mission(tmp_path, action):
 
 
 def test_kill_9_leaves_a_readable_log_and_no_simulator(tmp_path):
-    from autonomy.logs import open_log
+    from autonomy.logs.read import open_log
 
     proc = subprocess.Popen([MURK, "run", DEMO, "--speedup", "10", "--log-dir", str(tmp_path), "--quiet"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE)

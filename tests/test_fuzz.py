@@ -20,8 +20,8 @@ from simclient import Client, SimProcess
 
 from autonomy.estimator import Estimator
 from autonomy.link import Link
+from autonomy.logs.write import Recorder
 from autonomy.nav_feed import NavFeed
-from autonomy.recorder import Recorder
 from autonomy.vehicle_time import FORWARD_SLACK_S, RATE_SLACK, FreeTime
 
 FUZZ = settings(derandomize=True, max_examples=250, deadline=None,

@@ -67,8 +67,8 @@ def test_free_running_rings_with_fits_has_at_most_one_percent_deadline_misses(tm
 
 
 def test_replay_of_a_logged_run_reproduces_the_online_learner(tmp_path):
-    from autonomy.logs import open_log
-    from autonomy.replay import replay
+    from autonomy.logs.read import open_log
+    from autonomy.logs.replay import replay
     from learning.spgp_sarsa import SPGPSarsa
 
     saved = tmp_path / "online.npz"
@@ -92,7 +92,7 @@ def test_replay_of_a_logged_run_reproduces_the_online_learner(tmp_path):
     # the value maps `murk logs plot` draws are the online learner's, evaluated independently here
     import matplotlib.pyplot as plt
 
-    from autonomy.log_plots import spgp_value_maps
+    from autonomy.logs.plots import spgp_value_maps
     from learning.kernels import Featurizer
 
     fig, (a1, a2) = plt.subplots(1, 2)

@@ -14,9 +14,10 @@ import pandas as pd
 import pytest
 from logread import read_all
 
-from autonomy.log_plots import depth_plot, error_plot, plot_all, top_view
-from autonomy.log_tools import export, recover
-from autonomy.logs import LogError, open_log, summarize
+from autonomy.logs.export import export, recover
+from autonomy.logs.plots import depth_plot, error_plot, plot_all, top_view
+from autonomy.logs.read import LogError, open_log
+from autonomy.logs.summary import summarize
 
 MURK = os.path.join(os.path.dirname(sys.executable), "murk")
 MISSION = """
@@ -137,7 +138,7 @@ def test_truncated_logs_read_to_the_last_chunk_and_recover(run_log, tmp_path):
 
 
 def test_a_bug_in_the_chunk_parser_is_an_error_not_a_truncated_log(run_log, monkeypatch):
-    import autonomy.logs as logs
+    import autonomy.logs.read as logs
 
     def broken(raw, zstd):
         raise ValueError("injected: chunk parser bug")

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..distributional import policies as P
-from ..distributional.continual import pessimistic_learner
+from ..distributional.continual import Schedule, pessimistic_learner, run
 from ..distributional.qtd import TabularQTD
 from ..worlds.road_network import GAMMA, OBS_DIM, RoadNetwork
 
@@ -36,21 +36,14 @@ def split_trial(job) -> dict:
 
         def feats(o, v):
             return np.array([v])
-    v = net.state
     hits = []
-    for _ in range(steps):
-        x = feats(obs, v)
-        if v == net.split:
-            S = P.partial_sums(q.all_atoms(x))
-            hits.append(S[0] >= S[1])
-        a = 0 if rng.random() < 0.7 else 1
-        obs2, r, _, _, info = net.step(a)
-        v2 = info["vertex"]
-        x2 = feats(obs2, v2)
-        Z2 = q.all_atoms(x2)
-        a2 = P.greedy(Z2, rng)
-        q.update(x, a, r, x2, a2, next_atoms=Z2[a2])
-        obs, v = obs2, v2
+
+    def at_split(q, x, step):
+        S = P.partial_sums(q.all_atoms(x))
+        hits.append(S[0] >= S[1])
+
+    run(q, net, obs, "greedy", 0.0, rng, Schedule(steps, halve_every=None), GAMMA, at_split=at_split,
+        learner_input=feats)
     late = np.array(hits[len(hits) // 2:]) if hits else np.zeros((0, atoms))
     return {"kind": kind, "atoms": atoms, "seed": seed, "visits": len(hits),
             "tpr": late.mean(0).tolist() if len(late) else [float("nan")] * atoms}

@@ -20,7 +20,7 @@ def drive_trial(job) -> dict:
     policy, steps, seed, n_evals = job
     import torch
 
-    from ..distributional.continual import evaluate, learn_step, pessimistic_learner, target_choice
+    from ..distributional.continual import Schedule, pessimistic_learner, run, target_choice
     from ..worlds.road_network import GAMMA, OBS_DIM, RoadNetwork
 
     torch.set_num_threads(1)
@@ -29,13 +29,9 @@ def drive_trial(job) -> dict:
     obs, _ = net.reset(seed=seed)
     q = pessimistic_learner(OBS_DIM, 2, 32, GAMMA, len(obs))
     every = max(steps // n_evals, 1)
-    evals = []
-    for t in range(1, steps + 1):
-        obs, _, _ = learn_step(q, net, obs, policy, MARGIN, rng)
-        if t % 10_000 == 0:
-            q.set_alpha(q.alpha / 2)
-        if t % every == 0:
-            evals.append((t, evaluate(q, net, policy, MARGIN, seed * 100 + t, GAMMA)[0]))
+    sched = Schedule(steps, evaluate_every=every, eval_seed=lambda t: seed * 100 + t)
+    out = run(q, net, obs, policy, MARGIN, rng, sched, GAMMA)
+    evals = [(t, ret) for t, ret, _, _ in out.evaluations]
     probe = net.instance(seed + 999)
     safe = 1 - next(a for a in (0, 1) if any(v.sidewalk for v in [net.vertices[net.succ[net.split][a]]]))
     picks = []

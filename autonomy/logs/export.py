@@ -10,7 +10,7 @@ import numpy as np
 import orjson
 from mcap.writer import CompressionType, Writer
 
-from .logs import RunLog
+from .read import RunLog
 
 FORMATS = ("csv", "parquet", "jsonl")
 

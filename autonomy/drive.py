@@ -3,7 +3,8 @@ Algorithm 4) with no episodic resets.
 
 Each step the behaviour policy takes action 0 with probability 0.7, the learner updates action a's atoms towards
 r + gamma * (the target policy's atoms at the next observation), and the target policy (greedy, SSD or
-tolerance-SSD) only chooses a' (learning/distributional/continual.py). The step size halves every HALVE_EVERY
+tolerance-SSD) only chooses a'. The loop is learning/distributional/continual.run, shared with the chapter-4
+experiments; this module adds the log, the progress bar, loading and saving. The step size halves every HALVE_EVERY
 steps; every EVAL_EVERY steps a counterfactual evaluation runs the target policy in a separate world instance from
 the evaluation start (at most 1,000 steps, discounted return, ending at a goal vertex). Taxi protocol (4.1): now
 and then a request for a goal arrives; the robot stops learning, follows the target policy until it reaches a goal
@@ -27,9 +28,9 @@ from learning.distributional import continual, policies
 from learning.distributional.qtd import LinearQTD
 from learning.worlds.road_network import GAMMA, OBS_DIM, RoadNetwork
 
-from .recorder import Recorder
+from .logs.write import Recorder
 
-HALVE_EVERY = EVAL_EVERY = 10_000
+EVAL_EVERY = 10_000
 TAXI_EVERY = 2_500  # mean steps between taxi requests
 POLICIES = ("greedy", "ssd", "tolerance")
 
@@ -64,6 +65,21 @@ def evaluate(q: LinearQTD, cfg: DriveConfig, town: RoadNetwork, seed: int) -> tu
     return continual.evaluate(q, town, cfg.policy, cfg.margin, seed, GAMMA)
 
 
+class _LogSink:
+    """The loop's records into the MCAP, with what only murk drive knows: the optimal return beside each
+    evaluation, the throughput beside each progress record."""
+
+    def __init__(self, rec: Recorder, optimal_return: float):
+        self.rec, self.optimal, self.t0 = rec, optimal_return, time.perf_counter()
+
+    def record(self, topic: str, schema: str, t: float, data: dict) -> None:
+        if topic == "/drive/evaluation":
+            data = {**data, "optimal_return": self.optimal}
+        elif topic == "/drive/progress":
+            data = {**data, "steps_per_s": data["step"] / (time.perf_counter() - self.t0)}
+        self.rec.record(topic, schema, t, data)
+
+
 def drive(cfg: DriveConfig) -> DriveResult:
     if cfg.policy not in POLICIES:
         raise ValueError(f"policy must be one of {', '.join(POLICIES)}")
@@ -85,65 +101,40 @@ def drive(cfg: DriveConfig) -> DriveResult:
     Q = world.value_iteration()
     res = DriveResult(optimal_return=float(Q[world.start].max()), log_path=cfg.log_path)
     rec = _open_log(cfg)
+    sink = _LogSink(rec, res.optimal_return) if rec else continual.NULL_SINK
+    margin = cfg.margin if cfg.policy == "tolerance" else 0.0
+
+    def at_split(q, x, step: int) -> None:
+        Z = q.all_atoms(x)
+        cls = policies.ssd_classification(Z, margin)
+        res.split_visits += 1
+        res.ssd_classes.append(cls)
+        sink.record("/drive/split", "murk.DriveSplit", float(step), {
+            "step": step, "atoms_a0": Z[0].tolist(), "atoms_a1": Z[1].tolist(), "ssd_class": cls,
+            "mean_a0": float(Z[0].mean()), "mean_a1": float(Z[1].mean())})
+
     bar = None
     if cfg.progress:
         from tqdm import tqdm
 
         bar = tqdm(total=cfg.steps, unit="step", desc=f"murk drive ({cfg.policy})", mininterval=0.5)
-    taxi = False
+    sched = continual.Schedule(cfg.steps, evaluate_every=EVAL_EVERY, eval_seed=lambda step: cfg.seed * 7919 + step,
+                               taxi_every=TAXI_EVERY)
     t0 = time.perf_counter()
     try:
-        if rec:
-            rec.record("/mission/events", "murk.MissionEvent", 0.0, {"event": "started", "t": 0.0, "detail": {
-                "steps": cfg.steps, "atoms": cfg.atoms, "policy": cfg.policy, "seed": cfg.seed}})
-        for step in range(1, cfg.steps + 1):
-            if world.state == world.split:
-                Z = q.all_atoms(obs)
-                cls = policies.ssd_classification(Z, cfg.margin if cfg.policy == "tolerance" else 0.0)
-                res.split_visits += 1
-                res.ssd_classes.append(cls)
-                if rec:
-                    rec.record("/drive/split", "murk.DriveSplit", float(step), {
-                        "step": step, "atoms_a0": Z[0].tolist(), "atoms_a1": Z[1].tolist(), "ssd_class": cls,
-                        "mean_a0": float(Z[0].mean()), "mean_a1": float(Z[1].mean())})
-            if not taxi and rng.random() < 1.0 / TAXI_EVERY:
-                taxi, ride = True, 0
-                res.taxi_rides += 1
-            if taxi:  # serve the request: follow the target policy, no learning
-                a, _ = continual.target_choice(q, obs, cfg.policy, cfg.margin, rng)
-                obs, r, _, _, info = world.step(a)
-                ride += 1
-                if info["goal"] or ride >= continual.EVAL_STEPS:
-                    taxi = False
-                    if rec:
-                        rec.record("/drive/taxi", "murk.DriveTaxi", float(step),
-                                   {"step": step, "ride_steps": ride, "served": bool(info["goal"])})
-            else:
-                obs, r, _ = continual.learn_step(q, world, obs, cfg.policy, cfg.margin, rng)
-            if step % HALVE_EVERY == 0:
-                q.set_alpha(q.alpha / 2)
-            if step % EVAL_EVERY == 0 or step == cfg.steps:
-                ev = evaluate(q, cfg, world, seed=cfg.seed * 7919 + step)
-                res.evaluations.append((step, *ev))
-                if rec:
-                    rec.record("/drive/evaluation", "murk.DriveEvaluation", float(step), {
-                        "step": step, "return": ev[0], "steps": ev[1], "reached_goal": ev[2],
-                        "optimal_return": res.optimal_return})
-            if rec and step % 1000 == 0:
-                rec.record("/drive/progress", "murk.DriveProgress", float(step), {
-                    "step": step, "alpha": q.alpha, "vertex": int(world.state),
-                    "steps_per_s": step / (time.perf_counter() - t0)})
-            if bar is not None:
-                bar.update(1)
+        sink.record("/mission/events", "murk.MissionEvent", 0.0, {"event": "started", "t": 0.0, "detail": {
+            "steps": cfg.steps, "atoms": cfg.atoms, "policy": cfg.policy, "seed": cfg.seed}})
+        out = continual.run(q, world, obs, cfg.policy, cfg.margin, rng, sched, GAMMA, sink=sink, at_split=at_split,
+                            on_step=bar.update if bar is not None else None)
+        res.evaluations, res.taxi_rides = out.evaluations, out.taxi_rides
         res.steps_per_s = cfg.steps / (time.perf_counter() - t0)
         if cfg.save:
             q.save(cfg.save)
-        if rec:
-            last = res.evaluations[-1]
-            rec.record("/mission/events", "murk.MissionEvent", float(cfg.steps), {
-                "event": "finished", "t": float(cfg.steps), "detail": {
-                    "outcome": "completed", "duration_s": float(cfg.steps), "final_return": last[1],
-                    "optimal_return": res.optimal_return, "split_visits": res.split_visits}})
+        last = res.evaluations[-1]
+        sink.record("/mission/events", "murk.MissionEvent", float(cfg.steps), {
+            "event": "finished", "t": float(cfg.steps), "detail": {
+                "outcome": "completed", "duration_s": float(cfg.steps), "final_return": last[1],
+                "optimal_return": res.optimal_return, "split_visits": res.split_visits}})
     finally:
         if bar is not None:
             bar.close()

@@ -17,7 +17,7 @@ from learning.kernels import Featurizer, SEKernel
 from learning.spgp_sarsa import SPGPSarsa
 from learning.transition import Transition
 
-from .logs import RunLog
+from .read import RunLog
 
 TASKS = ("learn_spgp",)
 

@@ -18,8 +18,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.patches import Ellipse  # noqa: E402
 
-from .logs import RunLog, estimator_errors, learning_topics  # noqa: E402
-from .nav_feed import Origin  # noqa: E402
+from ..geodesy import Origin  # noqa: E402
+from .read import RunLog  # noqa: E402
+from .summary import estimator_errors, learning_topics  # noqa: E402
 
 ELLIPSE_EVERY_S = 10.0
 

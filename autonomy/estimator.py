@@ -25,6 +25,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
+from learning.angles import wrap
+
 SOUND_SPEED = 1500.0
 HISTORY_S = 15.0
 CHI2_3DOF_999 = 16.27  # 99.9% gate for a 3-D fix
@@ -62,10 +64,6 @@ def usbl_sigma(cfg: EstimatorConfig, pos: np.ndarray) -> float:
     if cfg.usbl_model == "linear":
         return math.sqrt(cfg.floor ** 2 + cfg.k ** 2 * r2)
     return cfg.constant_sigma
-
-
-def wrap(a: float) -> float:
-    return math.atan2(math.sin(a), math.cos(a))
 
 
 @dataclass(frozen=True)

@@ -31,11 +31,11 @@ from .logs.write import Recorder
 from .mission import Mission
 from .nav_feed import NavFeed
 from .tasks import build_task
-from .tasks.api import Command, Observation, Task, TaskContext, TaskFailed, UsblReading
+from .tasks.api import NEUTRAL_STICKS, Command, Observation, Task, TaskContext, TaskFailed, UsblReading
 from .tasks.jobs import JobRunner
 
 TICK_S = 1.0
-NEUTRAL_AXES = Command.neutral().manual  # x, y, z, r
+NEUTRAL_AXES = NEUTRAL_STICKS  # x, y, z, r
 AXIS_RANGES = ((-1000, 1000), (-1000, 1000), (0, 1000), (-1000, 1000))
 SURFACED_DEPTH = 0.3  # m
 KILLED = "killed"  # stop_requested after a second signal: the finish skips its waits
@@ -43,9 +43,17 @@ LINK_SILENT_S = 3.0
 RESTORE_GRACE_S = 4.0  # after the link comes back, the vehicle's pilot/GCS failsafes take a moment to clear
 PREFLIGHT_TIMEOUT_S = 120.0
 FINISH_SURFACE_S = 90.0
-GUIDED_POS_MASK = 0b110111111000  # position only
-GUIDED_POS_YAW_MASK = 0b100111111000
-GUIDED_VEL_MASK = 0b110111000111
+_M = mavlink
+_IGNORE_VEL = _M.POSITION_TARGET_TYPEMASK_VX_IGNORE | _M.POSITION_TARGET_TYPEMASK_VY_IGNORE | \
+    _M.POSITION_TARGET_TYPEMASK_VZ_IGNORE
+_IGNORE_POS = _M.POSITION_TARGET_TYPEMASK_X_IGNORE | _M.POSITION_TARGET_TYPEMASK_Y_IGNORE | \
+    _M.POSITION_TARGET_TYPEMASK_Z_IGNORE
+_IGNORE_ACC = _M.POSITION_TARGET_TYPEMASK_AX_IGNORE | _M.POSITION_TARGET_TYPEMASK_AY_IGNORE | \
+    _M.POSITION_TARGET_TYPEMASK_AZ_IGNORE
+_IGNORE_YAW, _IGNORE_YAW_RATE = _M.POSITION_TARGET_TYPEMASK_YAW_IGNORE, _M.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE
+GUIDED_POS_MASK = _IGNORE_VEL | _IGNORE_ACC | _IGNORE_YAW | _IGNORE_YAW_RATE  # position only
+GUIDED_POS_YAW_MASK = _IGNORE_VEL | _IGNORE_ACC | _IGNORE_YAW_RATE  # position and yaw
+GUIDED_VEL_MASK = _IGNORE_POS | _IGNORE_ACC | _IGNORE_YAW | _IGNORE_YAW_RATE  # velocity only
 
 
 class PreflightError(RuntimeError):
@@ -77,7 +85,6 @@ class Executor:
                             plausible_time=lambda t: link.clock.plausible_time(t, HISTORY_S))
         self.stats = TickStats()
         self.jobs = JobRunner(link.clock, lambda level, text: self.rec.log(link.clock.now(), level, text, "jobs"))
-        self.events: list[dict] = []
         self.stop_requested: str | None = None
         self._inbox: deque[Received] = deque()
         self._inbox_lock = threading.Lock()
@@ -97,6 +104,10 @@ class Executor:
         self.time_fields_refused = 0  # measurements stamped at receipt because their own time was implausible
         self._finishing = False
         self._arm_attempted = False
+        self._after_measurement = {"usbl": self._took_usbl, "dvl": self._took_dvl, "depth": self._took_depth}
+        self._on_vehicle_message = {"LOCAL_POSITION_NED": self._local_position, "SYS_STATUS": self._sys_status,
+                                    "MISSION_ITEM_REACHED": self._item_reached, "STATUSTEXT": self._statustext,
+                                    "SIM_STATE": self._sim_state}
         link.listeners.append(self._on_link)
 
     # ------------------------------------------------------------------ plumbing
@@ -108,8 +119,6 @@ class Executor:
 
     def event(self, what: str, **data) -> None:
         t = self.link.clock.now()
-        ev = {"t": t, "event": what, **{k: v for k, v in data.items() if v is not None}}
-        self.events.append(ev)
         self.rec.record("/mission/events", "murk.MissionEvent", t, {"t": t, "event": what,
                                                                      "detail": _jsonable(data)})
         self.rec.log(t, "warning" if what in ("abort", "failsafe", "link_lost", "deadline_miss") else "info",
@@ -156,30 +165,50 @@ class Executor:
                 produced = self.feed.feed(msg, t)
             except ValueError:
                 produced = None  # a non-finite measurement the link did not catch: dropped
-            if produced == "usbl" and self.feed.origin is not None:
-                n, e = self.feed.origin.to_ne(msg.lat / 1e7, msg.lon / 1e7)
-                self._usbl = UsblReading(rec.vehicle_time, (n, e, self.feed.origin.alt - msg.alt),
-                                         float(msg.horiz_accuracy), False)
-                self._usbl_new = True
-                self.rec.location_fix(rec.vehicle_time, msg.lat / 1e7, msg.lon / 1e7, msg.alt,
-                                      float(msg.horiz_accuracy) or 1.0)
-            elif produced == "dvl":
-                self.rec.record("/sensors/dvl", "murk.Dvl", t, {"t": t, "position_delta": list(msg.position_delta),
-                                                                "dt": msg.time_delta_usec / 1e6,
-                                                                "confidence": msg.confidence})
-            elif produced == "depth":
-                self._depth = self.estimator.ekf.x[2, 0]
-            if kind == "LOCAL_POSITION_NED":
-                self._ap_pos = (msg.x, msg.y, msg.z)
-            elif kind == "SYS_STATUS":
-                self._volts = msg.voltage_battery / 1000.0
-            elif kind == "MISSION_ITEM_REACHED":
-                self._vehicle_events.append(("item_reached", {"seq": msg.seq}))
-            elif kind == "STATUSTEXT":
-                self.rec.log(rec.vehicle_time, "warning" if msg.severity <= 4 else "info", msg.text, "vehicle")
-            elif kind == "SIM_STATE" and self.feed.origin is not None:
-                n, e = self.feed.origin.to_ne(msg.lat_int / 1e7, msg.lon_int / 1e7)
-                self.rec.pose("/nav/truth", t, n, e, self.feed.origin.alt - msg.alt, msg.yaw)
+            after_feed = self._after_measurement.get(produced)
+            if after_feed is not None:
+                after_feed(rec, t)
+            hook = self._on_vehicle_message.get(kind)
+            if hook is not None:
+                hook(rec, t)
+
+    # what the executor takes from a message besides the filter's measurement: one hook per kind (MAVProxy-style)
+    def _took_usbl(self, rec: Received, t: float) -> None:
+        msg, origin = rec.msg, self.feed.origin
+        if origin is None:
+            return
+        n, e = origin.to_ne(msg.lat / 1e7, msg.lon / 1e7)
+        self._usbl = UsblReading(rec.vehicle_time, (n, e, origin.alt - msg.alt), float(msg.horiz_accuracy), False)
+        self._usbl_new = True
+        self.rec.location_fix(rec.vehicle_time, msg.lat / 1e7, msg.lon / 1e7, msg.alt, float(msg.horiz_accuracy) or 1.0)
+
+    def _took_dvl(self, rec: Received, t: float) -> None:
+        msg = rec.msg
+        self.rec.record("/sensors/dvl", "murk.Dvl", t, {"t": t, "position_delta": list(msg.position_delta),
+                                                        "dt": msg.time_delta_usec / 1e6, "confidence": msg.confidence})
+
+    def _took_depth(self, rec: Received, t: float) -> None:
+        self._depth = self.estimator.ekf.x[2, 0]
+
+    def _local_position(self, rec: Received, t: float) -> None:
+        self._ap_pos = (rec.msg.x, rec.msg.y, rec.msg.z)
+
+    def _sys_status(self, rec: Received, t: float) -> None:
+        self._volts = rec.msg.voltage_battery / 1000.0
+
+    def _item_reached(self, rec: Received, t: float) -> None:
+        self._vehicle_events.append(("item_reached", {"seq": rec.msg.seq}))
+
+    def _statustext(self, rec: Received, t: float) -> None:
+        msg = rec.msg
+        level = "warning" if msg.severity <= mavlink.MAV_SEVERITY_WARNING else "info"
+        self.rec.log(rec.vehicle_time, level, msg.text, "vehicle")
+
+    def _sim_state(self, rec: Received, t: float) -> None:
+        msg, origin = rec.msg, self.feed.origin
+        if origin is not None:
+            n, e = origin.to_ne(msg.lat_int / 1e7, msg.lon_int / 1e7)
+            self.rec.pose("/nav/truth", t, n, e, origin.alt - msg.alt, msg.yaw)
 
     def observe(self) -> Observation:
         t = self.link.clock.now()

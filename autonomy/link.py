@@ -27,6 +27,7 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
+from .tasks.api import NEUTRAL_STICKS  # noqa: E402
 from .vehicle_time import ClockEvent, FreeTime, VehicleTime  # noqa: E402
 
 MANUAL_HZ = 4.0
@@ -37,10 +38,10 @@ STALL_S = 0.2  # wall s a partial frame may wait for its next byte
 RECEIVE_THREAD, KEEPALIVE_THREAD = "murk-link-rx", "murk-link-tx"
 DECODE_ERRORS = (mavlink.MAVError, struct.error, ValueError, TypeError, IndexError, OverflowError, UnicodeError)
 LOCKSTEP_CMD = mavlink.MAV_CMD_USER_1
+
 FORCE_ARM_MAGIC, FORCE_DISARM_MAGIC = 2989, 21196  # ArduPilot's param2 values that skip the (pre-)arm checks
-MODES = {"STABILIZE": 0, "ACRO": 1, "ALT_HOLD": 2, "AUTO": 3, "GUIDED": 4, "CIRCLE": 7, "SURFACE": 9,
-         "POSHOLD": 16, "MANUAL": 19}
-MODE_NAMES = {v: k for k, v in MODES.items()}
+MODE_NAMES = dict(mavutil.mode_mapping_sub)  # ArduSub's custom_mode numbers, as pymavlink knows them
+MODES = {name: number for number, name in MODE_NAMES.items()}
 GCS_LIKE = {mavlink.MAV_TYPE_GCS, mavlink.MAV_TYPE_ONBOARD_CONTROLLER, mavlink.MAV_TYPE_GIMBAL,
             mavlink.MAV_TYPE_ADSB, mavlink.MAV_TYPE_CAMERA}
 
@@ -133,7 +134,7 @@ class Link:
         self.armed = False
         self.system_status = 0
         self.pilot_override = False
-        self.manual_axes = (0, 0, 500, 0)  # x, y, z, r
+        self.manual_axes = NEUTRAL_STICKS  # x, y, z, r
         self._pilot_seen_at = -math.inf
         self._send_lock = threading.Lock()
         self._waiters: list[_Waiter] = []
@@ -369,23 +370,6 @@ class Link:
     @property
     def keepalive_running(self) -> bool:
         return any(t.name == KEEPALIVE_THREAD and t.is_alive() for t in self._threads)
-
-    def wait_for(self, pred, timeout: float = 3.0, nudge: Callable[[], None] | None = None):
-        """Block until a message after this call satisfies pred (wall timeout); returns it or None."""
-        w = _Waiter(pred)
-        with self._waiters_lock:
-            self._waiters.append(w)
-        try:
-            deadline = time.monotonic() + timeout
-            while time.monotonic() < deadline:
-                if w.event.wait(0.25):
-                    return w.msg
-                if nudge is not None:
-                    nudge()
-            return None
-        finally:
-            with self._waiters_lock:
-                self._waiters.remove(w)
 
     def request(self, msg, pred, timeout: float = 1.5, retries: int = 3, advance: bool = True):
         """Send msg and wait for the answer pred picks, re-sending up to `retries` times. Before a re-send the

@@ -10,11 +10,14 @@ from __future__ import annotations
 
 import math
 
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
 from .estimator import Estimator
 from .geodesy import Origin
 
 ATM_HPA, HPA_PER_M = 1013.25, 1000.0 * 9.80665 / 100.0
 FALLBACK_AFTER_S = 5.0
+DVL_MIN_CONFIDENCE = 50  # VISION_POSITION_DELTA confidence (percent) below which a report is not used
 # what a measurement can be and still be true; anything beyond is refused (counted), never fed to the filter
 MAX_DVL_SPEED = 10.0  # m/s over ground (a BlueROV2 makes 1.5)
 MAX_DEPTH = 11_000.0  # m
@@ -32,61 +35,73 @@ class NavFeed:
         self.last_aiding = -math.inf  # last DVL or USBL message
         self.refused = 0  # measurements that cannot be true (a 1e30 m/s DVL delta, a fix 16,000 km away)
         self.origins_refused = 0
+        self._handlers = {"GPS_GLOBAL_ORIGIN": self._origin, "HOME_POSITION": self._origin,
+                          "VISION_POSITION_DELTA": self._dvl, "ATTITUDE": self._heading,
+                          "SCALED_PRESSURE2": self._depth, "GPS_INPUT": self._usbl, "LOCAL_POSITION_NED": self._local}
 
     def _refuse(self) -> None:
         self.refused += 1
+        return None
 
     def feed(self, msg, t: float) -> str | None:
         """One received message at vehicle time t; returns the measurement kind it produced, if any."""
-        kind = msg.get_type()
-        if kind in ("GPS_GLOBAL_ORIGIN", "HOME_POSITION"):
-            if kind == "GPS_GLOBAL_ORIGIN" or self.origin is None:
-                self._set_origin(msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1000.0)
-        elif kind == "VISION_POSITION_DELTA":
-            self.last_aiding = t
-            if msg.confidence >= 50 and msg.time_delta_usec > 0:
-                dt = msg.time_delta_usec / 1e6
-                if math.hypot(*msg.position_delta) / dt > MAX_DVL_SPEED:
-                    self._refuse()
-                    return None
-                self.est.dvl(t, tuple(msg.position_delta), dt)
-                return "dvl"
-        elif kind == "ATTITUDE":
-            if abs(msg.yaw) > MAX_YAW:
-                self._refuse()
-                return None
-            self.est.heading(t, msg.yaw)
-            return "heading"
-        elif kind == "SCALED_PRESSURE2":
-            depth = (msg.press_abs - ATM_HPA) / HPA_PER_M
-            if abs(depth) > MAX_DEPTH:
-                self._refuse()
-                return None
-            self.est.depth(t, depth)
-            return "depth"
-        elif kind == "GPS_INPUT" and self.origin is not None:
-            self.last_aiding = t
-            if msg.fix_type >= 3:
-                n, e = self.origin.to_ne(msg.lat / 1e7, msg.lon / 1e7)
-                d = self.origin.alt - msg.alt
-                if math.hypot(n, e) > MAX_RANGE or abs(d) > MAX_DEPTH:
-                    self._refuse()
-                    return None
-                measured = msg.time_usec / 1e6 + self.boot_offset() if msg.time_usec else None
-                if measured is not None and not self.plausible_time(measured):
-                    measured = None  # an implausible ping time: infer the latency as for a fix without one
-                if measured is not None and measured > t:
-                    measured = t
-                reported = msg.horiz_accuracy if msg.horiz_accuracy > 0 else None
-                self.est.usbl(t, (n, e, d), measured, reported)
-                return "usbl"
-        elif kind == "LOCAL_POSITION_NED" and t - self.last_aiding > FALLBACK_AFTER_S:
-            if math.hypot(msg.x, msg.y) > MAX_RANGE or abs(msg.z) > MAX_DEPTH:
-                self._refuse()
-                return None
-            self.est.local_position(t, (msg.x, msg.y, msg.z))
-            return "local"
-        return None
+        handler = self._handlers.get(msg.get_type())
+        return handler(msg, t) if handler is not None else None
+
+    # one handler per message kind; each returns the measurement it fed the filter, or None
+    def _origin(self, msg, t: float) -> None:
+        if msg.get_type() == "GPS_GLOBAL_ORIGIN" or self.origin is None:
+            self._set_origin(msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1000.0)
+
+    def _dvl(self, msg, t: float) -> str | None:
+        self.last_aiding = t
+        if msg.confidence < DVL_MIN_CONFIDENCE or msg.time_delta_usec <= 0:
+            return None
+        dt = msg.time_delta_usec / 1e6
+        if math.hypot(*msg.position_delta) / dt > MAX_DVL_SPEED:
+            return self._refuse()
+        self.est.dvl(t, tuple(msg.position_delta), dt)
+        return "dvl"
+
+    def _heading(self, msg, t: float) -> str | None:
+        if abs(msg.yaw) > MAX_YAW:
+            return self._refuse()
+        self.est.heading(t, msg.yaw)
+        return "heading"
+
+    def _depth(self, msg, t: float) -> str | None:
+        depth = (msg.press_abs - ATM_HPA) / HPA_PER_M
+        if abs(depth) > MAX_DEPTH:
+            return self._refuse()
+        self.est.depth(t, depth)
+        return "depth"
+
+    def _usbl(self, msg, t: float) -> str | None:
+        if self.origin is None:
+            return None
+        self.last_aiding = t
+        if msg.fix_type < mavlink.GPS_FIX_TYPE_3D_FIX:
+            return None
+        n, e = self.origin.to_ne(msg.lat / 1e7, msg.lon / 1e7)
+        d = self.origin.alt - msg.alt
+        if math.hypot(n, e) > MAX_RANGE or abs(d) > MAX_DEPTH:
+            return self._refuse()
+        measured = msg.time_usec / 1e6 + self.boot_offset() if msg.time_usec else None
+        if measured is not None and not self.plausible_time(measured):
+            measured = None  # an implausible ping time: infer the latency as for a fix without one
+        if measured is not None and measured > t:
+            measured = t
+        reported = msg.horiz_accuracy if msg.horiz_accuracy > 0 else None
+        self.est.usbl(t, (n, e, d), measured, reported)
+        return "usbl"
+
+    def _local(self, msg, t: float) -> str | None:
+        if t - self.last_aiding <= FALLBACK_AFTER_S:
+            return None
+        if math.hypot(msg.x, msg.y) > MAX_RANGE or abs(msg.z) > MAX_DEPTH:
+            return self._refuse()
+        self.est.local_position(t, (msg.x, msg.y, msg.z))
+        return "local"
 
     def _set_origin(self, lat: float, lon: float, alt: float) -> None:
         """The first representable origin is the frame; ArduPilot's EKF keeps its origin once set, so one that

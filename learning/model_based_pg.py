@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .angles import wrap_array
 from .policy_gradient import PolicyGradient
 
 
@@ -49,7 +50,7 @@ class DeltaModel:
 
     def _wrap(self, D: np.ndarray) -> np.ndarray:
         if self.angle_dims:
-            D[:, self.angle_dims] = (D[:, self.angle_dims] + np.pi) % (2 * np.pi) - np.pi
+            D[:, self.angle_dims] = wrap_array(D[:, self.angle_dims])
         return D
 
     def fit(self, X: np.ndarray, Y: np.ndarray):

@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from .ap_estimate import ApEstimate, wrap
@@ -17,9 +18,8 @@ from .controllers import DepthController, HeadingController, HorizontalControlle
 from .geodesy import Origin
 from .params import Params
 
-MODES = {"STABILIZE": 0, "ACRO": 1, "ALT_HOLD": 2, "AUTO": 3, "GUIDED": 4, "CIRCLE": 7, "SURFACE": 9,
-         "POSHOLD": 16, "MANUAL": 19}
-MODE_NAMES = {v: k for k, v in MODES.items()}
+MODE_NAMES = dict(mavutil.mode_mapping_sub)  # ArduSub's custom_mode numbers, as pymavlink knows them
+MODES = {name: number for number, name in MODE_NAMES.items()}
 NEEDS_POSITION = {"AUTO", "GUIDED", "POSHOLD", "CIRCLE"}
 SUPPORTED = {"STABILIZE", "ACRO", "ALT_HOLD", "AUTO", "GUIDED", "SURFACE", "POSHOLD", "MANUAL"}
 GUIDED_VEL_TIMEOUT = 3.0  # s, ArduSub's guided velocity-target timeout

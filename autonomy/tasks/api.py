@@ -17,6 +17,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+NEUTRAL_STICKS = (0, 0, 500, 0)  # MANUAL_CONTROL x, y, z, r with no input (z 500: neutral throttle)
+
 if TYPE_CHECKING:
     from ..geofence import Geofence
     from ..vehicle_time import VehicleTime
@@ -64,7 +66,7 @@ class Command:
 
     @staticmethod
     def neutral() -> Command:
-        return Command(manual=(0, 0, 500, 0))
+        return Command(manual=NEUTRAL_STICKS)
 
 
 class TaskFailed(RuntimeError):

@@ -28,10 +28,11 @@ from typing import Any
 
 import numpy as np
 
+from learning.angles import wrap
 from learning.model_based_pg import DeltaModel, crn_returns
 from learning.policy_gradient import PolicyGradient, load_policy, save_policy
 
-from .api import Command, Observation, Task
+from .api import NEUTRAL_STICKS, Command, Observation, Task
 from .jobs import Job
 from .perturbed_start import PerturbedStart
 from .registry import BOOL, INT, NUM, NUMBERS, STR, Option, TaskKind, depth, non_negative, one_of, positive
@@ -62,10 +63,6 @@ KIND = TaskKind("learn_hetero_pg", "autonomy.tasks.learn_hetero_pg:LearnHeteroPG
     Option("max_fit", INT, 300, check=positive, doc="transitions the model fits at most"),
     Option("model", STR, "hetero", check=one_of("hetero", "homo")),
     Option("stride", INT, 5, check=positive, doc="ticks one model transition spans")))
-
-
-def wrap(a: float) -> float:
-    return (a + math.pi) % (2 * math.pi) - math.pi
 
 
 def make_policy(goal: np.ndarray):
@@ -240,7 +237,7 @@ class LearnHeteroPG(Task):
         if self.step_in_traj >= self.ticks or near_fence:
             self._end_trajectory(obs, "geofence margin" if near_fence else "ticks")
             return Command(mode="GUIDED", position=(float(obs.position[0]), float(obs.position[1]), self.depth),
-                           manual=(0, 0, 500, 0))
+                           manual=NEUTRAL_STICKS)
         a = self.action(self.theta_k, o)
         self.seq_a.append(a)
         self.step_in_traj += 1

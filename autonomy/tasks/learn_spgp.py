@@ -26,12 +26,12 @@ from learning.gp_policies import epsilon_greedy
 from learning.kernels import Featurizer, SEKernel
 from learning.transition import Transition
 
-from .api import Command, Observation, Task
+from .api import NEUTRAL_STICKS, Command, Observation, Task
 from .jobs import Job
 from .perturbed_start import PerturbedStart
 from .registry import BOOL, INT, NUM, NUMBERS, STR, Option, TaskKind, depth, non_negative, positive
 
-ACTIONS = {0: (600, 0, 500, 0), 1: (-600, 0, 500, 0), 2: (0, 0, 500, -1000), 3: (0, 0, 500, 1000), 4: (0, 0, 500, 0)}
+ACTIONS = {0: (600, 0, 500, 0), 1: (-600, 0, 500, 0), 2: (0, 0, 500, -1000), 3: (0, 0, 500, 1000), 4: NEUTRAL_STICKS}
 ACTION_NAMES = ("forward", "backward", "yaw_left", "yaw_right", "hold")
 PROGRESS_GAIN = 1.0  # reward per metre closed towards the goal
 STEP_COST = 0.1
@@ -216,7 +216,7 @@ class LearnSPGP(Task):
         if reached or timeout or near_fence:
             self._end_episode(obs, reached, "reached" if reached else "time limit" if timeout else "geofence margin")
             return Command(mode="GUIDED", position=(float(obs.position[0]), float(obs.position[1]), self.depth),
-                           manual=(0, 0, 500, 0))
+                           manual=NEUTRAL_STICKS)
         self.prev = (s, a_next, dist)
         self.step_in_episode += 1
         return Command(mode="ALT_HOLD", manual=ACTIONS[a_next], info={"action": ACTION_NAMES[a_next],

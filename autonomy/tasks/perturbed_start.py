@@ -8,7 +8,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .api import Command, Observation
+from learning.angles import wrap
+
+from .api import NEUTRAL_STICKS, Command, Observation
 
 SETTLE_TICKS = 2  # consecutive ticks within tolerance before an episode starts
 YAW_TOL = 0.2  # rad
@@ -32,10 +34,10 @@ class PerturbedStart:
         """Count this tick towards SETTLE_TICKS (within tol_m and YAW_TOL of the start); True once there."""
         n, e, _ = self.target
         close = math.hypot(obs.position[0] - n, obs.position[1] - e) < tol_m
-        yaw_err = abs(math.atan2(math.sin(obs.yaw - self.yaw), math.cos(obs.yaw - self.yaw)))
+        yaw_err = abs(wrap(obs.yaw - self.yaw))
         self.settle = self.settle + 1 if close and yaw_err < YAW_TOL else 0
         return self.settle >= SETTLE_TICKS
 
     def command(self) -> Command:
         """GUIDED to the start, sticks neutral."""
-        return Command(mode="GUIDED", position=self.target, yaw=self.yaw, manual=(0, 0, 500, 0))
+        return Command(mode="GUIDED", position=self.target, yaw=self.yaw, manual=NEUTRAL_STICKS)

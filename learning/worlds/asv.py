@@ -16,6 +16,8 @@ import math
 
 import numpy as np
 
+from ..angles import wrap
+
 V, DELTA, T_LAG = 3.0, 1.0, 3.0
 OMEGA_MAX = math.radians(15.0)
 GOAL = np.array([50.0, 50.0])
@@ -23,11 +25,6 @@ GOAL_RADIUS = 10.0
 R_MIN, R_GOAL, REWARD_SCALE = -1.0, 10.0, 10.0
 NOISE_VAR = 0.001
 MAX_STEPS = 100
-
-
-def wrap(a: float) -> float:
-    a = math.atan2(math.sin(a), math.cos(a))
-    return math.pi if a == -math.pi else a
 
 
 def heading_error(x: float, y: float, theta: float) -> float:

@@ -6,7 +6,7 @@ VENV   ?= .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.murk-installed
 
-.PHONY: run test lint bench clean
+.PHONY: run test test-fast lint bench clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -18,9 +18,15 @@ $(STAMP): pyproject.toml
 run: $(STAMP)
 	$(VENV)/bin/murk run missions/rings.yaml --speedup 10
 
+# the deterministic tests on both cores (pytest-xdist), then the timing and load tests alone (tests/conftest.py)
 test: $(STAMP)
 	$(VENV)/bin/ruff check .
-	$(PY) -m pytest
+	$(PY) -m pytest -m "not serial" -n 2 --dist loadfile
+	$(PY) -m pytest -m serial
+
+# the edit-test loop: no slow and no serial tests
+test-fast: $(STAMP)
+	$(PY) -m pytest -m "not slow and not serial" -n 2 --dist loadfile
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .

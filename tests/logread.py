@@ -1,5 +1,4 @@
-"""Independent reading of murk's MCAP logs for the tests (the plain `mcap` reader, never autonomy's own code), and
-flying a mission file through the `murk run` CLI to read its log back."""
+"""Independent reading of murk's MCAP logs for the tests: the plain `mcap` reader, never autonomy's own code."""
 
 from __future__ import annotations
 
@@ -27,21 +26,3 @@ def channel_metadata(path: str) -> dict[str, dict]:
 
 def events(topics) -> list[str]:
     return [d["event"] for _, d in topics.get("/mission/events", [])]
-
-
-def fly_mission(tmp_path, name: str, text: str, *args: str, timeout: float = 900) -> dict:
-    """Write `text` as <name>.yaml, fly it with `murk run` (extra args, e.g. --lockstep), assert it completed and
-    return its log read back (read_all)."""
-    import glob
-    import os
-    import subprocess
-    import sys
-
-    murk = os.path.join(os.path.dirname(sys.executable), "murk")
-    m = tmp_path / f"{name}.yaml"
-    m.write_text(text)
-    d = tmp_path / name
-    proc = subprocess.run([murk, "run", str(m), "--log-dir", str(d), "--quiet", *args], capture_output=True,
-                          text=True, timeout=timeout)
-    assert proc.returncode == 0, proc.stdout + proc.stderr
-    return read_all(glob.glob(str(d / "*.mcap"))[0])

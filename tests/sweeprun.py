@@ -6,10 +6,10 @@ from __future__ import annotations
 import os
 import re
 import subprocess
-import sys
 from dataclasses import dataclass
 
-MURK = os.path.join(os.path.dirname(sys.executable), "murk")
+from harness import MURK
+
 REPORT = re.compile(r"^(\S+): (\d+) trials: (\d+) computed, (\d+) cached, (\d+) failed \(", re.M)
 
 

@@ -2,18 +2,15 @@
 evaluation return is within 20% of the optimal return from value iteration on the true graph (an untrained learner
 is not), and its MCAP reads back through `murk logs summary`."""
 
-import os
 import subprocess
-import sys
 
 import numpy as np
+from harness import MURK
 
 from autonomy.drive import DriveConfig, evaluate
 from autonomy.logs.read import open_log
 from learning.distributional.qtd import LinearQTD
 from learning.worlds.road_network import GAMMA, OBS_DIM, RoadNetwork
-
-MURK = os.path.join(os.path.dirname(sys.executable), "murk")
 
 
 def test_drive_20000_steps_learns_and_logs(tmp_path):

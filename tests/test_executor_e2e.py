@@ -5,33 +5,20 @@ import math
 import os
 import signal
 import subprocess
-import sys
 import time
 
 import psutil
 import pytest
+from harness import MURK, murk_run, time_zero, truth_track
 from logread import channel_metadata, events, read_all
 
 from autonomy.geodesy import Origin
 
-MURK = os.path.join(os.path.dirname(sys.executable), "murk")
 ROOT = os.path.dirname(os.path.dirname(__file__))
 DEMO = os.path.join(ROOT, "missions", "demo.yaml")
 RATES = {"SYS_STATUS": 2, "GPS_RAW_INT": 2, "RC_CHANNELS": 2, "SERVO_OUTPUT_RAW": 2, "SCALED_PRESSURE2": 2,
          "GLOBAL_POSITION_INT": 3, "LOCAL_POSITION_NED": 3, "ATTITUDE": 10, "VFR_HUD": 10, "SYSTEM_TIME": 3,
          "BATTERY_STATUS": 3, "SIM_STATE": 10, "SIMSTATE": 10, "HEARTBEAT": 1}
-
-
-def murk_run(mission, log_dir, *args, timeout=300):
-    proc = subprocess.run([MURK, "run", str(mission), "--log-dir", str(log_dir), "--quiet", *args],
-                          capture_output=True, text=True, timeout=timeout)
-    logs = sorted(glob.glob(os.path.join(str(log_dir), "*.mcap")))
-    return proc, logs[-1] if logs else None
-
-
-def truth_track(topics):
-    return [(t, d["pose"]["position"]["y"], d["pose"]["position"]["x"], -d["pose"]["position"]["z"])
-            for t, d in topics["/nav/truth"]]
 
 
 def test_demo_free_running_at_speedup_20(tmp_path):
@@ -40,7 +27,7 @@ def test_demo_free_running_at_speedup_20(tmp_path):
     assert "completed" in proc.stdout and log in proc.stdout
     topics = read_all(log)
     meta = channel_metadata(log)
-    t_first = min(t for msgs in topics.values() for t, _ in msgs[:1])
+    t_first = time_zero(topics)
     t_last = max(t for msgs in topics.values() for t, _ in msgs[-1:])
     duration = t_last - t_first
     for name, hz in RATES.items():

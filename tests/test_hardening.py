@@ -5,20 +5,19 @@ the log's last vehicle HEARTBEAT) and that the log is whole (the plain mcap read
 from __future__ import annotations
 
 import glob
-import os
 import random
 import subprocess
 import sys
 
 import pytest
 from fuzzframes import Mutator, frame
+from harness import MURK
 from logread import events, read_all
 from mcap.reader import make_reader
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from simclient import Client, SimProcess
 from wireproxy import WireProxy
 
-MURK = os.path.join(os.path.dirname(sys.executable), "murk")
 MISSION = """
 name: hostile
 safety: {geofence: {radius: 60}, max_depth: 10, max_duration: 400, link_loss: {action: abort, timeout: 20}}
@@ -221,27 +220,23 @@ def test_every_parameter_at_its_limits_and_beyond(client):
     assert alive(client)
 
 
-def test_an_origin_at_the_pole_is_representable():
-    with SimProcess(seed=1, extra=["--origin", "89.995,10,0"]) as sim:
-        c = Client(sim.port)
-        c.run(1.0)
-        c.send(mavlink.MAVLink_set_gps_global_origin_message(1, 900_000_000, 100_000_000, 0, 0))
-        c.run(2.0, manual=(0, 0, 500, 0))
-        assert c.latest("GPS_GLOBAL_ORIGIN").latitude == 900_000_000
-        assert abs(c.latest("GLOBAL_POSITION_INT").lat) <= 900_000_000
-        assert alive(c)
-        c.close()
+def test_an_origin_at_the_pole_is_representable(sim_client):
+    c = sim_client(extra=["--origin", "89.995,10,0"])
+    c.run(1.0)
+    c.send(mavlink.MAVLink_set_gps_global_origin_message(1, 900_000_000, 100_000_000, 0, 0))
+    c.run(2.0, manual=(0, 0, 500, 0))
+    assert c.latest("GPS_GLOBAL_ORIGIN").latitude == 900_000_000
+    assert abs(c.latest("GLOBAL_POSITION_INT").lat) <= 900_000_000
+    assert alive(c)
 
 
-def test_battery_at_zero_volts_and_a_long_dvl_range_are_representable(tmp_path):
-    with SimProcess(seed=1, params={"SIM_BATT_VOLTAGE": 0, "SIM_DVL_MAXALT": 650, "SIM_WATER_DEPTH": 5000}) as sim:
-        c = Client(sim.port)
-        c.run(3.0)
-        status = c.latest("SYS_STATUS")
-        ds = c.latest("DISTANCE_SENSOR")
-        assert status.voltage_battery == 0 and ds.max_distance == 65000 and ds.current_distance == 65001
-        assert alive(c)
-        c.close()
+def test_battery_at_zero_volts_and_a_long_dvl_range_are_representable(sim_client):
+    c = sim_client(params={"SIM_BATT_VOLTAGE": 0, "SIM_DVL_MAXALT": 650, "SIM_WATER_DEPTH": 5000})
+    c.run(3.0)
+    status = c.latest("SYS_STATUS")
+    ds = c.latest("DISTANCE_SENSOR")
+    assert status.voltage_battery == 0 and ds.max_distance == 65000 and ds.current_distance == 65001
+    assert alive(c)
     proc = subprocess.run([sys.executable, "-m", "vehicle_sim", "--lockstep", "--param", "SIM_DVL_MAXALT=1000"],
                           capture_output=True, text=True, timeout=30)
     assert proc.returncode == 2 and "SIM_DVL_MAXALT: 1000 is outside 0.1..650" in proc.stderr

@@ -7,16 +7,14 @@ import glob
 import math
 import os
 import subprocess
-import sys
 
 import numpy as np
 import pytest
+from harness import MURK, fly_mission
 from intervals import wilson
-from logread import fly_mission
 
 from learning.policy_gradient import load_policy
 
-MURK = os.path.join(os.path.dirname(sys.executable), "murk")
 BASE = """
 name: {name}
 safety: {{geofence: {{radius: 150}}, max_depth: 20, max_duration: 3000}}

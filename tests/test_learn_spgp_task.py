@@ -5,13 +5,11 @@ import glob
 import math
 import os
 import subprocess
-import sys
 
 import numpy as np
+from harness import MURK, fly_mission
 from intervals import wilson
-from logread import fly_mission
 
-MURK = os.path.join(os.path.dirname(sys.executable), "murk")
 K = 20
 GOAL, RADIUS = (8.0, 0.0), 2.5
 BASE = """

@@ -7,11 +7,11 @@ import math
 import os
 import struct
 import subprocess
-import sys
 
 import numpy as np
 import pandas as pd
 import pytest
+from harness import MURK
 from logread import read_all
 
 from autonomy.logs.export import export, recover
@@ -19,7 +19,6 @@ from autonomy.logs.plots import depth_plot, error_plot, plot_all, top_view
 from autonomy.logs.read import LogError, open_log
 from autonomy.logs.summary import summarize
 
-MURK = os.path.join(os.path.dirname(sys.executable), "murk")
 MISSION = """
 name: logtest
 safety: {geofence: {radius: 80}}

@@ -3,13 +3,12 @@
 import json
 import os
 import subprocess
-import sys
 
 import pytest
+from harness import MURK
 
 from autonomy.mission import MissionError, load_mission
 
-MURK = os.path.join(os.path.dirname(sys.executable), "murk")
 GOOD_TASK = "  - {kind: goto, n: 1, e: 2, depth: 3}\n"
 
 CASES = [

@@ -5,13 +5,11 @@ a result, not a test)."""
 import os
 import re
 import subprocess
-import sys
 
 import pytest
+from harness import MURK
 
 from learning.experiments import FIGURES
-
-MURK = os.path.join(os.path.dirname(sys.executable), "murk")
 
 
 @pytest.fixture(scope="module")

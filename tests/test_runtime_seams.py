@@ -11,6 +11,7 @@ import sys
 import time
 
 import psutil
+from harness import MURK
 from logread import events, read_all
 
 from autonomy.link import Link
@@ -19,7 +20,6 @@ from autonomy.tasks import registry
 from autonomy.tasks.api import Command, Task
 from autonomy.tasks.registry import NUM, Option, TaskKind, positive
 
-MURK = os.path.join(os.path.dirname(sys.executable), "murk")
 ROOT = os.path.dirname(os.path.dirname(__file__))
 
 

@@ -1,6 +1,7 @@
 # murk: `make run` flies the main job on the embedded simulator, `make test` runs the test suite.
 # Both create .venv on a fresh machine: torch's CPU build first (so nothing pulls a CUDA build), then the project
-# with its test tools and Ray (the sweep tests run a real Ray cluster on loopback).
+# with its test tools, Ray (the sweep tests run a real Ray cluster on loopback), the learning extra (torch, gymnasium)
+# and pyserial: every test dependency (pyproject.toml's extras).
 PYTHON ?= python3
 VENV   ?= .venv
 PY     := $(VENV)/bin/python
@@ -8,11 +9,11 @@ STAMP  := $(VENV)/.murk-installed
 
 .PHONY: run test test-fast lint bench clean
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml setup.py
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet torch==2.13.0
-	$(PY) -m pip install --quiet -e '.[test,ray]'
+	$(PY) -m pip install --quiet -e '.[test,ray,learning,serial]'
 	touch $(STAMP)
 
 run: $(STAMP)

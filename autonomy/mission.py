@@ -23,6 +23,7 @@ The task kinds and their options come from one table (autonomy/tasks/registry.py
       - {kind: pattern, steps: [{duration: 5, x: 300, z: 500}]}
       - {kind: survey, waypoints: [[0, 10], [10, 10]], depth: 3, via: guided}
       - {kind: surface}
+      - {kind: orbit, module: orbit_task.py, radius: 5}   # a plug-in kind (docs/writing-a-task.md)
 """
 
 from __future__ import annotations
@@ -210,18 +211,27 @@ def _task(ck: Checker, node, i: int, safety: Safety, base_dir: str) -> TaskSpec:
     where = f"tasks[{i}]"
     if not isinstance(node, yaml.MappingNode):
         ck.fail(node, where, "expected a mapping with a 'kind'")
-    kinds = registry.kinds()
+    module_node = next((v for k, v in node.value if k.value == "module"), None)
+    if module_node is not None:  # a plug-in's kinds, registered before the kind is looked up
+        try:
+            registry.load_module(ck.value(module_node, f"{where}.module", STR), base_dir)
+        except registry.PluginError as exc:
+            ck.fail(module_node, f"{where}.module", str(exc))
     kind_node = next((v for k, v in node.value if k.value == "kind"), None)
     if kind_node is None:
-        ck.fail(node, f"{where}.kind", f"missing (allowed: {', '.join(sorted(kinds))})")
+        ck.fail(node, f"{where}.kind", f"missing (allowed: {', '.join(registry.names())})")
     name = ck.value(kind_node, f"{where}.kind", STR)
-    kind: TaskKind | None = kinds.get(name)
+    try:
+        kind: TaskKind | None = registry.get(name)
+    except registry.PluginError as exc:
+        ck.fail(kind_node, f"{where}.kind", str(exc))
     if kind is None:
-        near = difflib.get_close_matches(name, list(kinds), n=1)
-        hint = f"did you mean '{near[0]}'?" if near else f"allowed: {', '.join(sorted(kinds))}"
-        ck.fail(kind_node, f"{where}.kind", f"unknown task kind '{name}' ({hint})")
+        near = difflib.get_close_matches(name, registry.names(), n=1)
+        hint = f"did you mean '{near[0]}'?" if near else f"allowed: {', '.join(registry.names())}"
+        ck.fail(kind_node, f"{where}.kind", f"unknown task kind '{name}' ({hint}; a plug-in kind needs its "
+                                            "package installed or a module: field)")
     shapes = {o.name: (list if o.type in (NUMBERS, POINTS, RECORDS) else o.type) for o in kind.options}
-    vals = ck.mapping(node, where, {"kind": STR, **shapes})
+    vals = ck.mapping(node, where, {"kind": STR, "module": STR, **shapes})
     env = CheckEnv(max_depth=safety.max_depth, base_dir=base_dir)
     values: dict[str, Any] = {}
     for opt in kind.options:

@@ -7,16 +7,25 @@ tasks from this table alone, and the executor builds tasks from it.
         Option("depth", NUM, unit="m", check=depth, doc="hold at this depth (default: where it is)")))
 
 The class is named by its import path and imported only when a mission is flown, so validating a mission imports
-no learner (neither scipy nor torch). `register(kind)` adds a kind (a test's, or a plug-in's); built-in kinds are
-the `KIND`/`KINDS` of the modules in BUILTIN_MODULES.
+no learner (neither scipy nor torch). Built-in kinds are the `KIND`/`KINDS` of the modules in BUILTIN_MODULES;
+`register(kind)` adds one (a test's). A plug-in kind comes from either of (docs/writing-a-task.md):
+- an installed package's entry point in the group `murk.tasks`, named as the kind and naming its TaskKind
+  (`orbit = my_package.orbit:KIND`), loaded the first time a mission names the kind;
+- a mission task's `module:` field: a Python module name, or a .py file relative to the mission file, whose
+  `KIND`/`KINDS` are registered before the task is validated (`load_module`).
+A plug-in that fails to load, or that would replace a built-in kind, is a PluginError (one line).
 """
 
 from __future__ import annotations
 
 import importlib
+import importlib.util
 import math
+import os
+import sys
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from importlib import metadata
 from typing import Any
 
 # option types, as mission files write them
@@ -25,6 +34,11 @@ NUMBERS = "numbers"  # a list of numbers (Option.length fixes how many)
 POINTS = "points"  # a list of [a, b] pairs (waypoints)
 RECORDS = "records"  # a list of mappings whose keys and types Option.fields gives (a pattern's steps)
 BUILTIN_MODULES = ("autonomy.tasks.basic", "autonomy.tasks.learn_spgp", "autonomy.tasks.learn_hetero_pg")
+ENTRY_POINT_GROUP = "murk.tasks"
+
+
+class PluginError(RuntimeError):
+    """A task plug-in could not be loaded: one line saying which and why."""
 
 
 @dataclass(frozen=True)
@@ -73,7 +87,9 @@ class TaskKind:
 
 
 _KINDS: dict[str, TaskKind] = {}
+_BUILTIN: set[str] = set()
 _loaded = False
+_entry_points: dict[str, metadata.EntryPoint] | None = None
 
 
 def register(kind: TaskKind) -> None:
@@ -81,18 +97,106 @@ def register(kind: TaskKind) -> None:
 
 
 def kinds() -> dict[str, TaskKind]:
+    """The built-in kinds and those registered so far (plug-ins appear here once loaded)."""
     global _loaded
     if not _loaded:
         _loaded = True
         for name in BUILTIN_MODULES:
-            module = importlib.import_module(name)
-            for kind in getattr(module, "KINDS", ()) or (module.KIND,):
+            for kind in _kinds_of(importlib.import_module(name)):
                 _KINDS.setdefault(kind.name, kind)
+                _BUILTIN.add(kind.name)
     return _KINDS
 
 
+def names() -> list[str]:
+    """Every kind a mission may name: built-in, registered, and the installed plug-ins' (not loaded)."""
+    return sorted(set(kinds()) | set(plugin_entry_points()))
+
+
 def get(name: str) -> TaskKind | None:
-    return kinds().get(name)
+    """The kind called `name`, loading an installed plug-in's entry point the first time; None if none is."""
+    kind = kinds().get(name)
+    if kind is None and name in plugin_entry_points():
+        kind = _load_entry_point(plugin_entry_points()[name])
+    return kind
+
+
+def plugin_entry_points() -> dict[str, metadata.EntryPoint]:
+    """kind name -> the entry point of an installed package in the group murk.tasks (read once)."""
+    global _entry_points
+    if _entry_points is None:
+        _entry_points = {ep.name: ep for ep in metadata.entry_points(group=ENTRY_POINT_GROUP)}
+    return _entry_points
+
+
+def _load_entry_point(ep: metadata.EntryPoint) -> TaskKind:
+    dist = getattr(ep.dist, "name", None) or "an installed package"
+    where = f"the task plug-in {ep.name!r} ({ENTRY_POINT_GROUP} entry point {ep.value!r} of {dist})"
+    try:
+        kind = ep.load()
+    except Exception as exc:  # whatever the plug-in's import raises, the mission file gets one line
+        raise PluginError(f"{where} failed to load: {type(exc).__name__}: {exc}") from None
+    if not isinstance(kind, TaskKind):
+        raise PluginError(f"{where} names a {type(kind).__name__}, not a TaskKind")
+    if kind.name != ep.name:
+        raise PluginError(f"{where} names the kind {kind.name!r}; the entry point must be called as its kind")
+    _add_plugin(kind, where)
+    return kind
+
+
+def load_module(spec: str, base_dir: str = ".") -> list[TaskKind]:
+    """A mission's `module:`: a module name (importable from sys.path or the mission file's folder) or a .py file
+    (relative to the mission file); its KIND or KINDS are registered and returned."""
+    where = f"the task module {spec!r}"
+    try:
+        if spec.endswith(".py"):
+            module = _import_file(os.path.join(base_dir, spec))
+        else:
+            folder = os.path.abspath(base_dir)
+            if folder not in sys.path:
+                sys.path.append(folder)
+            module = importlib.import_module(spec)
+    except FileNotFoundError:
+        raise PluginError(f"{where}: no such file {os.path.join(base_dir, spec)!r}") from None
+    except Exception as exc:  # whatever the module's import raises, the mission file gets one line
+        raise PluginError(f"{where} failed to load: {type(exc).__name__}: {exc}") from None
+    found = _kinds_of(module)
+    if not found or not all(isinstance(k, TaskKind) for k in found):
+        raise PluginError(f"{where} has no KIND (a TaskKind) or KINDS (a tuple of them)")
+    for kind in found:
+        _add_plugin(kind, where)
+    return list(found)
+
+
+def _import_file(path: str):
+    """Import a .py file as the module named by its file name (so a TaskKind target `orbit_task:Orbit` finds it)."""
+    name = os.path.splitext(os.path.basename(path))[0]
+    path = os.path.abspath(path)
+    old = sys.modules.get(name)
+    if old is not None and os.path.abspath(getattr(old, "__file__", "") or "") == path:
+        return old
+    if not os.path.isfile(path):
+        raise FileNotFoundError(path)
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    try:
+        spec.loader.exec_module(module)
+    except BaseException:
+        del sys.modules[name]
+        raise
+    return module
+
+
+def _kinds_of(module) -> tuple[TaskKind, ...]:
+    return tuple(getattr(module, "KINDS", ()) or ((module.KIND,) if hasattr(module, "KIND") else ()))
+
+
+def _add_plugin(kind: TaskKind, where: str) -> None:
+    kinds()
+    if kind.name in _BUILTIN and _KINDS[kind.name] is not kind:
+        raise PluginError(f"{where} declares {kind.name!r}, a built-in kind (a plug-in adds kinds, it replaces none)")
+    register(kind)
 
 
 # ---------------------------------------------------------------------- common checks

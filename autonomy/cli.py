@@ -1,56 +1,121 @@
-"""The `murk` command line. Each subcommand is a thin door onto a module that does the work."""
+"""The `murk` command line. Each subcommand is a thin door onto a module that does the work; every command's
+--help ends with examples (tests/test_cli.py checks)."""
 
 from __future__ import annotations
 
 import os
+import sys
 
 import click
 
+from . import DISTRIBUTION, __version__
 
-@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+# A module of an optional dependency group (pyproject.toml) -> the extra that installs it.
+EXTRAS = {"torch": "learning", "gymnasium": "learning", "serial": "serial", "ray": "ray"}
+CONTEXT = {"help_option_names": ["-h", "--help"], "max_content_width": 120}
+
+
+def examples(*lines: str) -> str:
+    """A help epilog: the examples, kept as written (click's \\b)."""
+    return "\b\nExamples:\n" + "\n".join(f"  {line}" for line in lines)
+
+
+class MurkGroup(click.Group):
+    """A missing optional dependency is one line naming the extra that brings it, not a traceback. `murk sim` is
+    made when it is asked for (it reads the simulator's option table, which imports pymavlink's dialect)."""
+
+    def list_commands(self, ctx: click.Context) -> list[str]:
+        return sorted([*super().list_commands(ctx), "sim"])
+
+    def get_command(self, ctx: click.Context, name: str) -> click.Command | None:
+        if name == "sim":
+            from .sim_cli import sim_command
+
+            return sim_command()
+        return super().get_command(ctx, name)
+
+    def invoke(self, ctx: click.Context):
+        try:
+            return super().invoke(ctx)
+        except ModuleNotFoundError as exc:
+            extra = EXTRAS.get((exc.name or "").split(".")[0])
+            if extra is None:
+                raise
+            raise click.ClickException(f"this needs {exc.name}, which is not installed: "
+                                       f"pip install '{DISTRIBUTION}[{extra}]'") from None
+
+
+@click.group(cls=MurkGroup, context_settings=CONTEXT, epilog=examples(
+    "murk run demo --lockstep                   fly the shipped demo mission on the embedded simulator",
+    "murk logs summary logs/*_demo.mcap         what happened in that run",
+    "murk sim --lockstep                        a simulator for murk run --connect tcp:127.0.0.1:5760 --lockstep",
+    "murk reproduce --list                      the dissertation's figures murk reproduces"))
+@click.version_option(__version__, "-V", "--version", prog_name="murk",
+                      message=f"%(prog)s %(version)s (the {DISTRIBUTION} distribution)")
 def main() -> None:
     """murk: fly an ArduSub vehicle (real or simulated) and learn to navigate under uncertainty."""
 
 
-@main.command(context_settings={"ignore_unknown_options": True, "allow_extra_args": True,
-                                "help_option_names": []}, add_help_option=False)
-@click.pass_context
-def sim(ctx: click.Context) -> None:
-    """Run the simulated vehicle (options: murk sim --help)."""
-    from vehicle_sim.cli import main as sim_main
-
-    ctx.exit(sim_main(list(ctx.args), prog="murk sim"))
-
-
-@main.command()
+@main.command(short_help="Fly a mission and record it to an MCAP log.", epilog=examples(
+    "murk run demo                              the shipped demo on the embedded simulator, at wall speed",
+    "murk run missions/rings.yaml --speedup 10  SPGP-Sarsa learning at 10x",
+    "murk run demo --lockstep --log-dir /tmp/l  deterministic, as fast as the CPU allows",
+    "murk run my.yaml --connect udpin:0.0.0.0:14551 --connect-timeout 10    behind BlueOS (README)"))
 @click.argument("mission", type=click.Path(dir_okay=False))
-@click.option("--connect", metavar="CONN", help="pymavlink connection string (udpin:0.0.0.0:14550, tcp:HOST:5760, "
+@click.option("--connect", metavar="CONN", help="pymavlink connection string (udpin:0.0.0.0:14551, tcp:HOST:5760, "
               "/dev/ttyACM0,115200); default: the mission's, else the embedded simulator")
+@click.option("--connect-timeout", type=click.FloatRange(min=0.5), default=30.0, show_default=True, metavar="S",
+              help="wall seconds to wait for the vehicle (TCP connect and its first heartbeat)")
 @click.option("--speedup", type=click.FloatRange(min=0.01), help="embedded simulator speed-up (default 1)")
 @click.option("--lockstep", is_flag=True, help="drive the simulator tick by tick: the embedded one, or one started "
               "with `murk sim --lockstep` that --connect names")
-@click.option("--log-dir", default="logs", show_default=True, help="where the MCAP log goes")
+@click.option("--log-dir", default="logs", show_default=True, metavar="DIR", help="where the MCAP log goes")
 @click.option("--seed", type=int, default=0, show_default=True, help="embedded simulator seed")
 @click.option("--sim-param", multiple=True, metavar="NAME=VALUE", help="embedded simulator parameter")
 @click.option("--yes", is_flag=True, help="do not ask before flying a non-loopback vehicle")
 @click.option("--quiet", is_flag=True, help="no progress display")
-def run(mission, connect, speedup, lockstep, log_dir, seed, sim_param, yes, quiet) -> None:
-    """Fly MISSION (a YAML file) and record everything to an MCAP log."""
+def run(mission, connect, connect_timeout, speedup, lockstep, log_dir, seed, sim_param, yes, quiet) -> None:
+    """Fly MISSION (a YAML file, or the name of a shipped one: `murk missions`) and record everything to an MCAP
+    log. The progress line shows vehicle time, mode, task, distance to the target and the link."""
+    from .resources import resolve_mission
     from .run import RunOptions, run_mission
 
     if speedup and lockstep:
         raise click.UsageError("--speedup and --lockstep exclude each other")
     if (speedup or sim_param) and connect:
         raise click.UsageError("--speedup and --sim-param are for the embedded simulator, not --connect")
-    opts = RunOptions(mission=mission, connect=connect, speedup=speedup, lockstep=lockstep, log_dir=log_dir, seed=seed,
-                      yes=yes, sim_params=tuple(sim_param), quiet=quiet)
+    opts = RunOptions(mission=resolve_mission(mission), connect=connect, speedup=speedup, lockstep=lockstep,
+                      log_dir=log_dir, seed=seed, yes=yes, sim_params=tuple(sim_param), quiet=quiet,
+                      connect_timeout=connect_timeout)
     result = run_mission(opts, out=click.echo, err=lambda s: click.echo(s, err=True))
     raise SystemExit(result.code)
 
 
-@main.group()
+@main.command(short_help="The shipped missions and the Foxglove layout.", epilog=examples(
+    "murk missions", "murk run demo --lockstep",
+                              "cp $(murk missions --path demo) my_mission.yaml   a start for your own"))
+@click.option("--path", "path_of", metavar="NAME", default=None, help="print just this mission's path")
+def missions(path_of) -> None:
+    """The mission files murk ships (fly one by name: murk run NAME) and the Foxglove layout for its logs."""
+    from .resources import description, foxglove_layout, missions_dir, shipped_missions
+
+    shipped = shipped_missions()
+    if path_of is not None:
+        if path_of not in shipped:
+            raise click.ClickException(f"no shipped mission {path_of!r} (shipped: {', '.join(shipped) or 'none'})")
+        click.echo(str(shipped[path_of]))
+        return
+    click.echo(f"missions in {missions_dir()}:")
+    for name, path in shipped.items():
+        click.echo(f"  {name:14s} {description(path)}")
+    layout = foxglove_layout()
+    click.echo(f"Foxglove layout: {layout if layout else 'not shipped with this install'}")
+
+
+@main.group(epilog=examples("murk logs summary logs/*.mcap", "murk logs topics logs/RUN.mcap",
+                            "murk logs export logs/RUN.mcap --topic /nav/estimate --format parquet"))
 def logs() -> None:
-    """Analyse MCAP logs of murk runs."""
+    """Analyse MCAP logs of murk runs (docs/logs.md)."""
 
 
 def _open(path: str):
@@ -68,7 +133,8 @@ def _open(path: str):
     return log
 
 
-@logs.command()
+@logs.command(epilog=examples("murk logs summary logs/20260101T120000Z_demo.mcap",
+                              "murk logs summary logs/*_demo.mcap     several runs, one after the other"))
 @click.argument("files", nargs=-1, required=True)
 def summary(files) -> None:
     """Mission, outcome, events and failsafes, estimator error, tick latency, per-task summaries."""
@@ -82,7 +148,8 @@ def summary(files) -> None:
             click.echo(line)
 
 
-@logs.command()
+@logs.command(epilog=examples("murk logs plot logs/RUN.mcap              PNGs in logs/RUN_plots/",
+                              "murk logs plot logs/RUN.mcap --out figs"))
 @click.argument("file")
 @click.option("--out", "out_dir", default=None, help="folder for the PNGs (default: beside the log)")
 def plot(file, out_dir) -> None:
@@ -95,26 +162,42 @@ def plot(file, out_dir) -> None:
         click.echo(f"{name}: {path}")
 
 
-@logs.command()
+@logs.command(epilog=examples("murk logs topics logs/RUN.mcap",
+                              "murk logs export logs/RUN.mcap --topic /nav/estimate --topic /sensors/usbl",
+                              "murk logs export logs/RUN.mcap --topic all --format parquet --out tables"))
 @click.argument("file")
-@click.option("--topic", "topics", multiple=True, required=True, help="topic to export (repeatable)")
+@click.option("--topic", "topics", multiple=True, default=("all",), show_default=True,
+              help="topic to export (repeatable; `murk logs topics FILE` lists them), or all")
 @click.option("--format", "fmt", type=click.Choice(["csv", "parquet", "jsonl"]), default="csv", show_default=True)
-@click.option("--out", "out_dir", default=".", show_default=True)
+@click.option("--out", "out_dir", default=".", show_default=True, metavar="DIR")
 def export(file, topics, fmt, out_dir) -> None:
     """Topics to CSV, Parquet or JSON lines (one file per topic)."""
     from .logs.export import export as do_export
 
     log = _open(file)
-    missing = [t for t in topics if t not in log.counts]
+    chosen = log.topics if "all" in topics else list(topics)
+    missing = [t for t in chosen if t not in log.counts]
     if missing:
-        click.echo(f"murk logs: {file} has no topic {missing[0]!r} (see `murk logs summary`; topics: "
-                   f"{', '.join(log.topics[:8])}, ...)", err=True)
+        click.echo(f"murk logs: {file} has no topic {missing[0]!r} (`murk logs topics {file}` lists them)", err=True)
         raise SystemExit(1)
-    for path in do_export(log, list(topics), fmt, out_dir):
+    for path in do_export(log, chosen, fmt, out_dir):
         click.echo(path)
 
 
-@logs.command()
+@logs.command(epilog=examples("murk logs topics logs/RUN.mcap", "murk logs topics logs/RUN.mcap | grep learning"))
+@click.argument("file")
+def topics(file) -> None:
+    """Every topic of a log: message count, schema, topic (the names `murk logs export --topic` takes)."""
+    log = _open(file)
+    schemas = {}
+    for c in log.channels.values():
+        schemas.setdefault(c.topic, c.schema)
+    counts = log.counts
+    for topic in log.topics:
+        click.echo(f"{counts[topic]:8d}  {schemas[topic]:28s}  {topic}")
+
+
+@logs.command(epilog=examples("murk logs recover logs/RUN.mcap            writes logs/RUN.recovered.mcap"))
 @click.argument("file")
 @click.option("-o", "--out", "out_path", default=None, help="output file (default FILE with .recovered.mcap)")
 def recover(file, out_path) -> None:
@@ -127,7 +210,7 @@ def recover(file, out_path) -> None:
     click.echo(f"{out_path}: {n} messages")
 
 
-@logs.command()
+@logs.command(epilog=examples("murk logs compare logs/A.mcap logs/B.mcap"))
 @click.argument("a")
 @click.argument("b")
 def compare(a, b) -> None:
@@ -152,18 +235,31 @@ def compare(a, b) -> None:
 
 
 @main.command(context_settings={"ignore_unknown_options": True, "allow_extra_args": True,
-                                "help_option_names": []}, add_help_option=False)
+                                "help_option_names": []}, add_help_option=False,
+              short_help="Reproduce a figure of the dissertation (--list).", epilog=examples(
+    "murk reproduce --list                      the figures, one line each",
+    "murk reproduce fig5_2 --help               one figure's options",
+    "murk reproduce fig5_2 --quick              a small version in seconds",
+    "murk reproduce all --quick --workers 2",
+    "murk reproduce fig6_4 --full --cache docs/results/trials"))
 @click.argument("figure", required=False)
+@click.option("--list", "list_figures", is_flag=True, help="list the figures with what each draws")
 @click.pass_context
-def reproduce(ctx: click.Context, figure: str | None) -> None:
-    """Reproduce a figure of the dissertation, or all: PNG + CSV + claim table. FIGURE --help lists the options:
-    --quick | --full, --workers N, --ray local|auto|HOST:PORT, --out DIR, --cache DIR, --fresh, --quiet."""
-    from learning.experiments import FIGURES
+def reproduce(ctx: click.Context, figure: str | None, list_figures: bool) -> None:
+    """Reproduce a figure of the dissertation, or all: PNG + CSV + claim table. FIGURE --help lists the figure's
+    options: --quick | --full, --workers N, --ray local|auto|HOST:PORT, --out DIR, --cache DIR, --fresh, --quiet
+    (docs/sweeps.md). The chapter 3-4 figures need the learning extra (torch, gymnasium)."""
+    from .reproduce import ReproduceError, describe_figures, reproduce_all, reproduce_one
 
-    from .reproduce import ReproduceError, reproduce_all, reproduce_one
-
+    if list_figures:
+        for name, what in describe_figures():
+            click.echo(f"{name:7s} {what}")
+        click.echo("all     every figure in turn")
+        ctx.exit(0)
     if figure is None or figure in ("-h", "--help"):
-        click.echo(ctx.get_help() + f"\n\nFigures: {', '.join(FIGURES)}, or all.")
+        from learning.experiments import FIGURES
+
+        click.echo(ctx.get_help() + f"\n\nFigures: {', '.join(FIGURES)}, or all (murk reproduce --list).")
         ctx.exit(0 if figure else 2)
     try:
         if figure == "all":
@@ -175,20 +271,30 @@ def reproduce(ctx: click.Context, figure: str | None) -> None:
         ctx.exit(exc.code)
 
 
-@main.command()
-@click.option("--only", multiple=True, help="run just these benchmarks (file stems)")
+@main.command(short_help="Run the benchmarks (a source checkout).", epilog=examples(
+    "murk bench                                 every benchmark (a source checkout)",
+                              "murk bench --only sim_realtime --only log_read"))
+@click.option("--only", multiple=True, metavar="NAME", help="run just these benchmarks (file stems)")
 def bench(only) -> None:
-    """Run the benchmarks in benchmarks/ and print a table of their JSON results."""
+    """Run the benchmarks in benchmarks/ and print a table of their JSON results (docs/benchmarks.md)."""
     import json
     import subprocess
-    import sys
 
-    root = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "benchmarks")
-    names = sorted(f[:-3] for f in os.listdir(root) if f.endswith(".py"))
+    from .resources import benchmarks_dir
+
+    root = benchmarks_dir()
+    if root is None:
+        click.echo("murk bench: the benchmarks are not installed with murk: they are the benchmarks/ folder of a "
+                   "source checkout of murk (run murk bench there, or make bench)", err=True)
+        raise SystemExit(1)
+    names = sorted(p.stem for p in root.glob("*.py"))
+    unknown = [n for n in only if n not in names]
+    if unknown:
+        raise click.UsageError(f"no benchmark {unknown[0]!r} (benchmarks: {', '.join(names)})")
     for name in names:
         if only and name not in only:
             continue
-        proc = subprocess.run([sys.executable, os.path.join(root, f"{name}.py")], capture_output=True, text=True)
+        proc = subprocess.run([sys.executable, str(root / f"{name}.py")], capture_output=True, text=True)
         last = (proc.stdout.strip().splitlines() or ["{}"])[-1]
         try:
             result = json.loads(last)
@@ -197,7 +303,9 @@ def bench(only) -> None:
         click.echo(f"{name:16s} {json.dumps(result)}")
 
 
-@logs.command()
+@logs.command(epilog=examples("murk logs replay logs/RUN_rings.mcap --task learn_spgp --save rings.npz",
+                              "murk logs replay logs/RUN.mcap --task learn_spgp --load rings.npz --no-learn "
+                              "--out v.csv"))
 @click.argument("file")
 @click.option("--task", required=True, help="the learner task whose transitions to replay (learn_spgp)")
 @click.option("--load", "load_path", default=None, help="a saved learner to evaluate / update instead of the log's")
@@ -230,7 +338,10 @@ def replay(file, task, load_path, learn, save_path, out_csv) -> None:
         click.echo(f"wrote: {out_csv}")
 
 
-@main.command()
+@main.command(short_help="Continual distributional learning on the road network.",
+              epilog=examples("murk drive --steps 20000 --policy ssd",
+                              "murk drive --policy tolerance --margin 0.1 --log-dir /tmp/drive --save ssd.npz",
+                              "murk drive --load ssd.npz --steps 50000"))
 @click.option("--steps", type=click.IntRange(min=1), default=100_000, show_default=True)
 @click.option("--atoms", type=click.IntRange(min=1), default=32, show_default=True)
 @click.option("--policy", type=click.Choice(["greedy", "ssd", "tolerance"]), default="greedy", show_default=True,
@@ -238,16 +349,20 @@ def replay(file, task, load_path, learn, save_path, out_csv) -> None:
 @click.option("--margin", type=click.FloatRange(min=0.0), default=0.05, show_default=True,
               help="tolerance-SSD's margin (return units)")
 @click.option("--seed", type=int, default=0, show_default=True)
-@click.option("--log", "log_path", default=None, help="MCAP path (default logs/drive-<policy>-<seed>.mcap)")
+@click.option("--log-dir", default="logs", show_default=True, metavar="DIR",
+              help="where the MCAP log goes (drive-<policy>-<seed>.mcap), as for murk run")
+@click.option("--log", "log_path", default=None, metavar="PATH", help="the MCAP file itself (the old spelling; "
+              "--log-dir is the one murk run also takes)")
 @click.option("--load", "load_path", default=None, help="continue from a saved learner (.npz)")
 @click.option("--save", "save_path", default=None, help="save the learner at the end (.npz)")
 @click.option("--quiet", is_flag=True, help="no progress bar")
-def drive(steps, atoms, policy, margin, seed, log_path, load_path, save_path, quiet) -> None:
-    """Continual distributional learning on the road network (the companion driving module)."""
+def drive(steps, atoms, policy, margin, seed, log_dir, log_path, load_path, save_path, quiet) -> None:
+    """Continual distributional learning on the road network (the companion driving module; needs the learning
+    extra)."""
     from .drive import DriveConfig
     from .drive import drive as run_drive
 
-    log_path = log_path or os.path.join("logs", f"drive-{policy}-{seed}.mcap")
+    log_path = log_path or os.path.join(log_dir, f"drive-{policy}-{seed}.mcap")
     try:
         res = run_drive(DriveConfig(steps=steps, atoms=atoms, policy=policy, margin=margin, seed=seed,
                                     log_path=log_path, progress=not quiet, load=load_path, save=save_path))
@@ -262,3 +377,4 @@ def drive(steps, atoms, policy, margin, seed, log_path, load_path, save_path, qu
     click.echo(f"split vertex: {res.split_visits} visits; SSD classification none/a0/a1 = "
                f"{classes[0]}/{classes[1]}/{classes[2]}; taxi rides {res.taxi_rides}; "
                f"{res.steps_per_s:.0f} steps/s; log {log_path}")
+    click.echo(f"next: murk logs summary {log_path}")

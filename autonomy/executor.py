@@ -64,6 +64,13 @@ class Abort(RuntimeError):
     pass
 
 
+NEVER_CONNECTED = "never connected"  # how the outcome of a run that never heard the vehicle begins
+
+
+class NeverConnected(RuntimeError):
+    """No vehicle heartbeat within the connect timeout: nothing was sent but our heartbeats."""
+
+
 @dataclass
 class TickStats:
     latencies_ms: list[float] = field(default_factory=list)
@@ -101,6 +108,8 @@ class Executor:
         self._grace_until = -math.inf
         self._paused = False
         self.outcome = "not started"
+        self.connected = False  # the vehicle's heartbeat was heard
+        self._said_logged = 0.0  # wall time of the last pymavlink notice logged
         self.time_fields_refused = 0  # measurements stamped at receipt because their own time was implausible
         self._finishing = False
         self._arm_attempted = False
@@ -149,6 +158,10 @@ class Executor:
             tr = link.troubles.popleft()
             self.rec.log(tr.vehicle_time, "error", f"link survived an error while {tr.what}: {tr.error}\n"
                          f"{tr.traceback}", "link")
+        for wall, text in list(link.said):  # pymavlink's notices (connection retries, reconnects)
+            if wall > self._said_logged:
+                self._said_logged = wall
+                self.rec.log(link.clock.now(), "info", text, "pymavlink")
 
     def drain(self) -> None:
         """Feed everything received since the last call to the filter, in arrival order."""
@@ -342,9 +355,13 @@ class Executor:
         """Fly the mission. Returns the exit code: 0 completed, 1 failed or aborted, 130 interrupted."""
         code = 1
         try:
-            self.event("connect", connection=self.link.connection)
-            self.link.start()
+            self.event("connect", connection=self.link.connection, timeout_s=self.link.connect_timeout)
+            try:
+                self.link.start(heartbeat_timeout=self.link.connect_timeout)
+            except LinkError as exc:
+                raise NeverConnected(str(exc)) from None
             self._t0 = self.link.clock.now()
+            self.connected = True
             self.event("connected", mode=self.link.mode)
             self.preflight()
             self._arm_attempted = True  # from here on, the finish disarms whatever the heartbeats say
@@ -353,6 +370,8 @@ class Executor:
             self.fly_tasks()
             self.outcome = "completed"
             code = 0
+        except NeverConnected as exc:
+            self.outcome = f"{NEVER_CONNECTED}: {exc}"
         except Abort as exc:
             self.outcome = f"aborted: {exc}"
             code = 130 if str(exc).startswith("interrupted") else 1
@@ -415,9 +434,12 @@ class Executor:
                                 {"t": obs.t, "index": i, "info": _jsonable(cmd.info),
                                  "offset": list(self.drift_offset(obs))})
                 if self.progress:
+                    target = cmd.position
                     self.progress({"task": f"{i + 1}/{len(tasks)} {task.kind}", "t": obs.t,
-                                   "pos": obs.position, "std": math.sqrt(max(obs.position_cov[0, 0],
-                                                                             obs.position_cov[1, 1])),
+                                   "mode": obs.mode, "pos": obs.position,
+                                   "std": math.sqrt(max(obs.position_cov[0, 0], obs.position_cov[1, 1])),
+                                   "to_target": None if target is None else math.hypot(
+                                       target[0] - obs.position[0], target[1] - obs.position[1]),
                                    "loss": obs.loss_percent, "silent": obs.link_silent_s})
             self.event("task_done", index=i, kind=task.kind, summary=_jsonable(task.summary()))
 

@@ -12,9 +12,11 @@ dropped and counted; a zero time field is stamped at receipt.
 
 from __future__ import annotations
 
+import logging
 import math
 import os
 import struct
+import sys
 import threading
 import time
 import traceback
@@ -48,6 +50,35 @@ GCS_LIKE = {mavlink.MAV_TYPE_GCS, mavlink.MAV_TYPE_ONBOARD_CONTROLLER, mavlink.M
 
 class LinkError(RuntimeError):
     """Something a person should read: the vehicle did not answer, refused, or the connection string is wrong."""
+
+
+# pymavlink reports connection retries and reconnects with print() ("[Errno 111] Connection refused sleeping",
+# "EOF on TCP socket", "Attempting reconnect"). They go to this logger instead of the user's terminal: each Link
+# keeps what was said while it lived (Link.said), for the run's log and for the message of a failed connection.
+PYMAVLINK_LOG = logging.getLogger("pymavlink")
+PYMAVLINK_LOG.setLevel(logging.INFO)
+PYMAVLINK_LOG.propagate = False
+SAID_KEPT = 64  # pymavlink's last lines a Link keeps
+RECONNECT_RETRIES = 3  # TCP connects tried after a connection drops (one a second); the first connect: connect_timeout
+
+
+def _pymavlink_print(*args, sep: str | None = " ", end: str | None = "\n", file=None, flush: bool = False) -> None:
+    if file is not None and file is not sys.stdout:  # not one of its console notices: leave it alone
+        print(*args, sep=sep, end=end, file=file, flush=flush)
+        return
+    PYMAVLINK_LOG.info((" " if sep is None else sep).join(str(a) for a in args))
+
+
+mavutil.print = _pymavlink_print  # a module global shadows the builtin for mavutil's own calls
+
+
+class _Said(logging.Handler):
+    def __init__(self, lines: deque[tuple[float, str]]):
+        super().__init__(logging.INFO)
+        self.lines = lines
+
+    def emit(self, record: logging.LogRecord) -> None:
+        self.lines.append((time.time(), record.getMessage()))
 
 
 @dataclass
@@ -122,8 +153,13 @@ class _Waiter:
 
 class Link:
     def __init__(self, connection: str, sysid: int = 255, compid: int = 191, clock: VehicleTime | None = None,
-                 target_system: int = 1, target_component: int = 1, baud: int = 115200):
+                 target_system: int = 1, target_component: int = 1, baud: int = 115200,
+                 connect_timeout: float = 30.0):
         self.connection = connection
+        self.connect_timeout = connect_timeout  # wall s: for a TCP connect, and then for the first heartbeat
+        self.said: deque[tuple[float, str]] = deque(maxlen=SAID_KEPT)  # (wall time, what pymavlink printed)
+        self._said = _Said(self.said)
+        PYMAVLINK_LOG.addHandler(self._said)
         self.sysid, self.compid = sysid, compid
         self.target_system, self.target_component = target_system, target_component
         self.clock = clock if clock is not None else FreeTime()  # vehicle time, and how to wait on it
@@ -163,9 +199,16 @@ class Link:
         try:
             self.conn = mavutil.mavlink_connection(device, baud=baud, source_system=sysid,
                                                    source_component=compid, dialect="ardupilotmega",
-                                                   autoreconnect=True)
+                                                   autoreconnect=True, retries=max(1, math.ceil(connect_timeout)))
+        except ModuleNotFoundError as exc:  # pymavlink imports pyserial only for a serial port
+            PYMAVLINK_LOG.removeHandler(self._said)
+            raise LinkError(f"cannot open {connection!r}: a serial link needs {exc.name} "
+                            "(pip install 'murk-marine[serial]')") from None
         except Exception as exc:  # pymavlink raises OSError, ValueError, serial errors...
+            PYMAVLINK_LOG.removeHandler(self._said)
             raise LinkError(f"cannot open {connection!r}: {exc}") from None
+        if hasattr(self.conn, "retries"):  # TCP: later reconnects (autoreconnect) try as pymavlink does by default
+            self.conn.retries = RECONNECT_RETRIES
 
     # ------------------------------------------------------------------ lifecycle
     def start(self, heartbeat_timeout: float = 30.0) -> mavlink.MAVLink_message:
@@ -211,6 +254,7 @@ class Link:
             self.conn.close()
         except OSError as exc:  # closing a socket the vehicle already dropped
             self._trouble("closing the connection", exc)
+        PYMAVLINK_LOG.removeHandler(self._said)
 
     # ------------------------------------------------------------------ receiving
     def _receive_loop(self) -> None:

@@ -4,13 +4,17 @@ start, or a figure drawn without some failed trials (or with nothing to draw); 2
 
 from __future__ import annotations
 
+import ast
 import importlib
+import importlib.util
+import re
 import sys
 
 from learning.experiments import FIGURES
 from learning.experiments.sweep import SweepError, TrialsFailed
 
 EXIT_INCOMPLETE, EXIT_USAGE = 1, 2
+LIST_WIDTH = 110  # characters of a figure's description in `murk reproduce --list`
 ALL_DOC = ("Every figure in turn with the same options (the figure-specific ones, such as fig5_6's --episodes, "
            "are for one figure only). With --ray, one Ray session serves them all.")
 
@@ -25,6 +29,21 @@ def _main(figure: str):
     if figure not in FIGURES:
         raise ReproduceError(f"unknown figure {figure!r} (available: {', '.join(FIGURES)}, or all)", EXIT_USAGE)
     return importlib.import_module(f"learning.experiments.{figure}").main
+
+
+def describe_figures() -> list[tuple[str, str]]:
+    """(figure, the first sentence of its module docstring), read from the source without importing it (so the
+    list needs neither torch nor the figure's own dependencies)."""
+    out = []
+    for figure in FIGURES:
+        spec = importlib.util.find_spec(f"learning.experiments.{figure}")
+        with open(spec.origin, encoding="utf-8") as fh:
+            doc = ast.get_docstring(ast.parse(fh.read())) or ""
+        paragraph = " ".join(doc.split("\n\n")[0].split())
+        title = re.sub(r"^Fig\. [\d.]+:\s*", "", paragraph)
+        first = re.split(r"(?<=[a-z0-9)])\. (?=[A-Z])", title, maxsplit=1)[0].rstrip(".")
+        out.append((figure, first if len(first) <= LIST_WIDTH else first[: LIST_WIDTH - 3].rstrip() + "..."))
+    return out
 
 
 def reproduce_one(figure: str, argv: list[str]) -> None:

@@ -11,6 +11,7 @@ import datetime as dt
 import ipaddress
 import os
 import re
+import shutil
 import signal
 import subprocess
 import sys
@@ -19,6 +20,8 @@ import time
 from dataclasses import dataclass
 from importlib import metadata
 
+from . import DISTRIBUTION, __version__
+from .connect_help import message as connection_message
 from .executor import KILLED, Executor
 from .link import Link, LinkError
 from .logs.write import Recorder
@@ -47,6 +50,7 @@ class RunOptions:
     yes: bool = False
     sim_params: tuple[str, ...] = ()
     quiet: bool = False
+    connect_timeout: float = 30.0  # wall s: for a TCP connect, and then for the vehicle's first heartbeat
 
 
 def _die_with_parent() -> None:
@@ -186,19 +190,25 @@ def run_mission(opts: RunOptions, out=print, err=None) -> RunResult:
     meta = {"wall_start": repr(wall_start), "mission": mission.path, "mission_name": mission.name,
             "connection": connection,
             "embedded_sim": str(embedded), "lockstep": str(lockstep), "speedup": str(speedup), "seed": str(opts.seed),
-            "murk": _version("murk"), "pymavlink": _version("pymavlink"), "mcap": _version("mcap"),
+            "murk": __version__, "distribution": f"{DISTRIBUTION} {_version(DISTRIBUTION)}",
+            "pymavlink": _version("pymavlink"), "mcap": _version("mcap"),
             "python": sys.version.split()[0]}
     rec = Recorder(path, meta, {os.path.basename(mission.path): mission.text.encode()}, wall_start=wall_start)
     try:
         clock = LockstepTime() if lockstep else FreeTime()
         link = Link(connection, sysid=mission.vehicle.sysid, compid=mission.vehicle.compid, clock=clock,
-                    target_system=mission.vehicle.target_system)
-    except LinkError as exc:
+                    target_system=mission.vehicle.target_system, connect_timeout=opts.connect_timeout)
+    except (LinkError, KeyboardInterrupt) as exc:  # the port would not open: nothing happened, so no log
         rec.close()
-        err(f"murk run: {exc}")
+        os.remove(path)
         if sim:
             sim.kill()
-        return RunResult(1, str(exc), path)
+        if isinstance(exc, KeyboardInterrupt):
+            err("murk run: interrupted while connecting; nothing was sent")
+            return RunResult(130, "interrupted while connecting")
+        err(connection_message(connection, str(exc).removeprefix(f"cannot open {connection!r}: "), [],
+                               opts.connect_timeout))
+        return RunResult(1, f"never connected: {exc}")
     progress = None if opts.quiet else _progress_printer(out)
     ex = Executor(mission, link, rec, progress=progress)
     if sim_errors is not None:
@@ -223,28 +233,74 @@ def run_mission(opts: RunOptions, out=print, err=None) -> RunResult:
             except subprocess.TimeoutExpired:
                 sim.kill()
     if progress:
-        out("")
+        progress.end()
+    if not ex.connected:
+        said = [text for _, text in link.said]
+        err(connection_message(connection, ex.outcome.partition(": ")[2], said, opts.connect_timeout))
+        out(f"{mission.name}: never connected; nothing was sent but heartbeats")
+        out(f"log: {path} (what the link heard while it waited)")
+        return RunResult(code, ex.outcome, path, ex.stats)
     out(f"{mission.name}: {ex.outcome}; ticks {ex.stats.ticks}, tick latency p50 {ex.stats.percentile(50):.1f} ms "
         f"p99 {ex.stats.percentile(99):.1f} ms, deadline misses {ex.stats.deadline_misses}")
     out(f"log: {path}")
+    out(f"next: murk logs summary {path}")
     if code != 0 and ex.outcome.startswith("aborted"):
         err(f"murk run: {ex.outcome}")
     return RunResult(code, ex.outcome, path, ex.stats)
 
 
-def _progress_printer(out):
-    tty = sys.stdout.isatty()
-    state = {"k": 0}
+LINK_OK_S = 1.5  # vehicle s of silence still shown as "link ok" (telemetry arrives several times a second)
 
-    def show(s: dict) -> None:
-        state["k"] += 1
-        p = s["pos"]
-        line = (f"[{s['task']}] t={s['t']:7.1f} s  pos=({p[0]:6.1f}, {p[1]:6.1f}, {p[2]:4.1f}) m "
-                f"+-{s['std']:.1f} m  link loss {s['loss']:.1f}%  silent {s['silent']:.1f} s")
-        if tty:
-            sys.stdout.write("\r" + line[:150].ljust(150))
-            sys.stdout.flush()
-        elif state["k"] % 10 == 1:
-            out(line)
 
-    return show
+def progress_line(s: dict, columns: int) -> str:
+    """One line of `murk run`'s progress, at most columns - 1 characters: vehicle time, mode, task, distance to
+    the target, the estimate's spread, the link. The less important parts go first when the terminal is narrow."""
+    silent, loss = s["silent"], s["loss"]
+    link = (f"link silent {silent:.0f} s" if silent > LINK_OK_S
+            else f"link loss {loss:.1f}%" if loss >= 0.05 else "link ok")
+    # (rank, text): the highest rank goes first when the line is too long
+    parts = [(0, f"t {s['t']:7.1f} s"), (4, f"{s.get('mode') or '?':9s}"), (1, f"task {s['task']}")]
+    if s.get("to_target") is not None:
+        parts.append((3, f"{s['to_target']:5.1f} m to target"))
+    parts += [(2, link), (5, f"+-{s['std']:.1f} m")]
+    while len(parts) > 1:
+        line = "  ".join(text for _, text in parts)
+        if len(line) < columns:
+            return line
+        parts.remove(max(parts))
+    return parts[0][1][: max(columns - 1, 1)]
+
+
+class _Progress:
+    """`murk run`'s progress: one line rewritten in place on a terminal (as wide as it is), one line every
+    NON_TTY_EVERY ticks otherwise."""
+
+    NON_TTY_EVERY = 10
+
+    def __init__(self, out, stream=None, columns: int | None = None):
+        self.out = out
+        self.stream = stream or sys.stdout
+        self.tty = self.stream.isatty()
+        self.columns = columns
+        self.k = 0
+        self.shown = False
+
+    def __call__(self, s: dict) -> None:
+        self.k += 1
+        columns = self.columns or shutil.get_terminal_size((80, 24)).columns
+        line = progress_line(s, columns)
+        if self.tty:
+            self.stream.write("\r" + line.ljust(columns - 1))
+            self.stream.flush()
+            self.shown = True
+        elif self.k % self.NON_TTY_EVERY == 1:
+            self.out(line)
+
+    def end(self) -> None:
+        if self.shown:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+def _progress_printer(out, stream=None, columns: int | None = None) -> _Progress:
+    return _Progress(out, stream, columns)

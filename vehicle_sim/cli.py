@@ -94,8 +94,11 @@ def make_server(args: argparse.Namespace):
 
 
 def main(argv: list[str] | None = None, prog: str = "murk sim") -> int:
-    parser = build_parser(prog)
-    args = parser.parse_args(argv)
+    return serve(build_parser(prog).parse_args(argv), prog)
+
+
+def serve(args: argparse.Namespace, prog: str = "murk sim") -> int:
+    """Run the simulator the parsed options describe until Ctrl-C or SIGTERM (`murk sim` parses them with click)."""
     try:
         server = make_server(args)
     except ParamError as exc:

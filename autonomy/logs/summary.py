@@ -100,13 +100,21 @@ def summarize(log: RunLog) -> Summary:
     misses = sum(1 for _, d in events if d["event"] == "deadline_miss")
     return Summary(
         mission=log.metadata.get("murk", {}).get("mission_name", os.path.basename(log.path)),
-        outcome=detail.get("outcome", "unknown (no finished event: the run was killed?)"),
+        outcome=detail.get("outcome") or _unfinished(events),
         duration_s=float(duration), events=ev_lines, vehicle_warnings=warnings,
         estimator_rmse_m=float(np.sqrt(np.mean(errs ** 2))) if len(errs) else None,
         estimator_max_m=float(errs.max()) if len(errs) else None,
         ticks=len(ticks), tick_p50_ms=float(np.percentile(lat, 50)) if len(lat) else 0.0,
         tick_p99_ms=float(np.percentile(lat, 99)) if len(lat) else 0.0, deadline_misses=misses,
         link_loss_percent=detail.get("link_loss_percent"), tasks=tasks, truncated=log.truncated)
+
+
+def _unfinished(events: list[tuple[float, dict]]) -> str:
+    """The outcome of a log without its finished event."""
+    said = {d["event"] for _, d in events}
+    if "connect" in said and "connected" not in said:
+        return "never connected (and no finished event: killed while it waited for the vehicle?)"
+    return "unknown (no finished event: the run was killed?)"
 
 
 def learning_topics(log: RunLog) -> dict[str, list[str]]:

@@ -93,7 +93,7 @@ def run(mission, connect, connect_timeout, speedup, lockstep, log_dir, seed, sim
 
 @main.command(short_help="The shipped missions and the Foxglove layout.", epilog=examples(
     "murk missions", "murk run demo --lockstep",
-                              "cp $(murk missions --path demo) my_mission.yaml   a start for your own"))
+    "cp $(murk missions --path demo) my_mission.yaml   a start for your own"))
 @click.option("--path", "path_of", metavar="NAME", default=None, help="print just this mission's path")
 def missions(path_of) -> None:
     """The mission files murk ships (fly one by name: murk run NAME) and the Foxglove layout for its logs."""

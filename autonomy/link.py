@@ -202,8 +202,8 @@ class Link:
                                                    autoreconnect=True, retries=max(1, math.ceil(connect_timeout)))
         except ModuleNotFoundError as exc:  # pymavlink imports pyserial only for a serial port
             PYMAVLINK_LOG.removeHandler(self._said)
-            raise LinkError(f"cannot open {connection!r}: a serial link needs {exc.name} "
-                            "(pip install 'murk-marine[serial]')") from None
+            raise LinkError(f"cannot open {connection!r}: a serial link needs pyserial (no module {exc.name!r}): "
+                            "pip install 'murk-marine[serial]'") from None
         except Exception as exc:  # pymavlink raises OSError, ValueError, serial errors...
             PYMAVLINK_LOG.removeHandler(self._said)
             raise LinkError(f"cannot open {connection!r}: {exc}") from None

@@ -72,6 +72,7 @@ SLOW = (
     "test_hardening.py::test_every_parameter",
     "test_fuzz.py::test_twenty_thousand_hostile_frames_into_the_link", "test_sweep.py::test_a_killed_sweep",
     "test_executor_e2e.py::test_pilot_input_failsafe", "test_executor_e2e.py::test_link_cut_mid_mission",
+    "test_packaging.py::", "test_task_plugins.py::test_the_orbit_plugin_flies",
 )
 
 

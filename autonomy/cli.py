@@ -34,7 +34,13 @@ def sim(ctx: click.Context) -> None:
 @click.option("--sim-param", multiple=True, metavar="NAME=VALUE", help="embedded simulator parameter")
 @click.option("--yes", is_flag=True, help="do not ask before flying a non-loopback vehicle")
 @click.option("--quiet", is_flag=True, help="no progress display")
-def run(mission, connect, speedup, lockstep, log_dir, seed, sim_param, yes, quiet) -> None:
+@click.option("--foxglove", metavar="[HOST:]PORT", help="serve the run live to Foxglove over WebSocket "
+              "(default host 127.0.0.1; docs/live.md)")
+@click.option("--gcs-udp", metavar="HOST:PORT", help="send the vehicle's telemetry to a ground station on UDP "
+              "(QGroundControl: 127.0.0.1:14550); what it sends back is ignored and counted")
+@click.option("--gcs-udp-commands", is_flag=True, help="let the --gcs-udp station's commands through to the vehicle")
+def run(mission, connect, speedup, lockstep, log_dir, seed, sim_param, yes, quiet, foxglove, gcs_udp,
+        gcs_udp_commands) -> None:
     """Fly MISSION (a YAML file) and record everything to an MCAP log."""
     from .run import RunOptions, run_mission
 
@@ -43,7 +49,8 @@ def run(mission, connect, speedup, lockstep, log_dir, seed, sim_param, yes, quie
     if (speedup or sim_param) and connect:
         raise click.UsageError("--speedup and --sim-param are for the embedded simulator, not --connect")
     opts = RunOptions(mission=mission, connect=connect, speedup=speedup, lockstep=lockstep, log_dir=log_dir, seed=seed,
-                      yes=yes, sim_params=tuple(sim_param), quiet=quiet)
+                      yes=yes, sim_params=tuple(sim_param), quiet=quiet, foxglove=foxglove, gcs_udp=gcs_udp,
+                      gcs_udp_commands=gcs_udp_commands)
     result = run_mission(opts, out=click.echo, err=lambda s: click.echo(s, err=True))
     raise SystemExit(result.code)
 

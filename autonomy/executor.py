@@ -27,7 +27,8 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from .estimator import HISTORY_S, Estimator, EstimatorConfig
 from .link import Link, LinkError, Received
-from .logs.write import Recorder
+from .logs import plan
+from .logs.write import Recorder, stamp
 from .mission import Mission
 from .nav_feed import NavFeed
 from .tasks import build_task
@@ -209,6 +210,7 @@ class Executor:
         if origin is not None:
             n, e = origin.to_ne(msg.lat_int / 1e7, msg.lon_int / 1e7)
             self.rec.pose("/nav/truth", t, n, e, origin.alt - msg.alt, msg.yaw)
+            self.rec.location_fix(t, msg.lat_int / 1e7, msg.lon_int / 1e7, msg.alt, 0.0, "/nav/truth_fix", "truth")
 
     def observe(self) -> Observation:
         t = self.link.clock.now()
@@ -232,6 +234,12 @@ class Executor:
                           "position_std": self.estimator.position_std()}}
         self.rec.pose("/nav/estimate", obs.t, n, e, d, float(est.x[3]), extra)
         self.rec.transform(obs.t, n, e, d, float(est.x[3]))
+        self.rec.record("/nav/depth", "murk.Depth", obs.t, {"t": obs.t, "estimate_m": d, "pressure_m": obs.depth})
+        origin = self.feed.origin
+        if origin is not None:
+            lat, lon = origin.to_latlon(n, e)
+            self.rec.location_fix(obs.t, lat, lon, origin.alt - d, self.estimator.position_std(), "/nav/estimate_fix",
+                                  "estimate")
 
     # ------------------------------------------------------------------ time
     def wait_tick(self, due: float) -> None:
@@ -370,6 +378,7 @@ class Executor:
         origin = self.feed.origin
         tasks = [build_task(spec.kind, spec.options, self._context(spec.kind), origin.to_ne) for spec in self.m.tasks]
         self._tasks = tasks
+        self._record_plan(tasks)
         due = self.link.clock.now()
         for i, task in enumerate(tasks):
             self._task = task
@@ -420,6 +429,15 @@ class Executor:
                                                                              obs.position_cov[1, 1])),
                                    "loss": obs.loss_percent, "silent": obs.link_silent_s})
             self.event("task_done", index=i, kind=task.kind, summary=_jsonable(task.summary()))
+
+    def _record_plan(self, tasks: list[Task]) -> None:
+        """What the mission will fly, for the log's map, 3D view and plots (autonomy/logs/plan.py)."""
+        t = self.link.clock.now()
+        rec = plan.plan_record(self.m.safety.geofence, [(task.kind, task.markers()) for task in tasks], t)
+        self.rec.record("/mission/plan", "murk.MissionPlan", t, rec)
+        self.rec.foxglove("/mission/plan_scene", "foxglove.SceneUpdate", t,
+                          plan.scene_update(rec, stamp(self.rec.log_time_ns(t))))
+        self.rec.foxglove("/mission/plan_geojson", "foxglove.GeoJSON", t, plan.geojson(rec, self.feed.origin))
 
     def _context(self, kind: str) -> TaskContext:
         def emit(name: str, data: dict) -> None:

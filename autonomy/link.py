@@ -399,6 +399,16 @@ class Link:
             self.stats.sent += 1
         self._tell_listeners(Received(msg, self.clock.now(), time.time()), "out")
 
+    def send_raw(self, data: bytes) -> None:
+        """Frames from elsewhere (a ground station murk relays for) to the vehicle, as they came."""
+        with self._send_lock:
+            self.conn.write(data)
+
+    def pilot_input_seen(self) -> None:
+        """Another ground station's pilot has the sticks (seen on a relayed link): ours stop, the task pauses."""
+        self._pilot_seen_at = self.clock.now()
+        self.pilot_override = True
+
     def keepalive(self) -> None:
         """Heartbeat at 1 Hz and MANUAL_CONTROL at MANUAL_HZ of vehicle time, whatever the vehicle is doing."""
         now = self.clock.now()

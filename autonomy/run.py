@@ -7,6 +7,7 @@ dies with us even on kill -9 (Linux PR_SET_PDEATHSIG), and is stopped afterwards
 from __future__ import annotations
 
 import ctypes
+import dataclasses
 import datetime as dt
 import ipaddress
 import os
@@ -20,7 +21,11 @@ from dataclasses import dataclass
 from importlib import metadata
 
 from .executor import KILLED, Executor
+from .gcs_udp import GcsUdp, GcsUdpError
+from .gcs_udp import parse_endpoint as parse_gcs_endpoint
 from .link import Link, LinkError
+from .logs.live import LiveError, LiveView
+from .logs.live import parse_endpoint as parse_live_endpoint
 from .logs.write import Recorder
 from .mission import MissionError, load_mission
 from .vehicle_time import FreeTime, LockstepTime
@@ -47,6 +52,9 @@ class RunOptions:
     yes: bool = False
     sim_params: tuple[str, ...] = ()
     quiet: bool = False
+    foxglove: str | None = None  # [HOST:]PORT of the live view (Foxglove WebSocket)
+    gcs_udp: str | None = None  # HOST:PORT of a ground station that watches (QGroundControl)
+    gcs_udp_commands: bool = False  # let that station's commands through to the vehicle
 
 
 def _die_with_parent() -> None:
@@ -170,6 +178,20 @@ def run_mission(opts: RunOptions, out=print, err=None) -> RunResult:
         if answer.strip().lower() not in ("y", "yes"):
             err("not confirmed: nothing was sent")
             return RunResult(1, "not confirmed")
+    try:
+        fox_endpoint = parse_live_endpoint(opts.foxglove) if opts.foxglove else None
+        gcs_endpoint = parse_gcs_endpoint(opts.gcs_udp) if opts.gcs_udp else None
+    except (LiveError, GcsUdpError) as exc:
+        err(f"murk run: {exc}")
+        return RunResult(2, str(exc))
+    live = None
+    if fox_endpoint:
+        try:
+            live = LiveView(*fox_endpoint, name=f"murk: {mission.name}")
+        except LiveError as exc:
+            err(f"murk run: {exc}")
+            return RunResult(1, str(exc))
+        out(f"live view: ws://{live.host}:{live.port} (Foxglove: Open connection, Foxglove WebSocket)")
     lockstep = opts.lockstep
     speedup = opts.speedup or 1.0
     sim = sim_errors = None
@@ -178,6 +200,8 @@ def run_mission(opts: RunOptions, out=print, err=None) -> RunResult:
             sim, port, sim_errors = launch_sim(opts.seed, lockstep, speedup, opts.sim_params)
         except LinkError as exc:
             err(f"murk run: {exc}")
+            if live:
+                live.close()
             return RunResult(1, str(exc))
         sim_errors.listen(lambda line: err(f"murk sim: {line}"))
         connection = f"tcp:127.0.0.1:{port}"
@@ -188,7 +212,8 @@ def run_mission(opts: RunOptions, out=print, err=None) -> RunResult:
             "embedded_sim": str(embedded), "lockstep": str(lockstep), "speedup": str(speedup), "seed": str(opts.seed),
             "murk": _version("murk"), "pymavlink": _version("pymavlink"), "mcap": _version("mcap"),
             "python": sys.version.split()[0]}
-    rec = Recorder(path, meta, {os.path.basename(mission.path): mission.text.encode()}, wall_start=wall_start)
+    rec = Recorder(path, meta, {os.path.basename(mission.path): mission.text.encode()}, wall_start=wall_start,
+                   live=live)
     try:
         clock = LockstepTime() if lockstep else FreeTime()
         link = Link(connection, sysid=mission.vehicle.sysid, compid=mission.vehicle.compid, clock=clock,
@@ -198,7 +223,10 @@ def run_mission(opts: RunOptions, out=print, err=None) -> RunResult:
         err(f"murk run: {exc}")
         if sim:
             sim.kill()
+        if live:
+            live.close()
         return RunResult(1, str(exc), path)
+    gcs = GcsUdp(link, *gcs_endpoint, commands=opts.gcs_udp_commands) if gcs_endpoint else None
     progress = None if opts.quiet else _progress_printer(out)
     ex = Executor(mission, link, rec, progress=progress)
     if sim_errors is not None:
@@ -214,8 +242,15 @@ def run_mission(opts: RunOptions, out=print, err=None) -> RunResult:
     finally:
         for s, h in old.items():
             signal.signal(s, h)
+        if gcs is not None:
+            gcs.close()
+            rec.record("/gcs_udp/stats", "murk.GcsUdpStats", link.clock.now(),
+                       {"destination": f"{gcs.dest[0]}:{gcs.dest[1]}", "commands": gcs.commands,
+                        **dataclasses.asdict(gcs.stats)})
         link.close()
         rec.close()
+        if live is not None:
+            live.close()
         if sim is not None:
             sim.terminate()
             try:

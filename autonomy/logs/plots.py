@@ -16,7 +16,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from matplotlib.patches import Ellipse  # noqa: E402
+from matplotlib.patches import Circle, Ellipse  # noqa: E402
 
 from ..geodesy import Origin  # noqa: E402
 from .read import RunLog  # noqa: E402
@@ -38,8 +38,63 @@ def _ne(msgs) -> np.ndarray:
     return np.array([[d["pose"]["position"]["y"], d["pose"]["position"]["x"]] for _, d in msgs]).reshape(-1, 2)
 
 
+def plan_markers(log: RunLog, ax) -> tuple[int, np.ndarray]:
+    """The mission's plan (/mission/plan): the geofence, waypoints and legs, goal and start rings, labelled by
+    task; returns how many markers were drawn and their points (n, e) (the fence's not among them)."""
+    plans = log.messages("/mission/plan")
+    if not plans:
+        return 0, np.zeros((0, 2))
+    plan = plans[0][1]
+    drawn, points = 0, []
+    if plan["geofence"]:
+        fence = np.array(plan["geofence"])
+        ax.plot(fence[:, 1], fence[:, 0], "-", color="tab:red", lw=1, alpha=0.7, label="geofence")
+        drawn += 1
+    labelled: set[str] = set()
+    for task in plan["tasks"]:
+        for m in task["markers"]:
+            pts = np.array(m["points"], dtype=float).reshape(-1, 3)
+            name = {"path": "planned legs", "circle": "rings", "point": "targets"}[m["shape"]]
+            label = None if name in labelled else name
+            labelled.add(name)
+            if m["shape"] == "path":
+                ax.plot(pts[:, 1], pts[:, 0], "o-", color="tab:purple", ms=4, lw=1, alpha=0.8, label=label)
+            elif m["shape"] == "circle":
+                ax.add_patch(Circle((pts[0, 1], pts[0, 0]), m["radius"], fill=False, color="tab:green", lw=1.5,
+                                    label=label))
+            else:
+                ax.plot(pts[:, 1], pts[:, 0], "x", color="tab:purple", ms=9, mew=2, label=label)
+            ax.annotate(f"{task['index'] + 1} {m['label']}", (pts[0, 1], pts[0, 0]), fontsize=7,
+                        textcoords="offset points", xytext=(4, 4))
+            drawn += 1
+            points += [p[:2] for p in pts] + ([[pts[0, 0] + m["radius"], pts[0, 1] + m["radius"]],
+                                               [pts[0, 0] - m["radius"], pts[0, 1] - m["radius"]]]
+                                              if m["shape"] == "circle" else [])
+    return drawn, np.array(points).reshape(-1, 2)
+
+
+def _frame_view(ax, *tracks: np.ndarray, margin: float = 0.15, least_m: float = 10.0) -> None:
+    """Axes limits around what was flown and planned (a fence far outside is clipped, not zoomed out to)."""
+    pts = np.concatenate([t for t in tracks if len(t)]) if any(len(t) for t in tracks) else np.zeros((1, 2))
+    lo, hi = pts.min(0), pts.max(0)
+    half = max((hi - lo).max() * (0.5 + margin), least_m / 2)
+    mid = (lo + hi) / 2
+    ax.set_xlim(mid[1] - half, mid[1] + half)
+    ax.set_ylim(mid[0] - half, mid[0] + half)
+
+
+def task_boundaries(log: RunLog, ax) -> None:
+    """Each task's start as a labelled vertical line on a plot against vehicle time."""
+    for _, d in log.messages("/mission/events"):
+        if d["event"] == "task_start":
+            ax.axvline(d["t"], color="0.5", lw=0.8, ls=":")
+            ax.annotate(f"{d['detail'].get('index', 0) + 1} {d['detail'].get('kind', '')}", (d["t"], 1.0),
+                        xycoords=("data", "axes fraction"), fontsize=7, rotation=90, va="top", ha="right")
+
+
 def top_view(log: RunLog, ax) -> dict[str, np.ndarray]:
     truth, est = _ne(log.messages("/nav/truth")), _ne(log.messages("/nav/estimate"))
+    markers, planned = plan_markers(log, ax)
     origin = _origin(log)
     usbl = np.array([origin.to_ne(d["latitude"], d["longitude"]) for _, d in log.messages("/sensors/usbl")]
                     ).reshape(-1, 2) if origin else np.zeros((0, 2))
@@ -63,10 +118,12 @@ def top_view(log: RunLog, ax) -> dict[str, np.ndarray]:
         ellipses.append((n, e, *vals))
     ax.set_xlabel("east [m]")
     ax.set_ylabel("north [m]")
-    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_aspect("equal", adjustable="box")
+    _frame_view(ax, truth, est, planned)
     ax.legend(loc="best", fontsize=8)
     ax.set_title("top view (ellipses: 2-sigma, every 10 s)")
-    return {"truth": truth, "estimate": est, "usbl": usbl, "dead_reckoning": dr, "ellipses": np.array(ellipses)}
+    return {"truth": truth, "estimate": est, "usbl": usbl, "dead_reckoning": dr, "ellipses": np.array(ellipses),
+            "markers": np.array(markers)}
 
 
 def depth_plot(log: RunLog, ax) -> dict[str, np.ndarray]:
@@ -75,8 +132,10 @@ def depth_plot(log: RunLog, ax) -> dict[str, np.ndarray]:
     ax.plot(truth[:, 0], truth[:, 1], "k-", label="truth")
     ax.plot(est[:, 0], est[:, 1], "--", color="tab:blue", label="estimate")
     ax.invert_yaxis()
+    task_boundaries(log, ax)
     ax.set_xlabel("vehicle time [s]")
-    ax.set_ylabel("depth [m]")
+    ax.set_ylabel("depth [m] (positive down)")
+    ax.set_title("depth")
     ax.legend(fontsize=8)
     return {"truth": truth, "estimate": est}
 
@@ -86,8 +145,10 @@ def error_plot(log: RunLog, ax) -> dict[str, np.ndarray]:
     std = np.array([[tt, d["murk"]["position_std"]] for tt, d in log.messages("/nav/estimate")]).reshape(-1, 2)
     ax.plot(t, err, "-", color="tab:red", label="|estimate - truth| (horizontal)")
     ax.plot(std[:, 0], 2 * std[:, 1], ":", color="tab:blue", label="2-sigma (filter)")
+    task_boundaries(log, ax)
     ax.set_xlabel("vehicle time [s]")
     ax.set_ylabel("m")
+    ax.set_title("estimator error against truth")
     ax.legend(fontsize=8)
     return {"t": t, "error": err, "std": std}
 

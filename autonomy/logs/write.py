@@ -22,30 +22,13 @@ os.environ.setdefault("MAVLINK20", "1")
 from mcap.writer import CompressionType, Writer  # noqa: E402
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
+from .channels import FOXGLOVE_SCHEMAS  # noqa: E402
+
 FLUSH_WALL_S = 1.0
 MAX_VEHICLE_S = 1e9  # about 31 years: a vehicle time beyond this (or before -this) is a corrupt stamp
 MAX_TIME_NS = 2 ** 63 - 1  # MCAP times are uint64; keep clear of the top bit
 UNKNOWN_SCHEMA = {"type": "object", "title": "murk.MavlinkUnknown", "properties": {
     "msgid": {"type": "integer"}, "length": {"type": "integer"}, "frame_hex": {"type": "string"}}}
-_TIME = {"type": "object", "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer"}}}
-_VEC3 = {"type": "object", "properties": {k: {"type": "number"} for k in "xyz"}}
-_QUAT = {"type": "object", "properties": {k: {"type": "number"} for k in "xyzw"}}
-FOXGLOVE_SCHEMAS = {
-    "foxglove.PoseInFrame": {"type": "object", "properties": {
-        "timestamp": _TIME, "frame_id": {"type": "string"},
-        "pose": {"type": "object", "properties": {"position": _VEC3, "orientation": _QUAT}}}},
-    "foxglove.LocationFix": {"type": "object", "properties": {
-        "timestamp": _TIME, "frame_id": {"type": "string"}, "latitude": {"type": "number"},
-        "longitude": {"type": "number"}, "altitude": {"type": "number"},
-        "position_covariance": {"type": "array", "items": {"type": "number"}},
-        "position_covariance_type": {"type": "integer"}}},
-    "foxglove.FrameTransform": {"type": "object", "properties": {
-        "timestamp": _TIME, "parent_frame_id": {"type": "string"}, "child_frame_id": {"type": "string"},
-        "translation": _VEC3, "rotation": _QUAT}},
-    "foxglove.Log": {"type": "object", "properties": {
-        "timestamp": _TIME, "level": {"type": "integer"}, "message": {"type": "string"}, "name": {"type": "string"},
-        "file": {"type": "string"}, "line": {"type": "integer"}}},
-}
 LOG_LEVELS = {"debug": 1, "info": 2, "warning": 3, "error": 4, "fatal": 5}
 
 
@@ -87,7 +70,8 @@ def ned_to_enu_quat(yaw: float) -> dict:
 
 class Recorder:
     def __init__(self, path: str, metadata: dict[str, str] | None = None, attachments: dict[str, bytes] | None = None,
-                 wall_start: float | None = None):
+                 wall_start: float | None = None, live=None):
+        """live: a LiveView (autonomy/logs/live.py) that gets every message too, or None."""
         self.path = path
         self._fh = open(path, "wb")
         self._w = Writer(self._fh, chunk_size=256 * 1024, compression=CompressionType.ZSTD)
@@ -104,6 +88,7 @@ class Recorder:
         self.unwritable = 0  # messages whose contents could not be encoded (counted, logged once)
         self.closed = False
         self._last_good_t = 0.0
+        self.live = live
         if metadata:
             self._w.add_metadata("murk", {k: str(v) for k, v in metadata.items()})
         for name, data in (attachments or {}).items():
@@ -148,7 +133,10 @@ class Recorder:
             self._seq[cid] = seq + 1
             wall = wall_time if wall_time is not None else time.time()
             pub = min(max(int(wall * 1e9), 0), MAX_TIME_NS) if math.isfinite(wall) else 0
-            self._w.add_message(cid, self.log_time_ns(vehicle_time), payload, pub, seq)
+            log_ns = self.log_time_ns(vehicle_time)
+            self._w.add_message(cid, log_ns, payload, pub, seq)
+            if self.live is not None:
+                self.live.publish(topic, schema_name, schema, payload, log_ns)
             self.messages += 1
             self.payload_bytes += len(payload)
             if time.monotonic() - self._last_flush >= FLUSH_WALL_S:
@@ -184,12 +172,18 @@ class Recorder:
                    {"timestamp": stamp(ns), "parent_frame_id": "world", "child_frame_id": "base_link",
                     "translation": {"x": e, "y": n, "z": -d}, "rotation": ned_to_enu_quat(yaw)}, t)
 
-    def location_fix(self, t: float, lat: float, lon: float, alt: float, sigma: float) -> None:
+    def location_fix(self, t: float, lat: float, lon: float, alt: float, sigma: float, topic: str = "/sensors/usbl",
+                     frame_id: str = "usbl") -> None:
+        """A position for Foxglove's Map panel; sigma (m) per axis gives a diagonal covariance ("diagonal known")."""
         ns = self.log_time_ns(t)
         var = sigma * sigma
-        self.write("/sensors/usbl", "foxglove.LocationFix", FOXGLOVE_SCHEMAS["foxglove.LocationFix"],
-                   {"timestamp": stamp(ns), "frame_id": "usbl", "latitude": lat, "longitude": lon, "altitude": alt,
+        self.write(topic, "foxglove.LocationFix", FOXGLOVE_SCHEMAS["foxglove.LocationFix"],
+                   {"timestamp": stamp(ns), "frame_id": frame_id, "latitude": lat, "longitude": lon, "altitude": alt,
                     "position_covariance": [var, 0, 0, 0, var, 0, 0, 0, var], "position_covariance_type": 2}, t)
+
+    def foxglove(self, topic: str, schema_name: str, t: float, data: dict) -> None:
+        """A message of one of the Foxglove schemas in channels.py (SceneUpdate, GeoJSON, ...)."""
+        self.write(topic, schema_name, FOXGLOVE_SCHEMAS[schema_name], data, t)
 
     def log(self, t: float, level: str, text: str, name: str = "murk") -> None:
         ns = self.log_time_ns(t)

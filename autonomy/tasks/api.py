@@ -74,6 +74,16 @@ class TaskFailed(RuntimeError):
 
 
 @dataclass(frozen=True)
+class Marker:
+    """Something a task will fly to, along or around, for the log's map, 3D view and top-view plot (NED m)."""
+
+    shape: str  # "point" | "path" | "circle"
+    points: tuple[tuple[float, float, float], ...]  # n, e, d (a circle: its centre)
+    label: str
+    radius: float = 0.0  # a circle's, m
+
+
+@dataclass(frozen=True)
 class TaskContext:
     """A task's one door to the mission and the executor."""
 
@@ -101,6 +111,10 @@ class Task:
 
     def summary(self) -> dict[str, Any]:
         return {"kind": self.kind, "done": self.done}
+
+    def markers(self) -> list[Marker]:
+        """What the task plans, drawn in the log before it flies (targets, legs, rings); none by default."""
+        return []
 
     def on_event(self, kind: str, data: dict[str, Any]) -> None:
         """Vehicle events the task may care about (MISSION_ITEM_REACHED)."""

@@ -10,7 +10,7 @@ import math
 import os
 
 from ..plans import load_plan
-from .api import Command, Observation, Task, TaskFailed
+from .api import Command, Marker, Observation, Task, TaskFailed
 from .registry import INT, NUM, POINTS, RECORDS, STR, CheckEnv, Option, TaskKind, depth, one_of, positive
 
 DEFAULT_TOLERANCE = 1.5  # m
@@ -52,6 +52,9 @@ class Goto(Task):
 
     def summary(self):
         return {**super().summary(), "target": list(self.target), "closest_m": self.closest}
+
+    def markers(self):
+        return [Marker("point", (self.target,), "goto")]
 
 
 class Hold(Task):
@@ -125,6 +128,9 @@ class Survey(Task):
                 n, e, _ = self.points[self.leg]
                 self.residuals.append(math.hypot(obs.position[0] - n, obs.position[1] - e))
             self.leg += 1
+
+    def markers(self):
+        return [Marker("path", tuple(self.points), f"survey via {self.via}")]
 
     def summary(self):
         out = {**super().summary(), "via": self.via, "legs": len(self.points), "legs_done": self.leg}

@@ -32,7 +32,7 @@ from learning.angles import wrap
 from learning.model_based_pg import DeltaModel, crn_returns
 from learning.policy_gradient import PolicyGradient, load_policy, save_policy
 
-from .api import NEUTRAL_STICKS, Command, Observation, Task
+from .api import NEUTRAL_STICKS, Command, Marker, Observation, Task
 from .jobs import Job
 from .perturbed_start import PerturbedStart
 from .registry import BOOL, INT, NUM, NUMBERS, STR, Option, TaskKind, depth, non_negative, one_of, positive
@@ -298,6 +298,11 @@ class LearnHeteroPG(Task):
                                  "center": ((self.start_c + self.goal) / 2).tolist(), "span_m": 30.0})
 
     # ------------------------------------------------------------------ the end
+    def markers(self) -> list[Marker]:
+        return [Marker("circle", ((float(self.start_c[0]), float(self.start_c[1]), self.depth),), "perturbed starts",
+                       self.jitter),
+                Marker("point", ((float(self.goal[0]), float(self.goal[1]), self.depth),), "goal")]
+
     def summary(self) -> dict[str, Any]:
         return {**super().summary(), "trajectories": len(self.results), "updates": len(self.updates),
                 "theta": self.pg.theta.tolist(), "learn": self.learning}

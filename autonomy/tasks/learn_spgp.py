@@ -26,7 +26,7 @@ from learning.gp_policies import epsilon_greedy
 from learning.kernels import Featurizer, SEKernel
 from learning.transition import Transition
 
-from .api import NEUTRAL_STICKS, Command, Observation, Task
+from .api import NEUTRAL_STICKS, Command, Marker, Observation, Task
 from .jobs import Job
 from .perturbed_start import PerturbedStart
 from .registry import BOOL, INT, NUM, NUMBERS, STR, Option, TaskKind, depth, non_negative, positive
@@ -227,6 +227,11 @@ class LearnSPGP(Task):
 
     def fence_ok(self, obs: Observation) -> bool:
         return self.ctx.geofence.contains(float(obs.position[0]), float(obs.position[1]), self.fence_margin)
+
+    def markers(self) -> list[Marker]:
+        return [Marker("circle", ((float(self.start_c[0]), float(self.start_c[1]), self.depth),), "start ring",
+                       self.radius),
+                Marker("circle", ((float(self.goal[0]), float(self.goal[1]), self.depth),), "goal ring", self.radius)]
 
     def summary(self) -> dict[str, Any]:
         reached = [r["reached"] for r in self.results]

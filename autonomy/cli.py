@@ -11,7 +11,7 @@ import click
 from . import DISTRIBUTION, __version__
 
 # A module of an optional dependency group (pyproject.toml) -> the extra that installs it.
-EXTRAS = {"torch": "learning", "gymnasium": "learning", "serial": "serial", "ray": "ray"}
+EXTRAS = {"torch": "learning", "gymnasium": "learning", "serial": "serial", "ray": "ray", "foxglove": "live"}
 CONTEXT = {"help_option_names": ["-h", "--help"], "max_content_width": 120}
 
 
@@ -74,7 +74,13 @@ def main() -> None:
 @click.option("--sim-param", multiple=True, metavar="NAME=VALUE", help="embedded simulator parameter")
 @click.option("--yes", is_flag=True, help="do not ask before flying a non-loopback vehicle")
 @click.option("--quiet", is_flag=True, help="no progress display")
-def run(mission, connect, connect_timeout, speedup, lockstep, log_dir, seed, sim_param, yes, quiet) -> None:
+@click.option("--foxglove", metavar="[HOST:]PORT", help="serve the run live to Foxglove over WebSocket "
+              "(default host 127.0.0.1; docs/live.md)")
+@click.option("--gcs-udp", metavar="HOST:PORT", help="send the vehicle's telemetry to a ground station on UDP "
+              "(QGroundControl: 127.0.0.1:14550); what it sends back is ignored and counted")
+@click.option("--gcs-udp-commands", is_flag=True, help="let the --gcs-udp station's commands through to the vehicle")
+def run(mission, connect, connect_timeout, speedup, lockstep, log_dir, seed, sim_param, yes, quiet, foxglove,
+        gcs_udp, gcs_udp_commands) -> None:
     """Fly MISSION (a YAML file, or the name of a shipped one: `murk missions`) and record everything to an MCAP
     log. The progress line shows vehicle time, mode, task, distance to the target and the link."""
     from .resources import resolve_mission
@@ -86,7 +92,8 @@ def run(mission, connect, connect_timeout, speedup, lockstep, log_dir, seed, sim
         raise click.UsageError("--speedup and --sim-param are for the embedded simulator, not --connect")
     opts = RunOptions(mission=resolve_mission(mission), connect=connect, speedup=speedup, lockstep=lockstep,
                       log_dir=log_dir, seed=seed, yes=yes, sim_params=tuple(sim_param), quiet=quiet,
-                      connect_timeout=connect_timeout)
+                      connect_timeout=connect_timeout, foxglove=foxglove, gcs_udp=gcs_udp,
+                      gcs_udp_commands=gcs_udp_commands)
     result = run_mission(opts, out=click.echo, err=lambda s: click.echo(s, err=True))
     raise SystemExit(result.code)
 

@@ -22,8 +22,24 @@ def sim(ctx: click.Context) -> None:
     ctx.exit(sim_main(list(ctx.args), prog="murk sim"))
 
 
+def _origin(ctx, param, text: str | None) -> tuple[float, ...] | None:
+    if text is None:
+        return None
+    import math
+
+    try:
+        vals = tuple(float(x) for x in text.split(","))
+    except ValueError:
+        raise click.BadParameter(f"expected LAT,LON[,ALT] in degrees and metres, got {text[:60]!r}") from None
+    if len(vals) not in (2, 3) or not all(math.isfinite(v) for v in vals):
+        raise click.BadParameter(f"expected 2 or 3 finite numbers LAT,LON[,ALT], got {text[:60]!r}")
+    if not (-90 <= vals[0] <= 90 and -180 <= vals[1] <= 180) or (len(vals) == 3 and abs(vals[2]) > 1e5):
+        raise click.BadParameter("latitude must be within +-90, longitude within +-180, altitude within +-100 km")
+    return vals if len(vals) == 3 else (*vals, 0.0)
+
+
 @main.command()
-@click.argument("mission", type=click.Path(dir_okay=False))
+@click.argument("mission")  # read by autonomy/mission.py, which gives a directory or a device its one line
 @click.option("--connect", metavar="CONN", help="pymavlink connection string (udpin:0.0.0.0:14550, tcp:HOST:5760, "
               "/dev/ttyACM0,115200); default: the mission's, else the embedded simulator")
 @click.option("--speedup", type=click.FloatRange(min=0.01), help="embedded simulator speed-up (default 1)")
@@ -32,9 +48,14 @@ def sim(ctx: click.Context) -> None:
 @click.option("--log-dir", default="logs", show_default=True, help="where the MCAP log goes")
 @click.option("--seed", type=int, default=0, show_default=True, help="embedded simulator seed")
 @click.option("--sim-param", multiple=True, metavar="NAME=VALUE", help="embedded simulator parameter")
+@click.option("--origin", callback=_origin, metavar="LAT,LON[,ALT]", help="the EKF origin (degrees, m AMSL of the "
+              "surface) the targets are checked about at load, and where the embedded simulator starts; default: "
+              "the home of the mission's first plan, else the simulator's own")
+@click.option("--save", "save_path", metavar="PATH", help="where the mission's learner saves (default: its save: "
+              "under --log-dir)")
 @click.option("--yes", is_flag=True, help="do not ask before flying a non-loopback vehicle")
 @click.option("--quiet", is_flag=True, help="no progress display")
-def run(mission, connect, speedup, lockstep, log_dir, seed, sim_param, yes, quiet) -> None:
+def run(mission, connect, speedup, lockstep, log_dir, seed, sim_param, origin, save_path, yes, quiet) -> None:
     """Fly MISSION (a YAML file) and record everything to an MCAP log."""
     from .run import RunOptions, run_mission
 
@@ -43,7 +64,7 @@ def run(mission, connect, speedup, lockstep, log_dir, seed, sim_param, yes, quie
     if (speedup or sim_param) and connect:
         raise click.UsageError("--speedup and --sim-param are for the embedded simulator, not --connect")
     opts = RunOptions(mission=mission, connect=connect, speedup=speedup, lockstep=lockstep, log_dir=log_dir, seed=seed,
-                      yes=yes, sim_params=tuple(sim_param), quiet=quiet)
+                      yes=yes, sim_params=tuple(sim_param), quiet=quiet, origin=origin, save=save_path)
     result = run_mission(opts, out=click.echo, err=lambda s: click.echo(s, err=True))
     raise SystemExit(result.code)
 

@@ -28,10 +28,20 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from .estimator import HISTORY_S, Estimator, EstimatorConfig
 from .link import Link, LinkError, Received
 from .logs.write import Recorder
-from .mission import Mission
+from .mission import Mission, MissionError, check_targets
 from .nav_feed import NavFeed
 from .tasks import build_task
-from .tasks.api import NEUTRAL_STICKS, Command, Observation, Task, TaskContext, TaskFailed, UsblReading
+from .tasks.api import (
+    NEUTRAL_STICKS,
+    Command,
+    Leg,
+    Observation,
+    Task,
+    TaskContext,
+    TaskFailed,
+    UsblReading,
+    auto_layout,
+)
 from .tasks.jobs import JobRunner
 
 TICK_S = 1.0
@@ -44,6 +54,7 @@ RESTORE_GRACE_S = 4.0  # after the link comes back, the vehicle's pilot/GCS fail
 PREFLIGHT_TIMEOUT_S = 120.0
 FINISH_SURFACE_S = 90.0
 _M = mavlink
+SPEED_TYPE_GROUND = _M.SPEED_TYPE_GROUNDSPEED  # DO_CHANGE_SPEED param1 (ArduSub sets its horizontal WPNAV speed)
 _IGNORE_VEL = _M.POSITION_TARGET_TYPEMASK_VX_IGNORE | _M.POSITION_TARGET_TYPEMASK_VY_IGNORE | \
     _M.POSITION_TARGET_TYPEMASK_VZ_IGNORE
 _IGNORE_POS = _M.POSITION_TARGET_TYPEMASK_X_IGNORE | _M.POSITION_TARGET_TYPEMASK_Y_IGNORE | \
@@ -104,6 +115,8 @@ class Executor:
         self.time_fields_refused = 0  # measurements stamped at receipt because their own time was implausible
         self._finishing = False
         self._arm_attempted = False
+        self._speed: float | None = None  # the horizontal speed a task set (None: the vehicle's own)
+        self._default_speed: float | None = None  # the vehicle's WPNAV_SPEED, m/s, read before the first change
         self._after_measurement = {"usbl": self._took_usbl, "dvl": self._took_dvl, "depth": self._took_depth}
         self._on_vehicle_message = {"LOCAL_POSITION_NED": self._local_position, "SYS_STATUS": self._sys_status,
                                     "MISSION_ITEM_REACHED": self._item_reached, "STATUSTEXT": self._statustext,
@@ -260,8 +273,39 @@ class Executor:
             self.event("mode", mode=cmd.mode)
         elif cmd.mode is not None:
             self._expected_mode = cmd.mode
+        if cmd.speed is not None and cmd.speed != self._speed:
+            self._change_speed(cmd.speed)
         if cmd.position is not None or cmd.velocity is not None:
             self._send_guided(cmd, obs)
+
+    def _change_speed(self, speed: float) -> None:
+        """DO_CHANGE_SPEED (horizontal, m/s) for GUIDED legs; the vehicle's own WPNAV_SPEED is read first, so the
+        task's end can restore it."""
+        link = self.link
+        if self._default_speed is None:
+            cms = link.get_param("WPNAV_SPEED")
+            self._default_speed = cms / 100.0 if cms is not None and math.isfinite(cms) and cms > 0 else math.nan
+        result = link.command(mavlink.MAV_CMD_DO_CHANGE_SPEED, SPEED_TYPE_GROUND, speed, -1)
+        if result != mavlink.MAV_RESULT_ACCEPTED:
+            raise TaskFailed(f"the vehicle refused DO_CHANGE_SPEED {speed:g} m/s (MAV_RESULT {result})")
+        self._speed = speed
+        self.event("speed", speed=speed)
+
+    def _restore_speed(self) -> None:
+        """After a task that changed the speed (GUIDED legs or an AUTO mission's DO_CHANGE_SPEED): the vehicle's
+        own WPNAV_SPEED again, so the next task flies as it would have."""
+        if self._speed is None:
+            return
+        default = self._default_speed
+        self._speed = None
+        if default is None or not math.isfinite(default):
+            self.rec.log(self.link.clock.now(), "warning", "the vehicle's WPNAV_SPEED is unknown: the speed a plan "
+                         "set stays", "executor")
+            return
+        result = self.link.command(mavlink.MAV_CMD_DO_CHANGE_SPEED, SPEED_TYPE_GROUND, default, -1)
+        if result != mavlink.MAV_RESULT_ACCEPTED:
+            raise TaskFailed(f"the vehicle refused DO_CHANGE_SPEED {default:g} m/s (MAV_RESULT {result})")
+        self.event("speed", speed=default, restored=True)
 
     def drift_offset(self, obs: Observation) -> tuple[float, float, float]:
         """(autopilot - filter) position, m: add it to a target in our frame to get the autopilot's frame."""
@@ -286,23 +330,36 @@ class Executor:
                 vn, ve, vd, 0, 0, 0, 0, 0)
         link.send(msg)
 
-    def _upload_auto(self, points, obs: Observation) -> None:
+    def _upload_auto(self, legs: list[Leg], obs: Observation) -> None:
+        """The legs as one AUTO mission (tasks/api.py: auto_layout), shifted once by the current drift: home, then
+        per leg a DO_CHANGE_SPEED where its speed changes and a NAV_WAYPOINT, or a NAV_LOITER_TIME where it holds.
+        Depths go as altitudes relative to home (the surface)."""
         origin = self.feed.origin
         if origin is None:
             raise TaskFailed("no EKF origin: cannot upload an AUTO mission")
         off = self.drift_offset(obs)
-        items = [mavlink.MAVLink_mission_item_int_message(self.link.target_system, self.link.target_component, 0,
-                                                          mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+        ts, tc = self.link.target_system, self.link.target_component
+        items = [mavlink.MAVLink_mission_item_int_message(ts, tc, 0, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
                                                           mavlink.MAV_CMD_NAV_WAYPOINT, 0, 1, 0, 0, 0, 0,
                                                           int(origin.lat * 1e7), int(origin.lon * 1e7), 0.0, 0)]
-        for seq, (n, e, d) in enumerate(points, start=1):
-            lat, lon = origin.to_latlon(n + off[0], e + off[1])
+        if self._default_speed is None and any(leg.speed is not None for leg in legs):
+            cms = self.link.get_param("WPNAV_SPEED")
+            self._default_speed = cms / 100.0 if cms is not None and math.isfinite(cms) and cms > 0 else math.nan
+        for seq, (what, i) in enumerate(auto_layout(legs), start=1):
+            leg = legs[i]
+            if what == "speed":
+                items.append(mavlink.MAVLink_mission_item_int_message(
+                    ts, tc, seq, mavlink.MAV_FRAME_MISSION, mavlink.MAV_CMD_DO_CHANGE_SPEED, 0, 1,
+                    SPEED_TYPE_GROUND, leg.speed, -1, 0, 0, 0, 0, 0))
+                self._speed = leg.speed
+                continue
+            lat, lon = origin.to_latlon(leg.n + off[0], leg.e + off[1])
+            cmd = mavlink.MAV_CMD_NAV_LOITER_TIME if leg.hold > 0 else mavlink.MAV_CMD_NAV_WAYPOINT
             items.append(mavlink.MAVLink_mission_item_int_message(
-                self.link.target_system, self.link.target_component, seq, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
-                mavlink.MAV_CMD_NAV_WAYPOINT, 0, 1, 0, 0, 0, 0, int(round(lat * 1e7)), int(round(lon * 1e7)),
-                -d, 0))
+                ts, tc, seq, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, cmd, 0, 1, leg.hold, 0, 0, 0,
+                int(round(lat * 1e7)), int(round(lon * 1e7)), -leg.depth, 0))
         self.link.upload_mission(items)
-        self.event("auto_uploaded", items=len(points), shift_n=off[0], shift_e=off[1])
+        self.event("auto_uploaded", items=len(legs), shift_n=off[0], shift_e=off[1])
 
     # ------------------------------------------------------------------ phases
     def preflight(self) -> None:
@@ -336,6 +393,11 @@ class Executor:
         if not self.m.safety.geofence.contains(n, e):
             raise PreflightError(f"{self.m.path}: safety.geofence: the vehicle is outside it at "
                                  f"({n:.1f}, {e:.1f}) m")
+        try:  # every target again, about the vehicle's own origin (at load it may not have been known)
+            check_targets(self.m, self.feed.origin)
+        except MissionError as exc:
+            raise PreflightError(f"{exc} (about the vehicle's EKF origin {self.feed.origin.lat:.6f}, "
+                                 f"{self.feed.origin.lon:.6f})") from None
         self.event("preflight_ok", position=[n, e], std=self.estimator.position_std())
 
     def run(self) -> int:
@@ -368,7 +430,7 @@ class Executor:
     def fly_tasks(self) -> None:
         safety = self.m.safety
         origin = self.feed.origin
-        tasks = [build_task(spec.kind, spec.options, self._context(spec.kind), origin.to_ne) for spec in self.m.tasks]
+        tasks = [build_task(spec.kind, spec.options, self._context(spec.kind), origin) for spec in self.m.tasks]
         self._tasks = tasks
         due = self.link.clock.now()
         for i, task in enumerate(tasks):
@@ -419,6 +481,7 @@ class Executor:
                                    "pos": obs.position, "std": math.sqrt(max(obs.position_cov[0, 0],
                                                                              obs.position_cov[1, 1])),
                                    "loss": obs.loss_percent, "silent": obs.link_silent_s})
+            self._restore_speed()
             self.event("task_done", index=i, kind=task.kind, summary=_jsonable(task.summary()))
 
     def _context(self, kind: str) -> TaskContext:

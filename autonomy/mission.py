@@ -22,24 +22,36 @@ The task kinds and their options come from one table (autonomy/tasks/registry.py
       - {kind: hold, duration: 10}
       - {kind: pattern, steps: [{duration: 5, x: 300, z: 500}]}
       - {kind: survey, waypoints: [[0, 10], [10, 10]], depth: 3, via: guided}
+      - {kind: survey, plan: lake.plan, via: auto}   # a QGroundControl plan: per-item depths, speeds, loiters
       - {kind: surface}
+
+Every place a task sends the vehicle (`TaskKind.targets`) is held against the geofence, the depth limit and the
+wire's range by `check_targets`: at load when the EKF origin is known (`murk run --origin`, a plan's home, the
+embedded simulator's), and again at preflight against the vehicle's own origin.
 """
 
 from __future__ import annotations
 
 import difflib
+import math
 import os
 from dataclasses import dataclass, field
 from typing import Any
 
 import yaml
 
+from .geodesy import Origin
 from .geofence import Geofence
 from .tasks import registry
+from .tasks.places import Source, Target, with_source
 from .tasks.registry import NUMBERS, POINTS, RECORDS, CheckEnv, TaskKind
-from .yaml_check import BOOL, INT, NUM, STR, Checker, MissionError
+from .yaml_check import BOOL, FLOAT32_MAX, INT, NUM, STR, Checker, MissionError, compose, read_text, shown
 
-__all__ = ["Geofence", "Mission", "MissionError", "Safety", "TaskSpec", "VehicleSpec", "load_mission"]
+__all__ = ["Geofence", "Mission", "MissionError", "Safety", "TaskSpec", "VehicleSpec", "check_targets",
+           "load_mission"]
+
+MAX_MISSION_BYTES = 2 ** 20
+PARAM_ID_CHARS = 16  # MAVLink's param_id
 
 
 @dataclass
@@ -70,6 +82,7 @@ class TaskSpec:
     kind: str
     options: dict[str, Any]
     line: int | None = None
+    index: int = 0
 
 
 @dataclass
@@ -83,6 +96,8 @@ class Mission:
     finish: str
     params: dict[str, float]
     tasks: list[TaskSpec]
+    home: tuple[float, float, float] | None = None  # the first plan's home (lat, lon, alt AMSL), if any
+    origin: Origin | None = None  # the EKF origin the targets were checked against at load (None: not known yet)
 
 
 # ----------------------------------------------------------------------- the schema
@@ -105,22 +120,13 @@ def _positive(ck: Checker, vals: dict, key: str, where: str, allow_zero: bool = 
             ck.fail(node, f"{where}.{key}", f"must be {'>= 0' if allow_zero else '> 0'}, got {v:g}")
 
 
-def load_mission(path: str) -> Mission:
-    """Parse and validate a mission file; raises MissionError (one line) for anything a person got wrong."""
-    try:
-        with open(path, encoding="utf-8") as fh:
-            text = fh.read()
-    except FileNotFoundError:
-        raise MissionError(path, None, "", "no such mission file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise MissionError(path, None, "", f"cannot read it: {exc}") from None
+def load_mission(path: str, origin: Origin | None = None) -> Mission:
+    """Parse and validate a mission file; raises MissionError (one line) for anything a person got wrong. Its
+    targets are checked against `origin`, else against the first plan's home when a plan has one (else later:
+    `check_targets`)."""
+    text = read_text(path, MAX_MISSION_BYTES, "mission")
     ck = Checker(path)
-    try:
-        root = yaml.compose(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        problem = getattr(exc, "problem", None) or str(exc)
-        raise MissionError(path, mark.line + 1 if mark else None, "", f"YAML syntax error: {problem}") from None
+    root = compose(path, text)
     if root is None:
         raise MissionError(path, None, "", "the file is empty (a mission needs at least name and tasks)")
     top = ck.mapping(root, "", TOP_KEYS)
@@ -194,35 +200,47 @@ def load_mission(path: str) -> Mission:
     if "params" in top:
         pnode = top["params"][0]
         for knode, vnode in pnode.value:
-            params[knode.value] = ck.value(vnode, f"params.{knode.value}", NUM)
+            name = ck.key(knode, "params")
+            if not name.isascii() or not name.isprintable() or not 0 < len(name) <= PARAM_ID_CHARS:
+                ck.fail(knode, f"params.{name}", f"'{shown(name)}' is not a parameter name (ASCII, 1 to "
+                        f"{PARAM_ID_CHARS} characters)")
+            if name in params:
+                ck.fail(knode, f"params.{name}", "given twice")
+            params[name] = ck.value(vnode, f"params.{name}", NUM)
 
     tasks_node = top["tasks"][0]
     if not tasks_node.value:
         ck.fail(tasks_node, "tasks", "the list is empty (a mission needs at least one task)")
-    tasks = [_task(ck, node, i, safety, os.path.dirname(path)) for i, node in enumerate(tasks_node.value)]
-    return Mission(name=top["name"][0], path=path, text=text, vehicle=vehicle, safety=safety, estimator=estimator,
-                   finish=finish, params=params, tasks=tasks)
+    env = CheckEnv(max_depth=safety.max_depth, base_dir=os.path.dirname(path))
+    tasks = [_task(ck, node, i, env) for i, node in enumerate(tasks_node.value)]
+    home = next((h for h, _ in env.homes if h is not None), None)
+    mission = Mission(name=top["name"][0], path=path, text=text, vehicle=vehicle, safety=safety,
+                      estimator=estimator, finish=finish, params=params, tasks=tasks, home=home)
+    origin = origin or (Origin(*home) if home is not None else None)
+    if origin is not None:
+        check_targets(mission, origin)
+        mission.origin = origin
+    return mission
 
 
-def _task(ck: Checker, node, i: int, safety: Safety, base_dir: str) -> TaskSpec:
+def _task(ck: Checker, node, i: int, env: CheckEnv) -> TaskSpec:
     """One task, validated from its kind's declaration in the registry: known keys, types, required options,
     each option's check, then the kind's whole-task checks; defaults filled in."""
     where = f"tasks[{i}]"
     if not isinstance(node, yaml.MappingNode):
         ck.fail(node, where, "expected a mapping with a 'kind'")
     kinds = registry.kinds()
-    kind_node = next((v for k, v in node.value if k.value == "kind"), None)
+    kind_node = next((v for k, v in node.value if isinstance(k, yaml.ScalarNode) and k.value == "kind"), None)
     if kind_node is None:
         ck.fail(node, f"{where}.kind", f"missing (allowed: {', '.join(sorted(kinds))})")
     name = ck.value(kind_node, f"{where}.kind", STR)
     kind: TaskKind | None = kinds.get(name)
     if kind is None:
-        near = difflib.get_close_matches(name, list(kinds), n=1)
+        near = difflib.get_close_matches(name, list(kinds), n=1) if len(name) <= 64 else []
         hint = f"did you mean '{near[0]}'?" if near else f"allowed: {', '.join(sorted(kinds))}"
-        ck.fail(kind_node, f"{where}.kind", f"unknown task kind '{name}' ({hint})")
+        ck.fail(kind_node, f"{where}.kind", f"unknown task kind '{shown(name)}' ({hint})")
     shapes = {o.name: (list if o.type in (NUMBERS, POINTS, RECORDS) else o.type) for o in kind.options}
     vals = ck.mapping(node, where, {"kind": STR, **shapes})
-    env = CheckEnv(max_depth=safety.max_depth, base_dir=base_dir)
     values: dict[str, Any] = {}
     for opt in kind.options:
         if opt.name not in vals:
@@ -244,7 +262,7 @@ def _task(ck: Checker, node, i: int, safety: Safety, base_dir: str) -> TaskSpec:
     if kind.validate is not None:
         for key, problem in kind.validate(values, env):
             ck.fail(vals[key][1] if key in vals else node, f"{where}.{key}" if key else where, problem)
-    return TaskSpec(kind=name, options={**kind.defaults(), **values}, line=node.start_mark.line + 1)
+    return TaskSpec(kind=name, options={**kind.defaults(), **values}, line=node.start_mark.line + 1, index=i)
 
 
 def _record(ck: Checker, rnode, where: str, opt, env: CheckEnv) -> dict[str, Any]:
@@ -253,3 +271,45 @@ def _record(ck: Checker, rnode, where: str, opt, env: CheckEnv) -> dict[str, Any
     for key, problem in (opt.record_check(record, env) if opt.record_check is not None else ()):
         ck.fail(rv[key][1] if key in rv else rnode, f"{where}.{key}", problem)
     return record
+
+
+# ----------------------------------------------------------------------- where the tasks go
+def check_targets(mission: Mission, origin: Origin) -> None:
+    """Every target of every task, about `origin`: inside the geofence, between the surface and safety.max_depth,
+    and within what the wire carries (finite; float32 local metres; int32 degE7 latitude and longitude). The first
+    that is not raises MissionError at the line that planned it."""
+    fence, max_depth = mission.safety.geofence, mission.safety.max_depth
+    for spec in mission.tasks:
+        kind = registry.get(spec.kind)
+        if kind is None or kind.targets is None:
+            continue
+        own = Source(mission.path, spec.line, f"tasks[{spec.index}]")
+        for t in with_source(kind.targets(spec.options, origin), own):
+            problem = _target_problem(t, origin, fence, max_depth)
+            if problem:
+                raise MissionError(t.source.path, t.source.line, t.source.where, problem)
+
+
+def _target_problem(t: Target, origin: Origin, fence: Geofence, max_depth: float) -> str | None:
+    if t.depth is not None:
+        if not math.isfinite(t.depth) or abs(t.depth) > FLOAT32_MAX:
+            return f"depth {t.depth:g} m is not a number the vehicle can be sent"
+        if t.depth < -1e-9:
+            return f"depth {t.depth:g} m is above the surface{t.note}"
+        if t.depth > max_depth:
+            return f"depth {t.depth:g} m is deeper than safety.max_depth ({max_depth:g} m){t.note}"
+    if t.n is None:
+        return None
+    if not all(math.isfinite(x) and abs(x) <= FLOAT32_MAX for x in (t.n, t.e)):
+        return f"target ({t.n:g}, {t.e:g}) m is not a position the vehicle can be sent (float32 metres)"
+    lat, lon = origin.to_latlon(t.n, t.e)
+    if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
+        return (f"target ({t.n:.4g}, {t.e:.4g}) m from the origin ({origin.lat:g}, {origin.lon:g}) is off the "
+                "globe (latitude beyond +-90 or longitude beyond +-180 degrees)")
+    if not fence.contains(t.n, t.e):
+        what = f"radius {fence.radius:g} m" if fence.radius is not None else "polygon"
+        dist = math.hypot(t.n, t.e)
+        far = f"{dist / 1000:.1f} km" if dist >= 10_000 else f"{dist:.1f} m"
+        return (f"target ({t.n:.1f}, {t.e:.1f}) m, {far} from the origin ({origin.lat:.6f}, {origin.lon:.6f}), is "
+                f"outside the geofence (safety.geofence {what})")
+    return None

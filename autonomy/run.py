@@ -1,13 +1,17 @@
 """`murk run`: validate a mission, open the link (or launch the embedded simulator), fly, leave a finished log.
 
 Without --connect the simulator is started on a free loopback port (lockstep or at a speed-up) as a child that
-dies with us even on kill -9 (Linux PR_SET_PDEATHSIG), and is stopped afterwards.
+dies with us even on kill -9 (Linux PR_SET_PDEATHSIG), and is stopped afterwards. Its EKF origin is `--origin`,
+else the home of the mission's first plan, else EMBEDDED_ORIGIN; every target is checked about that origin before
+it starts (with --connect: about `--origin` or the plan's home when given, and at preflight about the vehicle's).
+A learner's `save:` is a file under the log directory, unless `--save` names another path.
 """
 
 from __future__ import annotations
 
 import ctypes
 import datetime as dt
+import hashlib
 import ipaddress
 import os
 import re
@@ -20,12 +24,16 @@ from dataclasses import dataclass
 from importlib import metadata
 
 from .executor import KILLED, Executor
+from .geodesy import Origin
 from .link import Link, LinkError
 from .logs.write import Recorder
-from .mission import MissionError, load_mission
+from .mission import Mission, MissionError, check_targets, load_mission
+from .tasks import registry
 from .vehicle_time import FreeTime, LockstepTime
 
 PR_SET_PDEATHSIG = 1
+EMBEDDED_ORIGIN = (47.3769, 8.5417, 0.0)  # lat, lon, alt AMSL of the surface: the simulator's own default
+LOG_NAME_CHARS = 64  # of the mission's name in a log's file name (longer: cut, with a hash of the whole)
 
 
 @dataclass
@@ -47,6 +55,8 @@ class RunOptions:
     yes: bool = False
     sim_params: tuple[str, ...] = ()
     quiet: bool = False
+    origin: tuple[float, ...] | None = None  # lat, lon[, alt]: the EKF origin the targets are checked about
+    save: str | None = None  # where the mission's one learner saves (instead of its save: under log_dir)
 
 
 def _die_with_parent() -> None:
@@ -90,9 +100,11 @@ class SimErrors:
             return "\n".join(self._lines)
 
 
-def launch_sim(seed: int, lockstep: bool, speedup: float, params: tuple[str, ...]
+def launch_sim(seed: int, lockstep: bool, speedup: float, params: tuple[str, ...], origin: Origin | None = None
                ) -> tuple[subprocess.Popen, int, SimErrors]:
     args = [sys.executable, "-m", "vehicle_sim", "--tcp", "127.0.0.1:0", "--out", "none", "--seed", str(seed)]
+    if origin is not None:
+        args += ["--origin", f"{origin.lat!r},{origin.lon!r},{origin.alt!r}"]
     args += ["--lockstep"] if lockstep else ["--speedup", str(speedup)]
     for p in params:
         args += ["--param", p]
@@ -132,7 +144,9 @@ def is_loopback(connection: str) -> bool:
 def log_path(log_dir: str, name: str) -> str:
     os.makedirs(log_dir, exist_ok=True)
     stamp = dt.datetime.now(dt.UTC).strftime("%Y%m%dT%H%M%SZ")
-    safe = re.sub(r"[^A-Za-z0-9_.-]+", "_", name)
+    safe = re.sub(r"[^A-Za-z0-9_.-]+", "_", name).lstrip(".") or "mission"
+    if len(safe) > LOG_NAME_CHARS:  # a file name has at most 255 bytes: cut, and keep long names apart by a hash
+        safe = f"{safe[:LOG_NAME_CHARS - 9]}-{hashlib.sha256(name.encode()).hexdigest()[:8]}"
     path = os.path.join(log_dir, f"{stamp}_{safe}.mcap")
     k = 1
     while os.path.exists(path):
@@ -150,12 +164,17 @@ def _version(pkg: str) -> str:
 
 def run_mission(opts: RunOptions, out=print, err=None) -> RunResult:
     err = err or (lambda s: print(s, file=sys.stderr))
+    connection = None
     try:
-        mission = load_mission(opts.mission)
+        mission = load_mission(opts.mission, origin=Origin(*opts.origin) if opts.origin else None)
+        connection = opts.connect or mission.vehicle.connection
+        if connection is None and mission.origin is None:  # the embedded simulator's own origin
+            mission.origin = Origin(*EMBEDDED_ORIGIN)
+            check_targets(mission, mission.origin)
+        place_saves(mission, opts.log_dir, opts.save)
     except MissionError as exc:
         err(str(exc))
         return RunResult(2, str(exc))
-    connection = opts.connect or mission.vehicle.connection
     embedded = connection is None
     if not embedded and not is_loopback(connection) and not opts.yes:
         s = mission.safety
@@ -175,7 +194,7 @@ def run_mission(opts: RunOptions, out=print, err=None) -> RunResult:
     sim = sim_errors = None
     if embedded:
         try:
-            sim, port, sim_errors = launch_sim(opts.seed, lockstep, speedup, opts.sim_params)
+            sim, port, sim_errors = launch_sim(opts.seed, lockstep, speedup, opts.sim_params, mission.origin)
         except LinkError as exc:
             err(f"murk run: {exc}")
             return RunResult(1, str(exc))
@@ -230,6 +249,21 @@ def run_mission(opts: RunOptions, out=print, err=None) -> RunResult:
     if code != 0 and ex.outcome.startswith("aborted"):
         err(f"murk run: {ex.outcome}")
     return RunResult(code, ex.outcome, path, ex.stats)
+
+
+def place_saves(mission: Mission, log_dir: str, save: str | None) -> None:
+    """Each learner's `save:` becomes a path under log_dir; `save` (murk run --save) names the file of the
+    mission's one saving task instead. The task writes it only when it finished."""
+    savers = [spec for spec in mission.tasks if registry.get(spec.kind).option("save") is not None]
+    if save is not None:
+        if len(savers) != 1:
+            raise MissionError(mission.path, None, "", f"--save names one learner's file, but the mission has "
+                               f"{len(savers)} tasks that save (kinds with a save option)")
+        savers[0].options = {**savers[0].options, "save": save}
+        return
+    for spec in savers:
+        if spec.options.get("save"):
+            spec.options = {**spec.options, "save": os.path.join(log_dir, spec.options["save"])}
 
 
 def _progress_printer(out):

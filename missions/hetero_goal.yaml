@@ -20,4 +20,4 @@ tasks:
     seed: 0
     samples: 16
     learn: true
-    save: logs/hetero_goal_policy.npz
+    save: hetero_goal_policy.npz   # under the log directory (logs/)

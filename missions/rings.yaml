@@ -22,4 +22,4 @@ tasks:
     seed: 0
     learn: true
     fit: false
-    save: logs/rings_spgp.npz
+    save: rings_spgp.npz   # under the log directory (logs/)

@@ -75,7 +75,7 @@ def test_plan_waypoints_are_read(tmp_path):
     m.write_text("name: x\ntasks:\n  - {kind: survey, plan: s.plan, depth: 3}\n")
     mission = load_mission(str(m))
     wps = mission.tasks[0].options["waypoints"]
-    assert len(wps) == 3 and wps[1]["lat"] == pytest.approx(47.3770)
+    assert len(wps) == 3 and wps[1].lat == pytest.approx(47.3770)
 
 
 def test_murk_run_exits_2_with_one_line_and_no_traceback(tmp_path):

@@ -448,6 +448,8 @@ class Autopilot:
             return self._goto(*self._last_hold(), dt)
         item = self.mission[self.mission_seq]
         if item.command not in NAV_COMMANDS:
+            if item.command == mavlink.MAV_CMD_DO_CHANGE_SPEED and math.isfinite(item.param2) and item.param2 > 0:
+                self.wp_speed = item.param2  # as ArduSub: the horizontal speed of the legs after it
             self._advance()
             return self._goto(est.n, est.e, est.d, dt)
         n, e, d = self.item_target(item, self.origin)

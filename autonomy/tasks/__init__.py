@@ -1,20 +1,18 @@
-"""Task plug-ins. `build_task(kind, options, ctx, to_ne)` makes one from a mission's validated options; the kinds
-and their options are in registry.py (declared beside each task class)."""
+"""Task plug-ins. `build_task(kind, options, ctx, origin)` makes one from a mission's validated options; the kinds
+and their options are in registry.py (declared beside each task class), where they go in places.py."""
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 from . import registry
 from .api import Task, TaskContext
+from .places import resolve_options
+
+if TYPE_CHECKING:
+    from ..geodesy import Origin
 
 
-def build_task(kind: str, options: dict, ctx: TaskContext,
-               to_ne: Callable[[float, float], tuple[float, float]]) -> Task:
-    """Resolve lat/lon options to the filter's NED frame with to_ne, then construct the task."""
-    opts = dict(options)
-    if "lat" in opts:
-        opts["n"], opts["e"] = to_ne(opts.pop("lat"), opts.pop("lon"))
-    if "waypoints" in opts:
-        opts["waypoints"] = [(w["n"], w["e"]) if "n" in w else to_ne(w["lat"], w["lon"]) for w in opts["waypoints"]]
-    return registry.get(kind).load()(opts, ctx)
+def build_task(kind: str, options: dict, ctx: TaskContext, origin: Origin) -> Task:
+    """Resolve lat/lon options and waypoints to the filter's NED frame about `origin`, then construct the task."""
+    return registry.get(kind).load()(resolve_options(options, origin), ctx)

@@ -52,6 +52,18 @@ class Observation:
     battery_volts: float | None = None
 
 
+@dataclass(frozen=True)
+class Leg:
+    """One leg of a survey in the filter frame: fly to (n, e, depth) at `speed`, then stay `hold` s."""
+
+    n: float | None  # None: where the previous leg ended (the vehicle's position, for the first)
+    e: float | None
+    depth: float  # m below the surface
+    hold: float = 0.0  # s at the point (a plan's NAV_LOITER_TIME, or a waypoint's hold time)
+    speed: float | None = None  # m/s horizontal (a plan's DO_CHANGE_SPEED; None: the vehicle's WPNAV_SPEED)
+    source: str = ""  # file:line that planned it
+
+
 @dataclass
 class Command:
     """What a task wants this tick. Leave a field None for 'no change'."""
@@ -61,12 +73,26 @@ class Command:
     position: tuple[float, float, float] | None = None  # GUIDED target n, e, d in the filter frame
     velocity: tuple[float, float, float] | None = None  # GUIDED NED velocity, m/s
     yaw: float | None = None  # rad
-    upload_auto: list[tuple[float, float, float]] | None = None  # survey via AUTO: n, e, d waypoints
+    speed: float | None = None  # m/s horizontal for GUIDED and AUTO legs (sent as DO_CHANGE_SPEED when it changes)
+    upload_auto: list[Leg] | None = None  # survey via AUTO: its legs (n, e filled in), one mission
     info: dict[str, Any] = field(default_factory=dict)  # logged with the step
 
     @staticmethod
     def neutral() -> Command:
         return Command(manual=NEUTRAL_STICKS)
+
+
+def auto_layout(legs: list[Leg]) -> list[tuple[str, int]]:
+    """The AUTO mission a survey's legs become after the home item (seq 0), as (what, leg index): a DO_CHANGE_SPEED
+    ("speed") before each leg whose speed differs from the one before, then the leg's own item ("nav"):
+    NAV_LOITER_TIME where it holds, else NAV_WAYPOINT. The executor uploads it; the task reads its progress."""
+    out, speed = [], None
+    for i, leg in enumerate(legs):
+        if leg.speed is not None and leg.speed != speed:
+            out.append(("speed", i))
+            speed = leg.speed
+        out.append(("nav", i))
+    return out
 
 
 class TaskFailed(RuntimeError):

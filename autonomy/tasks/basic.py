@@ -1,4 +1,5 @@
-"""The executor's own tasks: goto, hold, pattern (timed manual commands), survey (GUIDED legs or AUTO), surface.
+"""The executor's own tasks: goto, hold, pattern (timed manual commands), survey (GUIDED legs or AUTO, from
+waypoints or a QGroundControl plan), surface.
 
 Positions are in the navigation filter's frame; the executor shifts GUIDED targets by the autopilot's drift so
 the vehicle arrives where *our* estimate says.
@@ -8,9 +9,11 @@ from __future__ import annotations
 
 import math
 import os
+from dataclasses import replace
 
 from ..plans import load_plan
-from .api import Command, Observation, Task, TaskFailed
+from .api import Command, Leg, Observation, Task, TaskFailed, auto_layout
+from .places import Target, Waypoint, leg_targets, resolve_options
 from .registry import INT, NUM, POINTS, RECORDS, STR, CheckEnv, Option, TaskKind, depth, one_of, positive
 
 DEFAULT_TOLERANCE = 1.5  # m
@@ -83,51 +86,69 @@ class Pattern(Task):
 
 
 class Survey(Task):
-    """A waypoint list at one depth: offset-corrected GUIDED legs (default), or one AUTO mission shifted once."""
+    """A list of legs, each at its own depth and speed with its own hold: offset-corrected GUIDED legs (default),
+    or one AUTO mission shifted once (autonomy/tasks/api.py: auto_layout)."""
 
     kind = "survey"
 
     def __init__(self, options, ctx):
         super().__init__(options, ctx)
-        self.points = [(n, e, options["depth"]) for n, e in options["waypoints"]]
+        self.legs: list[Leg] = list(options["waypoints"])
         self.tolerance = options["tolerance"]
-        self.timeout = options.get("timeout", DEFAULT_TIMEOUT * len(self.points))
+        self.timeout = options.get("timeout", DEFAULT_TIMEOUT * len(self.legs) + sum(leg.hold for leg in self.legs))
         self.via = options["via"]
         self.leg = 0
+        self.arrived_at: float | None = None  # GUIDED: when the current leg's point was reached (its hold began)
         self.uploaded = False
         self.residuals: list[float] = []  # AUTO: distance of our estimate from each waypoint when reached
+        self._leg_of_seq = {seq: i for seq, (what, i) in enumerate(auto_layout(self.legs), start=1) if what == "nav"}
         self._last_obs: Observation | None = None
+
+    def start(self, obs):
+        super().start(obs)
+        prev = (float(obs.position[0]), float(obs.position[1]))
+        legs = []
+        for leg in self.legs:  # a leg without n, e (a plan's lat = lon = 0) is where the previous one ended
+            if leg.n is None:
+                leg = replace(leg, n=prev[0], e=prev[1])
+            legs.append(leg)
+            prev = (leg.n, leg.e)
+        self.legs = legs
 
     def tick(self, obs):
         if obs.t - self.started_at > self.timeout:
-            raise TaskFailed(f"survey timed out after {self.timeout:.0f} s at leg {self.leg + 1}/{len(self.points)}")
+            raise TaskFailed(f"survey timed out after {self.timeout:.0f} s at leg {self.leg + 1}/{len(self.legs)}")
         if self.via == "auto":
             if not self.uploaded:
                 self.uploaded = True
-                return Command(upload_auto=list(self.points), mode="AUTO")
-            if self.leg >= len(self.points):
+                return Command(upload_auto=list(self.legs), mode="AUTO")
+            if self.leg >= len(self.legs):
                 self.done = True
             self._last_obs = obs
             return Command(mode="AUTO", info={"leg": self.leg})
-        n, e, d = self.points[self.leg]
-        if _arrived(obs, n, e, d, self.tolerance):
+        leg = self.legs[self.leg]
+        if self.arrived_at is None and _arrived(obs, leg.n, leg.e, leg.depth, self.tolerance):
+            self.arrived_at = obs.t
+        if self.arrived_at is not None and obs.t - self.arrived_at >= leg.hold:
             self.leg += 1
-            if self.leg >= len(self.points):
+            self.arrived_at = None
+            if self.leg >= len(self.legs):
                 self.done = True
-                return Command(mode="GUIDED", position=(n, e, d))
-            n, e, d = self.points[self.leg]
-        return Command(mode="GUIDED", position=(n, e, d), info={"leg": self.leg})
+                return Command(mode="GUIDED", position=(leg.n, leg.e, leg.depth))
+            leg = self.legs[self.leg]
+        info = {"leg": self.leg} if self.arrived_at is None else {"leg": self.leg, "holding_s": obs.t - self.arrived_at}
+        return Command(mode="GUIDED", position=(leg.n, leg.e, leg.depth), speed=leg.speed, info=info)
 
     def on_event(self, kind, data):
-        if kind == "item_reached" and self.via == "auto" and data.get("seq") == self.leg + 1:
+        if kind == "item_reached" and self.via == "auto" and self._leg_of_seq.get(data.get("seq")) == self.leg:
             obs = self._last_obs
             if obs is not None:
-                n, e, _ = self.points[self.leg]
-                self.residuals.append(math.hypot(obs.position[0] - n, obs.position[1] - e))
+                leg = self.legs[self.leg]
+                self.residuals.append(math.hypot(obs.position[0] - leg.n, obs.position[1] - leg.e))
             self.leg += 1
 
     def summary(self):
-        out = {**super().summary(), "via": self.via, "legs": len(self.points), "legs_done": self.leg}
+        out = {**super().summary(), "via": self.via, "legs": len(self.legs), "legs_done": self.leg}
         if self.residuals:
             out["auto_residual_m"] = self.residuals
         return out
@@ -155,18 +176,35 @@ def _goto_checks(v: dict, env: CheckEnv) -> list[tuple[str, str]]:
 
 
 def _survey_checks(v: dict, env: CheckEnv) -> list[tuple[str, str]]:
-    """Exactly one of waypoints and plan; a plan is read here (its own errors name the plan file) into lat/lon
-    waypoints, waypoints become n/e points."""
+    """Exactly one of waypoints and plan; a plan is read here (its own errors name the plan file and line). Both
+    become Waypoints: n/e at the task's depth, or the plan's items at their own altitudes (the task's depth, when
+    given, overrides them)."""
     if ("waypoints" in v) == ("plan" in v):
         return [("", "a survey needs exactly one of waypoints or plan")]
     if "waypoints" in v:
         if not v["waypoints"]:
             return [("waypoints", "the list is empty")]
-        v["waypoints"] = [{"n": n, "e": e} for n, e in v["waypoints"]]
+        if "depth" not in v:
+            return [("depth", "missing (a survey of waypoints needs depth; a plan's items carry their own)")]
+        v["waypoints"] = [Waypoint(n=n, e=e, depth=v["depth"]) for n, e in v["waypoints"]]
     else:
-        v["waypoints"] = [{"lat": lat, "lon": lon} for lat, lon, _ in load_plan(os.path.join(env.base_dir,
-                                                                                                v.pop("plan")))]
+        plan = load_plan(os.path.join(env.base_dir, v.pop("plan")))
+        env.homes.append((plan.home, plan.path))
+        v["waypoints"] = [Waypoint.from_plan(plan, item, v.get("depth")) for item in plan.items]
     return []
+
+
+def _goto_targets(v: dict, origin) -> list[Target]:
+    o = resolve_options(v, origin)
+    return [Target(o["n"], o["e"], o["depth"])]
+
+
+def _hold_targets(v: dict, origin) -> list[Target]:
+    return [Target(None, None, v["depth"])] if "depth" in v else []
+
+
+def _survey_targets(v: dict, origin) -> list[Target]:
+    return leg_targets(v["waypoints"], origin)
 
 
 def _step_checks(step: dict, env: CheckEnv) -> list[tuple[str, str]]:
@@ -190,24 +228,26 @@ KINDS = (
         Option("depth", NUM, required=True, unit="m", check=depth, doc="metres below the surface"),
         TOLERANCE,
         Option("timeout", NUM, DEFAULT_TIMEOUT, unit="s", check=positive, doc="fail after this long")),
-        validate=_goto_checks),
+        validate=_goto_checks, targets=_goto_targets),
     TaskKind("hold", "autonomy.tasks.basic:Hold", "hold position (GUIDED) for a while", options=(
         Option("duration", NUM, required=True, unit="s", check=positive),
-        Option("depth", NUM, unit="m", check=depth, doc="hold at this depth (default: where it is)"))),
+        Option("depth", NUM, unit="m", check=depth, doc="hold at this depth (default: where it is)")),
+        targets=_hold_targets),
     TaskKind("pattern", "autonomy.tasks.basic:Pattern", "timed MANUAL_CONTROL steps", options=(
         Option("steps", RECORDS, required=True, fields={"duration": NUM, "x": INT, "y": INT, "z": INT, "r": INT},
                record_check=_step_checks, doc="[{duration, x, y, z, r}], MANUAL_CONTROL units"),
         Option("mode", STR, "ALT_HOLD", check=one_of(*PATTERN_MODES)))),
-    TaskKind("survey", "autonomy.tasks.basic:Survey", "a waypoint list at one depth, GUIDED legs or one AUTO mission",
-             options=(
-        Option("waypoints", POINTS, unit="m", doc="[[n, e], ...]"),
-        Option("plan", STR, doc="a QGroundControl .plan, relative to the mission file"),
-        Option("depth", NUM, required=True, unit="m", check=depth),
+    TaskKind("survey", "autonomy.tasks.basic:Survey", "waypoints, or a QGroundControl plan's items (each at its own "
+             "depth, speed and hold), as GUIDED legs or one AUTO mission", options=(
+        Option("waypoints", POINTS, unit="m", doc="[[n, e], ...] at `depth`"),
+        Option("plan", STR, doc="a QGroundControl .plan, relative to the mission file (see below)"),
+        Option("depth", NUM, unit="m", check=depth, doc="the depth of `waypoints` (required with them); with a "
+               "plan, an optional override of every item's own altitude"),
         TOLERANCE,
         Option("via", STR, "guided", check=one_of("guided", "auto")),
         Option("timeout", NUM, unit="s", check=positive, doc=f"fail after this long (default {DEFAULT_TIMEOUT:g} s "
-                                                             "per waypoint)")),
-        validate=_survey_checks),
+                                                             "per waypoint, plus the holds)")),
+        validate=_survey_checks, targets=_survey_targets),
     TaskKind("surface", "autonomy.tasks.basic:Surface", "SURFACE mode until the vehicle is up", options=(
         Option("timeout", NUM, SURFACE_TIMEOUT, unit="s", check=positive),)),
 )

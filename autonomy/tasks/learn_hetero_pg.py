@@ -23,6 +23,7 @@ Options: learn (false: fly the loaded or initial policy without exploration or u
 from __future__ import annotations
 
 import math
+import os
 import time
 from typing import Any
 
@@ -35,7 +36,8 @@ from learning.policy_gradient import PolicyGradient, load_policy, save_policy
 from .api import NEUTRAL_STICKS, Command, Observation, Task
 from .jobs import Job
 from .perturbed_start import PerturbedStart
-from .registry import BOOL, INT, NUM, NUMBERS, STR, Option, TaskKind, depth, non_negative, one_of, positive
+from .places import Target
+from .registry import BOOL, INT, NUM, NUMBERS, STR, Option, TaskKind, depth, non_negative, one_of, positive, saved_path
 
 D_SAT = 10.0  # m: the forward command saturates this far from the goal
 LAST_UPDATE_WAIT_S = 120.0  # wall s the end of the mission waits for the last batch's update
@@ -49,7 +51,9 @@ KIND = TaskKind("learn_hetero_pg", "autonomy.tasks.learn_hetero_pg:LearnHeteroPG
     Option("trajectories", INT, 4, check=positive, doc="N per batch"),
     Option("ticks", INT, 60, check=positive, doc="T per trajectory"),
     Option("learn", BOOL, True, doc="false: fly the loaded or initial policy, no exploration or updates"),
-    Option("load", STR, doc="a saved policy"), Option("save", STR, doc="where to save the policy"),
+    Option("load", STR, doc="a saved policy"),
+    Option("save", STR, check=saved_path, doc="where to save the policy when the task finished, under the log "
+           "directory"),
     Option("seed", INT, 0),
     Option("start_jitter", NUM, 4.0, unit="m", check=non_negative),
     Option("heading_jitter_deg", NUM, 25.0, unit="deg", check=non_negative),
@@ -62,7 +66,8 @@ KIND = TaskKind("learn_hetero_pg", "autonomy.tasks.learn_hetero_pg:LearnHeteroPG
     Option("em_iter", INT, 3, check=positive, doc="EM iterations per update"),
     Option("max_fit", INT, 300, check=positive, doc="transitions the model fits at most"),
     Option("model", STR, "hetero", check=one_of("hetero", "homo")),
-    Option("stride", INT, 5, check=positive, doc="ticks one model transition spans")))
+    Option("stride", INT, 5, check=positive, doc="ticks one model transition spans")),
+    targets=lambda v, origin: [Target(*v["start"], v["depth"]), Target(*v["goal"], v["depth"])])
 
 
 def make_policy(goal: np.ndarray):
@@ -311,5 +316,6 @@ class LearnHeteroPG(Task):
                 self._emit("policy", {"error": res.error})
             self._update = None
         save = self.options.get("save")
-        if save and self.learning:
+        if save and self.learning and self.done:  # only what a finished task learned (`murk run` placed the path)
+            os.makedirs(os.path.dirname(save) or ".", exist_ok=True)
             save_policy(save, self.pg)

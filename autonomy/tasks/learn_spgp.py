@@ -18,6 +18,7 @@ learner greedily), load, save.
 from __future__ import annotations
 
 import math
+import os
 from typing import Any
 
 import numpy as np
@@ -29,7 +30,8 @@ from learning.transition import Transition
 from .api import NEUTRAL_STICKS, Command, Observation, Task
 from .jobs import Job
 from .perturbed_start import PerturbedStart
-from .registry import BOOL, INT, NUM, NUMBERS, STR, Option, TaskKind, depth, non_negative, positive
+from .places import Target
+from .registry import BOOL, INT, NUM, NUMBERS, STR, Option, TaskKind, depth, non_negative, positive, saved_path
 
 ACTIONS = {0: (600, 0, 500, 0), 1: (-600, 0, 500, 0), 2: (0, 0, 500, -1000), 3: (0, 0, 500, 1000), 4: NEUTRAL_STICKS}
 ACTION_NAMES = ("forward", "backward", "yaw_left", "yaw_right", "hold")
@@ -47,14 +49,16 @@ KIND = TaskKind("learn_spgp", "autonomy.tasks.learn_spgp:LearnSPGP",
     Option("max_steps", INT, 30, check=positive, doc="ticks before an episode is cut"),
     Option("learn", BOOL, True, doc="false: fly a loaded learner greedily"),
     Option("load", STR, doc="a saved learner (.npz) to start from"),
-    Option("save", STR, doc="where to save the learner at the end (.npz)"),
+    Option("save", STR, check=saved_path, doc="where to save the learner when the task finished (.npz), under the "
+           "log directory"),
     Option("pseudo_inputs", INT, 30, check=positive, doc="m"),
     Option("epsilon", NUM, 0.1, check=non_negative, doc="exploration while learning"),
     Option("seed", INT, 0),
     Option("start_jitter", NUM, 1.0, unit="m", check=non_negative),
     Option("heading_jitter_deg", NUM, 25.0, unit="deg", check=non_negative),
     Option("fence_margin", NUM, 5.0, unit="m", check=non_negative, doc="episodes end this far inside the geofence"),
-    Option("fit", BOOL, False, doc="refit hyperparameters and pseudo inputs after each episode (background)")))
+    Option("fit", BOOL, False, doc="refit hyperparameters and pseudo inputs after each episode (background)")),
+    targets=lambda v, origin: [Target(*v["start"], v["depth"]), Target(*v["goal"], v["depth"])])
 
 
 def fit_job(arrays: tuple[dict, dict[str, np.ndarray]]) -> dict[str, Any]:
@@ -236,5 +240,6 @@ class LearnSPGP(Task):
 
     def close(self) -> None:
         save = self.options.get("save")
-        if save and self.learning:
+        if save and self.learning and self.done:  # only what a finished task learned (`murk run` placed the path)
+            os.makedirs(os.path.dirname(save) or ".", exist_ok=True)
             self.learner.save(save)

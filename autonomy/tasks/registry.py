@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import importlib
 import math
+import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -33,6 +34,7 @@ class CheckEnv:
 
     max_depth: float
     base_dir: str = "."
+    homes: list = field(default_factory=list)  # (home or None, plan path) of each plan a task read
 
 
 Check = Callable[[Any, CheckEnv], str | None]  # the value -> what is wrong with it, or None
@@ -60,6 +62,9 @@ class TaskKind:
     options: tuple[Option, ...] = ()
     # whole-task checks after each option passed its own: (values, env) -> [(option or "", problem)]
     validate: Callable[[dict[str, Any], CheckEnv], list[tuple[str, str]]] | None = None
+    # where it sends the vehicle: (values, origin) -> [places.Target], held against the geofence, the depth limit
+    # and the wire's range at load and at preflight (autonomy/mission.py: check_targets)
+    targets: Callable[[dict[str, Any], Any], list] | None = None
 
     def option(self, name: str) -> Option | None:
         return next((o for o in self.options if o.name == name), None)
@@ -122,6 +127,27 @@ def within(lo: float, hi: float) -> Check:
     def check(v, env: CheckEnv) -> str | None:
         return None if lo <= v <= hi else f"must be {lo:g}..{hi:g}, got {v:g}"
     return check
+
+
+MAX_NAME_BYTES = 255  # one path component, as Linux allows
+MAX_PATH_CHARS = 1024
+
+
+def saved_path(v, env: CheckEnv) -> str | None:
+    """A file a task writes (`save:`): a path relative to the log directory, where `murk run` puts it (or the
+    path `murk run --save` names instead)."""
+    parts = v.replace("\\", "/").split("/")
+    if not v.strip() or not parts[-1]:
+        return "must name a file"
+    if "\x00" in v:
+        return "contains a NUL character"
+    if os.path.isabs(v) or v.startswith("~"):
+        return "must be relative: it is saved under the log directory (to save elsewhere: murk run --save PATH)"
+    if ".." in parts:
+        return "must stay under the log directory (no '..'; to save elsewhere: murk run --save PATH)"
+    if len(v) > MAX_PATH_CHARS or any(len(p.encode()) > MAX_NAME_BYTES for p in parts):
+        return f"too long (at most {MAX_PATH_CHARS} characters, {MAX_NAME_BYTES} bytes a name)"
+    return None
 
 
 def finite_numbers(v, env: CheckEnv) -> str | None:

@@ -396,8 +396,7 @@ class Executor:
         try:  # every target again, about the vehicle's own origin (at load it may not have been known)
             check_targets(self.m, self.feed.origin)
         except MissionError as exc:
-            raise PreflightError(f"{exc} (about the vehicle's EKF origin {self.feed.origin.lat:.6f}, "
-                                 f"{self.feed.origin.lon:.6f})") from None
+            raise PreflightError(f"{exc} (checked at preflight, about the vehicle's own EKF origin)") from None
         self.event("preflight_ok", position=[n, e], std=self.estimator.position_std())
 
     def run(self) -> int:

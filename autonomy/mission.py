@@ -128,7 +128,7 @@ def load_mission(path: str, origin: Origin | None = None) -> Mission:
     ck = Checker(path)
     root = compose(path, text)
     if root is None:
-        raise MissionError(path, None, "", "the file is empty (a mission needs at least name and tasks)")
+        raise MissionError(path, None, "", "the file is empty (a mission needs at least name and tasks)", "syntax")
     top = ck.mapping(root, "", TOP_KEYS)
     for req in ("name", "tasks"):
         if req not in top:
@@ -287,7 +287,7 @@ def check_targets(mission: Mission, origin: Origin) -> None:
         for t in with_source(kind.targets(spec.options, origin), own):
             problem = _target_problem(t, origin, fence, max_depth)
             if problem:
-                raise MissionError(t.source.path, t.source.line, t.source.where, problem)
+                raise MissionError(t.source.path, t.source.line, t.source.where, problem, "targets")
 
 
 def _target_problem(t: Target, origin: Origin, fence: Geofence, max_depth: float) -> str | None:

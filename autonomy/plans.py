@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import yaml
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from .yaml_check import BOOL, INT, NUM, STR, Checker, MissionError, compose, read_text, shown
+from .yaml_check import BOOL, INT, MAX_NESTING, NUM, STR, Checker, MissionError, compose_json, read_text, shown
 
 MAX_PLAN_BYTES = 4 * 2 ** 20  # a plan of 10^4 items is ~3 MB
 MAX_PLAN_ITEMS = 10_000
@@ -102,13 +102,14 @@ def load_plan(path: str) -> Plan:
     """A QGroundControl .plan -> Plan, or MissionError naming the plan's file and line."""
     text = read_text(path, MAX_PLAN_BYTES, "plan")
     try:
-        json.loads(text)
+        data = json.loads(text)
     except RecursionError:
-        raise MissionError(path, None, "", "not a QGroundControl plan: nested too deeply") from None
+        raise MissionError(path, None, "", f"not a QGroundControl plan: nested deeper than {MAX_NESTING} levels",
+                           "syntax") from None
     except ValueError as exc:
         raise MissionError(path, getattr(exc, "lineno", None), "",
-                           f"not a QGroundControl plan (JSON): {getattr(exc, 'msg', exc)}") from None
-    root = compose(path, text)  # JSON is YAML: the composer gives line numbers
+                           f"not a QGroundControl plan (JSON): {getattr(exc, 'msg', exc)}", "syntax") from None
+    root = compose_json(path, text, data)  # JSON is YAML: its composer gives line numbers
     ck = Checker(path)
     if root is None:
         ck.fail(root, "", "not a QGroundControl plan (the file is empty)")

@@ -104,7 +104,7 @@ def launch_sim(seed: int, lockstep: bool, speedup: float, params: tuple[str, ...
                ) -> tuple[subprocess.Popen, int, SimErrors]:
     args = [sys.executable, "-m", "vehicle_sim", "--tcp", "127.0.0.1:0", "--out", "none", "--seed", str(seed)]
     if origin is not None:
-        args += ["--origin", f"{origin.lat!r},{origin.lon!r},{origin.alt!r}"]
+        args.append(f"--origin={origin.lat!r},{origin.lon!r},{origin.alt!r}")  # "=": a latitude may be negative
     args += ["--lockstep"] if lockstep else ["--speedup", str(speedup)]
     for p in params:
         args += ["--param", p]

@@ -39,10 +39,11 @@ def shown(text: Any, limit: int = SHOWN_CHARS) -> str:
 
 
 class MissionError(ValueError):
-    """One line for a person: file:line: field: what is wrong (what is allowed)."""
+    """One line for a person: file:line: field: what is wrong (what is allowed). `stage` says which check refused
+    it where `where` does not: "read" (the file), "syntax" (YAML/JSON), "targets" (check_targets)."""
 
-    def __init__(self, path: str, line: int | None, where: str, what: str):
-        self.path, self.line, self.where, self.what = path, line, where, what
+    def __init__(self, path: str, line: int | None, where: str, what: str, stage: str = ""):
+        self.path, self.line, self.where, self.what, self.stage = path, line, where, what, stage
         p = shown(path, PATH_CHARS)
         loc = f"{p}:{line}" if line else p
         w, t = shown(where, 2 * SHOWN_CHARS), shown(what, 400)
@@ -51,33 +52,35 @@ class MissionError(ValueError):
 
 def read_text(path: str, limit: int, what: str) -> str:
     """The whole of a regular UTF-8 file of at most `limit` bytes, else MissionError (one line)."""
+    def refused(why: str, line: int | None = None) -> MissionError:
+        return MissionError(path, line, "", why, "read")
+
     try:
         fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))  # a pipe must not block the open
     except FileNotFoundError:
-        raise MissionError(path, None, "", f"no such {what} file") from None
+        raise refused(f"no such {what} file") from None
     except OSError as exc:
-        raise MissionError(path, None, "", f"cannot read it: {exc.strerror or exc}") from None
+        raise refused(f"cannot read it: {exc.strerror or exc}") from None
     try:
         st = os.fstat(fd)
         if stat.S_ISDIR(st.st_mode):
-            raise MissionError(path, None, "", f"is a directory, not a {what} file")
+            raise refused(f"is a directory, not a {what} file")
         if not stat.S_ISREG(st.st_mode):
-            raise MissionError(path, None, "", f"is not a regular file (a device, pipe or socket), not a {what} file")
+            raise refused(f"is not a regular file (a device, pipe or socket), not a {what} file")
         if st.st_size > limit:
-            raise MissionError(path, None, "", f"too large: {st.st_size} bytes (a {what} file has at most {limit})")
+            raise refused(f"too large: {st.st_size} bytes (a {what} file has at most {limit})")
         with os.fdopen(fd, "rb", closefd=False) as fh:
             data = fh.read(limit + 1)
     except OSError as exc:
-        raise MissionError(path, None, "", f"cannot read it: {exc.strerror or exc}") from None
+        raise refused(f"cannot read it: {exc.strerror or exc}") from None
     finally:
         os.close(fd)
     if len(data) > limit:
-        raise MissionError(path, None, "", f"too large: more than {limit} bytes (a {what} file has at most {limit})")
+        raise refused(f"too large: more than {limit} bytes (a {what} file has at most {limit})")
     try:
         return data.decode("utf-8")
     except UnicodeDecodeError as exc:
-        line = data[:exc.start].count(b"\n") + 1
-        raise MissionError(path, line, "", f"not UTF-8 text (byte {exc.start})") from None
+        raise refused(f"not UTF-8 text (byte {exc.start})", data[:exc.start].count(b"\n") + 1) from None
 
 
 class _BoundedLoader(yaml.SafeLoader):
@@ -104,9 +107,13 @@ class _BoundedLoader(yaml.SafeLoader):
             self._depth -= 1
 
 
-_BoundedLoader.add_implicit_resolver(
-    "tag:yaml.org,2002:float", re.compile(r"^[-+]?(?:0|[1-9][0-9]*)(?:\.[0-9]*)?[eE][-+]?[0-9]+$"),
-    list("-+0123456789"))
+_JSON_FLOAT = re.compile(r"^[-+]?(?:0|[1-9][0-9]*)(?:\.[0-9]*)?[eE][-+]?[0-9]+$")
+_BoundedLoader.add_implicit_resolver("tag:yaml.org,2002:float", _JSON_FLOAT, list("-+0123456789"))
+if yaml.__with_libyaml__:
+    class _CLoader(yaml.CSafeLoader):
+        """libyaml's parser and composer (20x faster), used only once the nesting and the aliases are bounded."""
+
+    _CLoader.add_implicit_resolver("tag:yaml.org,2002:float", _JSON_FLOAT, list("-+0123456789"))
 
 
 class _Refused(Exception):
@@ -115,13 +122,17 @@ class _Refused(Exception):
 
 
 def compose(path: str, text: str):
-    """The node tree of `text` (None for an empty file), or MissionError at the line where it goes wrong."""
+    """The node tree of `text` (None for an empty file), or MissionError at the line where it goes wrong. With
+    libyaml: its event stream is counted first (nesting, aliases: libyaml's composer recurses), then it composes."""
     loader = None
     try:
+        if yaml.__with_libyaml__:
+            _bounded(yaml.parse(text, Loader=_CLoader))
+            return yaml.compose(text, Loader=_CLoader)
         loader = _BoundedLoader(text)  # its reader refuses control characters at once
         return loader.get_single_node()
     except _Refused as exc:
-        raise MissionError(path, exc.mark.line + 1 if exc.mark else None, "", exc.what) from None
+        raise MissionError(path, exc.mark.line + 1 if exc.mark else None, "", exc.what, "syntax") from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
@@ -129,12 +140,52 @@ def compose(path: str, text: str):
             line = text[:exc.position].count("\n") + 1
         else:
             line = mark.line + 1 if mark else None
-        raise MissionError(path, line, "", f"YAML syntax error: {problem}") from None
+        raise MissionError(path, line, "", f"YAML syntax error: {problem}", "syntax") from None
     finally:
         if loader is not None:
             loader.dispose()
 
 
+def _bounded(events) -> None:
+    """Refuse an event stream nested deeper than MAX_NESTING or with more than MAX_ALIASES aliases, stopping at
+    the first event too many (a hostile file costs no more than that)."""
+    depth = aliases = 0
+    for ev in events:
+        if isinstance(ev, yaml.CollectionStartEvent):
+            depth += 1
+            if depth > MAX_NESTING:
+                raise _Refused(ev.start_mark, f"nested deeper than {MAX_NESTING} levels")
+        elif isinstance(ev, yaml.CollectionEndEvent):
+            depth -= 1
+        elif isinstance(ev, yaml.AliasEvent):
+            aliases += 1
+            if aliases > MAX_ALIASES:
+                raise _Refused(ev.start_mark, f"more than {MAX_ALIASES} aliases")
+
+
+def compose_json(path: str, text: str, data: Any):
+    """The node tree of JSON `text` that json.loads already read as `data`: its nesting checked on `data`, then
+    composed by libyaml where it can (YAML and JSON differ at the edges: then the bounded composer)."""
+    stack = [(data, 1)]
+    while stack:
+        obj, depth = stack.pop()
+        if isinstance(obj, dict | list):
+            if depth > MAX_NESTING:
+                raise MissionError(path, None, "", f"nested deeper than {MAX_NESTING} levels", "syntax")
+            stack.extend((v, depth + 1) for v in (obj.values() if isinstance(obj, dict) else obj))
+    if yaml.__with_libyaml__:
+        try:
+            return yaml.compose(text, Loader=_CLoader)
+        except yaml.YAMLError:
+            pass  # e.g. a surrogate pair escape libyaml refuses: the Python composer reads it
+    try:
+        return compose(path, text)
+    except MissionError as exc:
+        raise MissionError(path, exc.line, "", f"valid JSON, but not readable with line numbers ({exc.what})",
+                           "syntax") from None
+
+
+PLAIN_TAGS = {f"tag:yaml.org,2002:{t}" for t in ("str", "int", "float", "bool", "null")}
 _KIND_WORDS = {NUM: "a number", INT: "an integer", STR: "text", BOOL: "true or false"}
 
 
@@ -192,9 +243,12 @@ class Checker:
             return node
         if not isinstance(node, yaml.ScalarNode):
             self.fail(node, where, f"expected {_KIND_WORDS.get(kind, kind)}, got {node_kind(node)}")
+        if node.tag not in PLAIN_TAGS:  # !!timestamp, !!binary, !!python/...: nothing a mission needs
+            tag = node.tag.replace("tag:yaml.org,2002:", "!!")
+            self.fail(node, where, f"the tag {shown(tag)} is not allowed (plain text, numbers, true/false)")
         try:
             v = self._constructor.construct_object(node)
-        except (yaml.YAMLError, ValueError, TypeError, OverflowError) as exc:
+        except (yaml.YAMLError, ValueError, OverflowError) as exc:  # !!float abc, an integer of 5000 digits
             self.fail(node, where, f"not a plain value ({shown(str(exc).splitlines()[0] if str(exc) else exc)})")
         if v is None and nullable:
             return None

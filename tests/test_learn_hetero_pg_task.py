@@ -30,7 +30,7 @@ def run(tmp_path, name, *args, **fmt):
 
 def test_batches_update_in_a_separate_process_and_the_policy_round_trips(tmp_path):
     saved = tmp_path / "policy.npz"
-    topics = run(tmp_path, "learn", "--lockstep", batches=2, extra=f"learn: true, save: {saved}")
+    topics = run(tmp_path, "learn", "--lockstep", "--save", str(saved), batches=2, extra="learn: true")
     trajs = [d for _, d in topics["/learning/learn_hetero_pg/trajectory"]]
     assert len(trajs) == 4 and all(d["ticks"] == 20 for d in trajs)
     # the fixes the policy saw are the raw USBL fixes: ~2-3.6 m of noise here, far more than the filter's error
@@ -90,8 +90,8 @@ tasks:
 """
 
 
-def fly(tmp_path, name, **fmt):
-    return fly_mission(tmp_path, name, LEARN.format(name=name, **fmt), "--lockstep")
+def fly(tmp_path, name, *args, **fmt):
+    return fly_mission(tmp_path, name, LEARN.format(name=name, **fmt), "--lockstep", *args)
 
 
 @pytest.mark.slow
@@ -100,7 +100,7 @@ def test_the_learned_policy_reaches_the_goal_more_often_than_the_initial_one(tmp
     the initial one fly the same K = 20 perturbed starts without exploration. Success: the true position within
     5 m of the goal, 113 m from the beacon, during the trajectory. The 95% Wilson intervals must not overlap."""
     saved = tmp_path / "policy.npz"
-    learn = fly(tmp_path, "learn", batches=3, n=4, seed=0, extra=f"learn: true, save: {saved}")
+    learn = fly(tmp_path, "learn", "--save", str(saved), batches=3, n=4, seed=0, extra="learn: true")
     thetas = [d["theta"] for _, d in learn["/learning/learn_hetero_pg/policy"]]
     trained = reached_on_truth(fly(tmp_path, "trained", batches=1, n=K, seed=7,
                                    extra=f"learn: false, load: {saved}"))

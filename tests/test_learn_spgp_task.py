@@ -38,7 +38,7 @@ def reached_on_truth(topics) -> list[bool]:
 
 def test_trained_learner_beats_the_untrained_one_from_perturbed_starts(tmp_path):
     saved = tmp_path / "rings.npz"
-    learn = run(tmp_path, "learn", "--lockstep", episodes=20, seed=0, extra=f"learn: true, save: {saved}")
+    learn = run(tmp_path, "learn", "--lockstep", "--save", str(saved), episodes=20, seed=0, extra="learn: true")
     steps = learn["/learning/learn_spgp/step"]
     assert len(steps) > 100 and all("value_mean" in d and "value_var" in d for _, d in steps)
     assert os.path.exists(saved)
@@ -70,7 +70,7 @@ def test_replay_of_a_logged_run_reproduces_the_online_learner(tmp_path):
     from learning.spgp_sarsa import SPGPSarsa
 
     saved = tmp_path / "online.npz"
-    run(tmp_path, "online", "--lockstep", episodes=4, seed=5, extra=f"learn: true, fit: true, save: {saved}")
+    run(tmp_path, "online", "--lockstep", "--save", str(saved), episodes=4, seed=5, extra="learn: true, fit: true")
     log_path = glob.glob(str(tmp_path / "online" / "*.mcap"))[0]
     res = replay(open_log(log_path), "learn_spgp")
     online = SPGPSarsa.load(str(saved))

@@ -302,14 +302,14 @@ def _target_problem(t: Target, origin: Origin, fence: Geofence, max_depth: float
         return None
     if not all(math.isfinite(x) and abs(x) <= FLOAT32_MAX for x in (t.n, t.e)):
         return f"target ({t.n:g}, {t.e:g}) m is not a position the vehicle can be sent (float32 metres)"
-    lat, lon = origin.to_latlon(t.n, t.e)
-    if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
-        return (f"target ({t.n:.4g}, {t.e:.4g}) m from the origin ({origin.lat:g}, {origin.lon:g}) is off the "
-                "globe (latitude beyond +-90 or longitude beyond +-180 degrees)")
     if not fence.contains(t.n, t.e):
         what = f"radius {fence.radius:g} m" if fence.radius is not None else "polygon"
         dist = math.hypot(t.n, t.e)
         far = f"{dist / 1000:.1f} km" if dist >= 10_000 else f"{dist:.1f} m"
         return (f"target ({t.n:.1f}, {t.e:.1f}) m, {far} from the origin ({origin.lat:.6f}, {origin.lon:.6f}), is "
                 f"outside the geofence (safety.geofence {what})")
+    lat, lon = origin.to_latlon(t.n, t.e)
+    if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):  # no fence to stop it: the int32 degE7 range
+        return (f"target ({t.n:.4g}, {t.e:.4g}) m from the origin ({origin.lat:g}, {origin.lon:g}) is off the "
+                "globe (latitude beyond +-90 or longitude beyond +-180 degrees)")
     return None

@@ -25,7 +25,7 @@ MAX_ALIASES = 1000  # YAML aliases (*name) in one file
 FLOAT32_MAX = 3.4028234663852886e38  # every number may end up packed as a MAVLink float
 INT32_MAX = 2 ** 31 - 1
 SHOWN_CHARS = 60  # what a message quotes of a name or value, at most
-PATH_CHARS = 160  # what a message shows of a path, at most
+PATH_CHARS = 400  # what a message shows of a path, at most
 _CONTROL = re.compile(r"[\x00-\x1f\x7f-\x9f\u2028\u2029]")
 
 

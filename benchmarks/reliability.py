@@ -2,8 +2,9 @@
 link. Prints one JSON line. Goal: 0 crashes, 0 dead threads, 0 tracebacks, 0 vehicles left armed, nothing
 missing from any log, RSS growth of the soak under 10%.
 
-    python benchmarks/reliability.py --quick     # ~2 minutes: 2x10^4 frames each side, a 10-minute soak
-    python benchmarks/reliability.py             # 10^6 frames into each side, a 2-hour (vehicle time) soak
+    python benchmarks/reliability.py --quick     # ~2 minutes: 2x10^4 frames each side, a 10-minute soak, 10^4 files
+    python benchmarks/reliability.py             # 10^6 frames into each side, a 2-hour (vehicle time) soak, 10^5 files
+    python benchmarks/reliability.py --missions-only [--quick]   # just the hostile mission files
 
 - Into the simulator: CRC-valid mutated frames (tests/fuzzframes.py) from the GCS, QGroundControl, a stranger and
   the vehicle's own ids, over TCP, the simulator stepped (lockstep) between bursts; a crash is the process gone, a
@@ -16,7 +17,11 @@ missing from any log, RSS growth of the soak under 10%.
   simulator), a log without its summary or its `finished` event.
 - Soak: a non-learning survey of 2 h vehicle time (lockstep) at 20% loss both ways and 500 ms latency; RSS of
   `murk run` from the end of the first tenth to the end (growth means a leak).
-- `missions_tried`: hostile mission files loaded in process (filled by the missions issue; 0 until then).
+- `missions_tried`: hostile mission files and QGroundControl plans loaded in process (tests/fuzzmissions.py: each a
+  valid file with one field mutated, or the file as a whole cut, not UTF-8, too large, not a regular file): how
+  many each validator refused (`missions_refused_at`), how many reached each (`missions_reached`), how many were
+  accepted, and the tracebacks (any exception but the one-line MissionError; counted in `tracebacks` too) and the
+  refusals that were not one line. `--missions-only` runs just this part.
 Beside the counts: frames/s into each side, and the same frames through a bare pymavlink parser in this process
 (`parse_frames_per_s`, the reference), as a ratio.
 """
@@ -41,6 +46,7 @@ os.environ.setdefault("MAVLINK20", "1")
 
 import psutil  # noqa: E402
 from fuzzframes import Mutator  # noqa: E402
+from fuzzmissions import try_mutants  # noqa: E402
 from mcap.reader import make_reader  # noqa: E402
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 from simclient import Client, SimProcess  # noqa: E402
@@ -266,6 +272,17 @@ def soak(hours: float, tmp: str) -> dict:
             "rss_end_mb": samples[-1][1] / 2 ** 20 if samples else None}
 
 
+def hostile_missions(n: int, seed: int, tmp: str) -> dict:
+    """n hostile missions and plans loaded in this process (tests/fuzzmissions.py)."""
+    folder = os.path.join(tmp, "missions")
+    r = try_mutants(n, seed, folder)
+    for what, text in r["examples"]:
+        print(f"reliability: hostile mission ({what}): {text}", file=sys.stderr)
+    return {"missions_tried": r["tried"], "missions_accepted": r["accepted"], "missions_tracebacks": r["tracebacks"],
+            "missions_not_one_line": r["not_one_line"], "missions_refused_at": r["refused_at"],
+            "missions_reached": r["reached"], "missions_load_ms": round(1000 * r["seconds"] / max(1, r["tried"]), 2)}
+
+
 def parse_reference(n: int, seed: int) -> float:
     """Frames/s of a bare pymavlink parser on the same kind of frames, in this process (the same-run reference)."""
     data = b"".join(Mutator(seed).frames(n, 1, 1))
@@ -281,10 +298,19 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="at most 2 minutes")
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--missions-only", action="store_true", help="only the hostile mission files")
     args = ap.parse_args()
     n_frames, n_missions, hours = (20_000, 2, 1 / 6) if args.quick else (1_000_000, 10, 2.0)
+    n_files = 10_000 if args.quick else 100_000
     t0 = time.perf_counter()
+    if args.missions_only:
+        with tempfile.TemporaryDirectory() as tmp:
+            hm = hostile_missions(n_files, args.seed, tmp)
+        print(json.dumps({"benchmark": "reliability", "mode": "missions-only", "tracebacks": hm["missions_tracebacks"],
+                          **hm, "wall_s": round(time.perf_counter() - t0, 1)}))
+        return
     with tempfile.TemporaryDirectory() as tmp:
+        hm = hostile_missions(n_files, args.seed, tmp)
         sim = into_sim(n_frames, args.seed)
         lk = into_link(n_frames, args.seed, tmp)
         ms = missions_through_noise(n_missions, args.seed, tmp)
@@ -298,9 +324,9 @@ def main() -> None:
         "frames_executor": lk["frames"] + ms["frames"], "crashes": sim["crashes"],
         "dead_threads": lk["dead_threads"] + ms["dead_threads"] + sk["dead_threads"],
         "tracebacks": sim["tracebacks"] + lk["handler_errors"] + ms["tracebacks"] + ms["handler_errors"]
-        + sk["tracebacks"] + sk["handler_errors"],
+        + sk["tracebacks"] + sk["handler_errors"] + hm["missions_tracebacks"],
         "left_armed": ms["left_armed"] + sk["left_armed"], "rss_growth_pct": round(sk["rss_growth_pct"], 2),
-        "log_missing": ms["log_missing"] + sk["log_missing"], "missions_tried": 0,
+        "log_missing": ms["log_missing"] + sk["log_missing"], **hm,
         "missions_flown": ms["missions"] + 1, "missions_completed": ms["completed"] + int(
             sk.get("outcome") == "completed"),
         "soak_hours": round(hours, 3), "soak_outcome": sk.get("outcome"), "soak_wall_s": round(sk["wall_s"], 1),

@@ -72,6 +72,7 @@ SLOW = (
     "test_hardening.py::test_every_parameter",
     "test_fuzz.py::test_twenty_thousand_hostile_frames_into_the_link", "test_sweep.py::test_a_killed_sweep",
     "test_executor_e2e.py::test_pilot_input_failsafe", "test_executor_e2e.py::test_link_cut_mid_mission",
+    "test_plan_flight.py::", "test_mission_hostile.py::test_murk_run_gives_hostile_files",
 )
 
 

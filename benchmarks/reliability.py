@@ -21,7 +21,8 @@ missing from any log, RSS growth of the soak under 10%.
   valid file with one field mutated, or the file as a whole cut, not UTF-8, too large, not a regular file): how
   many each validator refused (`missions_refused_at`), how many reached each (`missions_reached`), how many were
   accepted, and the tracebacks (any exception but the one-line MissionError; counted in `tracebacks` too) and the
-  refusals that were not one line. `--missions-only` runs just this part.
+  refusals that were not one line; `missions_load_ms`: wall ms per mutant written, loaded and removed.
+  `--missions-only` runs just this part.
 Beside the counts: frames/s into each side, and the same frames through a bare pymavlink parser in this process
 (`parse_frames_per_s`, the reference), as a ratio.
 """

@@ -56,6 +56,22 @@ def main() -> None:
     """murk: fly an ArduSub vehicle (real or simulated) and learn to navigate under uncertainty."""
 
 
+def _origin(ctx, param, text: str | None) -> tuple[float, ...] | None:
+    if text is None:
+        return None
+    import math
+
+    try:
+        vals = tuple(float(x) for x in text.split(","))
+    except ValueError:
+        raise click.BadParameter(f"expected LAT,LON[,ALT] in degrees and metres, got {text[:60]!r}") from None
+    if len(vals) not in (2, 3) or not all(math.isfinite(v) for v in vals):
+        raise click.BadParameter(f"expected 2 or 3 finite numbers LAT,LON[,ALT], got {text[:60]!r}")
+    if not (-90 <= vals[0] <= 90 and -180 <= vals[1] <= 180) or (len(vals) == 3 and abs(vals[2]) > 1e5):
+        raise click.BadParameter("latitude must be within +-90, longitude within +-180, altitude within +-100 km")
+    return vals if len(vals) == 3 else (*vals, 0.0)
+
+
 @main.command(short_help="Fly a mission and record it to an MCAP log.", epilog=examples(
     "murk run demo                              the shipped demo on the embedded simulator, at wall speed",
     "murk run missions/rings.yaml --speedup 10  SPGP-Sarsa learning at 10x",
@@ -72,6 +88,11 @@ def main() -> None:
 @click.option("--log-dir", default="logs", show_default=True, metavar="DIR", help="where the MCAP log goes")
 @click.option("--seed", type=int, default=0, show_default=True, help="embedded simulator seed")
 @click.option("--sim-param", multiple=True, metavar="NAME=VALUE", help="embedded simulator parameter")
+@click.option("--origin", callback=_origin, metavar="LAT,LON[,ALT]", help="the EKF origin (degrees, m AMSL of the "
+              "surface) the targets are checked about at load, and where the embedded simulator starts; default: "
+              "the home of the mission's first plan, else the simulator's own")
+@click.option("--save", "save_path", metavar="PATH", help="where the mission's learner saves (default: its save: "
+              "under --log-dir)")
 @click.option("--yes", is_flag=True, help="do not ask before flying a non-loopback vehicle")
 @click.option("--quiet", is_flag=True, help="no progress display")
 @click.option("--foxglove", metavar="[HOST:]PORT", help="serve the run live to Foxglove over WebSocket "
@@ -79,8 +100,8 @@ def main() -> None:
 @click.option("--gcs-udp", metavar="HOST:PORT", help="send the vehicle's telemetry to a ground station on UDP "
               "(QGroundControl: 127.0.0.1:14550); what it sends back is ignored and counted")
 @click.option("--gcs-udp-commands", is_flag=True, help="let the --gcs-udp station's commands through to the vehicle")
-def run(mission, connect, connect_timeout, speedup, lockstep, log_dir, seed, sim_param, yes, quiet, foxglove,
-        gcs_udp, gcs_udp_commands) -> None:
+def run(mission, connect, connect_timeout, speedup, lockstep, log_dir, seed, sim_param, origin, save_path, yes, quiet,
+        foxglove, gcs_udp, gcs_udp_commands) -> None:
     """Fly MISSION (a YAML file, or the name of a shipped one: `murk missions`) and record everything to an MCAP
     log. The progress line shows vehicle time, mode, task, distance to the target and the link."""
     from .resources import resolve_mission
@@ -93,7 +114,7 @@ def run(mission, connect, connect_timeout, speedup, lockstep, log_dir, seed, sim
     opts = RunOptions(mission=resolve_mission(mission), connect=connect, speedup=speedup, lockstep=lockstep,
                       log_dir=log_dir, seed=seed, yes=yes, sim_params=tuple(sim_param), quiet=quiet,
                       connect_timeout=connect_timeout, foxglove=foxglove, gcs_udp=gcs_udp,
-                      gcs_udp_commands=gcs_udp_commands)
+                      gcs_udp_commands=gcs_udp_commands, origin=origin, save=save_path)
     result = run_mission(opts, out=click.echo, err=lambda s: click.echo(s, err=True))
     raise SystemExit(result.code)
 

@@ -77,7 +77,7 @@ def _origin(ctx, param, text: str | None) -> tuple[float, ...] | None:
     "murk run missions/rings.yaml --speedup 10  SPGP-Sarsa learning at 10x",
     "murk run demo --lockstep --log-dir /tmp/l  deterministic, as fast as the CPU allows",
     "murk run my.yaml --connect udpin:0.0.0.0:14551 --connect-timeout 10    behind BlueOS (README)"))
-@click.argument("mission", type=click.Path(dir_okay=False))
+@click.argument("mission", type=str)
 @click.option("--connect", metavar="CONN", help="pymavlink connection string (udpin:0.0.0.0:14551, tcp:HOST:5760, "
               "/dev/ttyACM0,115200); default: the mission's, else the embedded simulator")
 @click.option("--connect-timeout", type=click.FloatRange(min=0.5), default=30.0, show_default=True, metavar="S",

@@ -27,15 +27,26 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from .estimator import HISTORY_S, Estimator, EstimatorConfig
 from .link import Link, LinkError, Received
-from .mission import Mission
+from .logs import plan
+from .logs.write import Recorder, stamp
+from .mission import Mission, MissionError, check_targets
 from .nav_feed import NavFeed
-from .recorder import Recorder
 from .tasks import build_task
-from .tasks.api import Command, Observation, Task, TaskContext, TaskFailed, UsblReading
+from .tasks.api import (
+    NEUTRAL_STICKS,
+    Command,
+    Leg,
+    Observation,
+    Task,
+    TaskContext,
+    TaskFailed,
+    UsblReading,
+    auto_layout,
+)
 from .tasks.jobs import JobRunner
 
 TICK_S = 1.0
-NEUTRAL_AXES = Command.neutral().manual  # x, y, z, r
+NEUTRAL_AXES = NEUTRAL_STICKS  # x, y, z, r
 AXIS_RANGES = ((-1000, 1000), (-1000, 1000), (0, 1000), (-1000, 1000))
 SURFACED_DEPTH = 0.3  # m
 KILLED = "killed"  # stop_requested after a second signal: the finish skips its waits
@@ -43,9 +54,18 @@ LINK_SILENT_S = 3.0
 RESTORE_GRACE_S = 4.0  # after the link comes back, the vehicle's pilot/GCS failsafes take a moment to clear
 PREFLIGHT_TIMEOUT_S = 120.0
 FINISH_SURFACE_S = 90.0
-GUIDED_POS_MASK = 0b110111111000  # position only
-GUIDED_POS_YAW_MASK = 0b100111111000
-GUIDED_VEL_MASK = 0b110111000111
+_M = mavlink
+SPEED_TYPE_GROUND = _M.SPEED_TYPE_GROUNDSPEED  # DO_CHANGE_SPEED param1 (ArduSub sets its horizontal WPNAV speed)
+_IGNORE_VEL = _M.POSITION_TARGET_TYPEMASK_VX_IGNORE | _M.POSITION_TARGET_TYPEMASK_VY_IGNORE | \
+    _M.POSITION_TARGET_TYPEMASK_VZ_IGNORE
+_IGNORE_POS = _M.POSITION_TARGET_TYPEMASK_X_IGNORE | _M.POSITION_TARGET_TYPEMASK_Y_IGNORE | \
+    _M.POSITION_TARGET_TYPEMASK_Z_IGNORE
+_IGNORE_ACC = _M.POSITION_TARGET_TYPEMASK_AX_IGNORE | _M.POSITION_TARGET_TYPEMASK_AY_IGNORE | \
+    _M.POSITION_TARGET_TYPEMASK_AZ_IGNORE
+_IGNORE_YAW, _IGNORE_YAW_RATE = _M.POSITION_TARGET_TYPEMASK_YAW_IGNORE, _M.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE
+GUIDED_POS_MASK = _IGNORE_VEL | _IGNORE_ACC | _IGNORE_YAW | _IGNORE_YAW_RATE  # position only
+GUIDED_POS_YAW_MASK = _IGNORE_VEL | _IGNORE_ACC | _IGNORE_YAW_RATE  # position and yaw
+GUIDED_VEL_MASK = _IGNORE_POS | _IGNORE_ACC | _IGNORE_YAW | _IGNORE_YAW_RATE  # velocity only
 
 
 class PreflightError(RuntimeError):
@@ -54,6 +74,13 @@ class PreflightError(RuntimeError):
 
 class Abort(RuntimeError):
     pass
+
+
+NEVER_CONNECTED = "never connected"  # how the outcome of a run that never heard the vehicle begins
+
+
+class NeverConnected(RuntimeError):
+    """No vehicle heartbeat within the connect timeout: nothing was sent but our heartbeats."""
 
 
 @dataclass
@@ -77,7 +104,6 @@ class Executor:
                             plausible_time=lambda t: link.clock.plausible_time(t, HISTORY_S))
         self.stats = TickStats()
         self.jobs = JobRunner(link.clock, lambda level, text: self.rec.log(link.clock.now(), level, text, "jobs"))
-        self.events: list[dict] = []
         self.stop_requested: str | None = None
         self._inbox: deque[Received] = deque()
         self._inbox_lock = threading.Lock()
@@ -94,9 +120,17 @@ class Executor:
         self._grace_until = -math.inf
         self._paused = False
         self.outcome = "not started"
+        self.connected = False  # the vehicle's heartbeat was heard
+        self._said_logged = 0.0  # wall time of the last pymavlink notice logged
         self.time_fields_refused = 0  # measurements stamped at receipt because their own time was implausible
         self._finishing = False
         self._arm_attempted = False
+        self._speed: float | None = None  # the horizontal speed a task set (None: the vehicle's own)
+        self._default_speed: float | None = None  # the vehicle's WPNAV_SPEED, m/s, read before the first change
+        self._after_measurement = {"usbl": self._took_usbl, "dvl": self._took_dvl, "depth": self._took_depth}
+        self._on_vehicle_message = {"LOCAL_POSITION_NED": self._local_position, "SYS_STATUS": self._sys_status,
+                                    "MISSION_ITEM_REACHED": self._item_reached, "STATUSTEXT": self._statustext,
+                                    "SIM_STATE": self._sim_state}
         link.listeners.append(self._on_link)
 
     # ------------------------------------------------------------------ plumbing
@@ -108,8 +142,6 @@ class Executor:
 
     def event(self, what: str, **data) -> None:
         t = self.link.clock.now()
-        ev = {"t": t, "event": what, **{k: v for k, v in data.items() if v is not None}}
-        self.events.append(ev)
         self.rec.record("/mission/events", "murk.MissionEvent", t, {"t": t, "event": what,
                                                                      "detail": _jsonable(data)})
         self.rec.log(t, "warning" if what in ("abort", "failsafe", "link_lost", "deadline_miss") else "info",
@@ -140,6 +172,10 @@ class Executor:
             tr = link.troubles.popleft()
             self.rec.log(tr.vehicle_time, "error", f"link survived an error while {tr.what}: {tr.error}\n"
                          f"{tr.traceback}", "link")
+        for wall, text in list(link.said):  # pymavlink's notices (connection retries, reconnects)
+            if wall > self._said_logged:
+                self._said_logged = wall
+                self.rec.log(link.clock.now(), "info", text, "pymavlink")
 
     def drain(self) -> None:
         """Feed everything received since the last call to the filter, in arrival order."""
@@ -156,30 +192,51 @@ class Executor:
                 produced = self.feed.feed(msg, t)
             except ValueError:
                 produced = None  # a non-finite measurement the link did not catch: dropped
-            if produced == "usbl" and self.feed.origin is not None:
-                n, e = self.feed.origin.to_ne(msg.lat / 1e7, msg.lon / 1e7)
-                self._usbl = UsblReading(rec.vehicle_time, (n, e, self.feed.origin.alt - msg.alt),
-                                         float(msg.horiz_accuracy), False)
-                self._usbl_new = True
-                self.rec.location_fix(rec.vehicle_time, msg.lat / 1e7, msg.lon / 1e7, msg.alt,
-                                      float(msg.horiz_accuracy) or 1.0)
-            elif produced == "dvl":
-                self.rec.record("/sensors/dvl", "murk.Dvl", t, {"t": t, "position_delta": list(msg.position_delta),
-                                                                "dt": msg.time_delta_usec / 1e6,
-                                                                "confidence": msg.confidence})
-            elif produced == "depth":
-                self._depth = self.estimator.ekf.x[2, 0]
-            if kind == "LOCAL_POSITION_NED":
-                self._ap_pos = (msg.x, msg.y, msg.z)
-            elif kind == "SYS_STATUS":
-                self._volts = msg.voltage_battery / 1000.0
-            elif kind == "MISSION_ITEM_REACHED":
-                self._vehicle_events.append(("item_reached", {"seq": msg.seq}))
-            elif kind == "STATUSTEXT":
-                self.rec.log(rec.vehicle_time, "warning" if msg.severity <= 4 else "info", msg.text, "vehicle")
-            elif kind == "SIM_STATE" and self.feed.origin is not None:
-                n, e = self.feed.origin.to_ne(msg.lat_int / 1e7, msg.lon_int / 1e7)
-                self.rec.pose("/nav/truth", t, n, e, self.feed.origin.alt - msg.alt, msg.yaw)
+            after_feed = self._after_measurement.get(produced)
+            if after_feed is not None:
+                after_feed(rec, t)
+            hook = self._on_vehicle_message.get(kind)
+            if hook is not None:
+                hook(rec, t)
+
+    # what the executor takes from a message besides the filter's measurement: one hook per kind (MAVProxy-style)
+    def _took_usbl(self, rec: Received, t: float) -> None:
+        msg, origin = rec.msg, self.feed.origin
+        if origin is None:
+            return
+        n, e = origin.to_ne(msg.lat / 1e7, msg.lon / 1e7)
+        self._usbl = UsblReading(rec.vehicle_time, (n, e, origin.alt - msg.alt), float(msg.horiz_accuracy), False)
+        self._usbl_new = True
+        self.rec.location_fix(rec.vehicle_time, msg.lat / 1e7, msg.lon / 1e7, msg.alt, float(msg.horiz_accuracy) or 1.0)
+
+    def _took_dvl(self, rec: Received, t: float) -> None:
+        msg = rec.msg
+        self.rec.record("/sensors/dvl", "murk.Dvl", t, {"t": t, "position_delta": list(msg.position_delta),
+                                                        "dt": msg.time_delta_usec / 1e6, "confidence": msg.confidence})
+
+    def _took_depth(self, rec: Received, t: float) -> None:
+        self._depth = self.estimator.ekf.x[2, 0]
+
+    def _local_position(self, rec: Received, t: float) -> None:
+        self._ap_pos = (rec.msg.x, rec.msg.y, rec.msg.z)
+
+    def _sys_status(self, rec: Received, t: float) -> None:
+        self._volts = rec.msg.voltage_battery / 1000.0
+
+    def _item_reached(self, rec: Received, t: float) -> None:
+        self._vehicle_events.append(("item_reached", {"seq": rec.msg.seq}))
+
+    def _statustext(self, rec: Received, t: float) -> None:
+        msg = rec.msg
+        level = "warning" if msg.severity <= mavlink.MAV_SEVERITY_WARNING else "info"
+        self.rec.log(rec.vehicle_time, level, msg.text, "vehicle")
+
+    def _sim_state(self, rec: Received, t: float) -> None:
+        msg, origin = rec.msg, self.feed.origin
+        if origin is not None:
+            n, e = origin.to_ne(msg.lat_int / 1e7, msg.lon_int / 1e7)
+            self.rec.pose("/nav/truth", t, n, e, origin.alt - msg.alt, msg.yaw)
+            self.rec.location_fix(t, msg.lat_int / 1e7, msg.lon_int / 1e7, msg.alt, 0.0, "/nav/truth_fix", "truth")
 
     def observe(self) -> Observation:
         t = self.link.clock.now()
@@ -203,6 +260,12 @@ class Executor:
                           "position_std": self.estimator.position_std()}}
         self.rec.pose("/nav/estimate", obs.t, n, e, d, float(est.x[3]), extra)
         self.rec.transform(obs.t, n, e, d, float(est.x[3]))
+        self.rec.record("/nav/depth", "murk.Depth", obs.t, {"t": obs.t, "estimate_m": d, "pressure_m": obs.depth})
+        origin = self.feed.origin
+        if origin is not None:
+            lat, lon = origin.to_latlon(n, e)
+            self.rec.location_fix(obs.t, lat, lon, origin.alt - d, self.estimator.position_std(), "/nav/estimate_fix",
+                                  "estimate")
 
     # ------------------------------------------------------------------ time
     def wait_tick(self, due: float) -> None:
@@ -231,8 +294,39 @@ class Executor:
             self.event("mode", mode=cmd.mode)
         elif cmd.mode is not None:
             self._expected_mode = cmd.mode
+        if cmd.speed is not None and cmd.speed != self._speed:
+            self._change_speed(cmd.speed)
         if cmd.position is not None or cmd.velocity is not None:
             self._send_guided(cmd, obs)
+
+    def _change_speed(self, speed: float) -> None:
+        """DO_CHANGE_SPEED (horizontal, m/s) for GUIDED legs; the vehicle's own WPNAV_SPEED is read first, so the
+        task's end can restore it."""
+        link = self.link
+        if self._default_speed is None:
+            cms = link.get_param("WPNAV_SPEED")
+            self._default_speed = cms / 100.0 if cms is not None and math.isfinite(cms) and cms > 0 else math.nan
+        result = link.command(mavlink.MAV_CMD_DO_CHANGE_SPEED, SPEED_TYPE_GROUND, speed, -1)
+        if result != mavlink.MAV_RESULT_ACCEPTED:
+            raise TaskFailed(f"the vehicle refused DO_CHANGE_SPEED {speed:g} m/s (MAV_RESULT {result})")
+        self._speed = speed
+        self.event("speed", speed=speed)
+
+    def _restore_speed(self) -> None:
+        """After a task that changed the speed (GUIDED legs or an AUTO mission's DO_CHANGE_SPEED): the vehicle's
+        own WPNAV_SPEED again, so the next task flies as it would have."""
+        if self._speed is None:
+            return
+        default = self._default_speed
+        self._speed = None
+        if default is None or not math.isfinite(default):
+            self.rec.log(self.link.clock.now(), "warning", "the vehicle's WPNAV_SPEED is unknown: the speed a plan "
+                         "set stays", "executor")
+            return
+        result = self.link.command(mavlink.MAV_CMD_DO_CHANGE_SPEED, SPEED_TYPE_GROUND, default, -1)
+        if result != mavlink.MAV_RESULT_ACCEPTED:
+            raise TaskFailed(f"the vehicle refused DO_CHANGE_SPEED {default:g} m/s (MAV_RESULT {result})")
+        self.event("speed", speed=default, restored=True)
 
     def drift_offset(self, obs: Observation) -> tuple[float, float, float]:
         """(autopilot - filter) position, m: add it to a target in our frame to get the autopilot's frame."""
@@ -257,23 +351,36 @@ class Executor:
                 vn, ve, vd, 0, 0, 0, 0, 0)
         link.send(msg)
 
-    def _upload_auto(self, points, obs: Observation) -> None:
+    def _upload_auto(self, legs: list[Leg], obs: Observation) -> None:
+        """The legs as one AUTO mission (tasks/api.py: auto_layout), shifted once by the current drift: home, then
+        per leg a DO_CHANGE_SPEED where its speed changes and a NAV_WAYPOINT, or a NAV_LOITER_TIME where it holds.
+        Depths go as altitudes relative to home (the surface)."""
         origin = self.feed.origin
         if origin is None:
             raise TaskFailed("no EKF origin: cannot upload an AUTO mission")
         off = self.drift_offset(obs)
-        items = [mavlink.MAVLink_mission_item_int_message(self.link.target_system, self.link.target_component, 0,
-                                                          mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+        ts, tc = self.link.target_system, self.link.target_component
+        items = [mavlink.MAVLink_mission_item_int_message(ts, tc, 0, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
                                                           mavlink.MAV_CMD_NAV_WAYPOINT, 0, 1, 0, 0, 0, 0,
                                                           int(origin.lat * 1e7), int(origin.lon * 1e7), 0.0, 0)]
-        for seq, (n, e, d) in enumerate(points, start=1):
-            lat, lon = origin.to_latlon(n + off[0], e + off[1])
+        if self._default_speed is None and any(leg.speed is not None for leg in legs):
+            cms = self.link.get_param("WPNAV_SPEED")
+            self._default_speed = cms / 100.0 if cms is not None and math.isfinite(cms) and cms > 0 else math.nan
+        for seq, (what, i) in enumerate(auto_layout(legs), start=1):
+            leg = legs[i]
+            if what == "speed":
+                items.append(mavlink.MAVLink_mission_item_int_message(
+                    ts, tc, seq, mavlink.MAV_FRAME_MISSION, mavlink.MAV_CMD_DO_CHANGE_SPEED, 0, 1,
+                    SPEED_TYPE_GROUND, leg.speed, -1, 0, 0, 0, 0, 0))
+                self._speed = leg.speed
+                continue
+            lat, lon = origin.to_latlon(leg.n + off[0], leg.e + off[1])
+            cmd = mavlink.MAV_CMD_NAV_LOITER_TIME if leg.hold > 0 else mavlink.MAV_CMD_NAV_WAYPOINT
             items.append(mavlink.MAVLink_mission_item_int_message(
-                self.link.target_system, self.link.target_component, seq, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
-                mavlink.MAV_CMD_NAV_WAYPOINT, 0, 1, 0, 0, 0, 0, int(round(lat * 1e7)), int(round(lon * 1e7)),
-                -d, 0))
+                ts, tc, seq, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, cmd, 0, 1, leg.hold, 0, 0, 0,
+                int(round(lat * 1e7)), int(round(lon * 1e7)), -leg.depth, 0))
         self.link.upload_mission(items)
-        self.event("auto_uploaded", items=len(points), shift_n=off[0], shift_e=off[1])
+        self.event("auto_uploaded", items=len(legs), shift_n=off[0], shift_e=off[1])
 
     # ------------------------------------------------------------------ phases
     def preflight(self) -> None:
@@ -307,15 +414,23 @@ class Executor:
         if not self.m.safety.geofence.contains(n, e):
             raise PreflightError(f"{self.m.path}: safety.geofence: the vehicle is outside it at "
                                  f"({n:.1f}, {e:.1f}) m")
+        try:  # every target again, about the vehicle's own origin (at load it may not have been known)
+            check_targets(self.m, self.feed.origin)
+        except MissionError as exc:
+            raise PreflightError(f"{exc} (checked at preflight, about the vehicle's own EKF origin)") from None
         self.event("preflight_ok", position=[n, e], std=self.estimator.position_std())
 
     def run(self) -> int:
         """Fly the mission. Returns the exit code: 0 completed, 1 failed or aborted, 130 interrupted."""
         code = 1
         try:
-            self.event("connect", connection=self.link.connection)
-            self.link.start()
+            self.event("connect", connection=self.link.connection, timeout_s=self.link.connect_timeout)
+            try:
+                self.link.start(heartbeat_timeout=self.link.connect_timeout)
+            except LinkError as exc:
+                raise NeverConnected(str(exc)) from None
             self._t0 = self.link.clock.now()
+            self.connected = True
             self.event("connected", mode=self.link.mode)
             self.preflight()
             self._arm_attempted = True  # from here on, the finish disarms whatever the heartbeats say
@@ -324,6 +439,8 @@ class Executor:
             self.fly_tasks()
             self.outcome = "completed"
             code = 0
+        except NeverConnected as exc:
+            self.outcome = f"{NEVER_CONNECTED}: {exc}"
         except Abort as exc:
             self.outcome = f"aborted: {exc}"
             code = 130 if str(exc).startswith("interrupted") else 1
@@ -339,8 +456,9 @@ class Executor:
     def fly_tasks(self) -> None:
         safety = self.m.safety
         origin = self.feed.origin
-        tasks = [build_task(spec.kind, spec.options, self._context(spec.kind), origin.to_ne) for spec in self.m.tasks]
+        tasks = [build_task(spec.kind, spec.options, self._context(spec.kind), origin) for spec in self.m.tasks]
         self._tasks = tasks
+        self._record_plan(tasks)
         due = self.link.clock.now()
         for i, task in enumerate(tasks):
             self._task = task
@@ -386,11 +504,24 @@ class Executor:
                                 {"t": obs.t, "index": i, "info": _jsonable(cmd.info),
                                  "offset": list(self.drift_offset(obs))})
                 if self.progress:
+                    target = cmd.position
                     self.progress({"task": f"{i + 1}/{len(tasks)} {task.kind}", "t": obs.t,
-                                   "pos": obs.position, "std": math.sqrt(max(obs.position_cov[0, 0],
-                                                                             obs.position_cov[1, 1])),
+                                   "mode": obs.mode, "pos": obs.position,
+                                   "std": math.sqrt(max(obs.position_cov[0, 0], obs.position_cov[1, 1])),
+                                   "to_target": None if target is None else math.hypot(
+                                       target[0] - obs.position[0], target[1] - obs.position[1]),
                                    "loss": obs.loss_percent, "silent": obs.link_silent_s})
+            self._restore_speed()
             self.event("task_done", index=i, kind=task.kind, summary=_jsonable(task.summary()))
+
+    def _record_plan(self, tasks: list[Task]) -> None:
+        """What the mission will fly, for the log's map, 3D view and plots (autonomy/logs/plan.py)."""
+        t = self.link.clock.now()
+        rec = plan.plan_record(self.m.safety.geofence, [(task.kind, task.markers()) for task in tasks], t)
+        self.rec.record("/mission/plan", "murk.MissionPlan", t, rec)
+        self.rec.foxglove("/mission/plan_scene", "foxglove.SceneUpdate", t,
+                          plan.scene_update(rec, stamp(self.rec.log_time_ns(t))))
+        self.rec.foxglove("/mission/plan_geojson", "foxglove.GeoJSON", t, plan.geojson(rec, self.feed.origin))
 
     def _context(self, kind: str) -> TaskContext:
         def emit(name: str, data: dict) -> None:

@@ -1,16 +1,22 @@
 """`murk run`: validate a mission, open the link (or launch the embedded simulator), fly, leave a finished log.
 
 Without --connect the simulator is started on a free loopback port (lockstep or at a speed-up) as a child that
-dies with us even on kill -9 (Linux PR_SET_PDEATHSIG), and is stopped afterwards.
+dies with us even on kill -9 (Linux PR_SET_PDEATHSIG), and is stopped afterwards. Its EKF origin is `--origin`,
+else the home of the mission's first plan, else EMBEDDED_ORIGIN; every target is checked about that origin before
+it starts (with --connect: about `--origin` or the plan's home when given, and at preflight about the vehicle's).
+A learner's `save:` is a file under the log directory, unless `--save` names another path.
 """
 
 from __future__ import annotations
 
 import ctypes
+import dataclasses
 import datetime as dt
+import hashlib
 import ipaddress
 import os
 import re
+import shutil
 import signal
 import subprocess
 import sys
@@ -19,13 +25,23 @@ import time
 from dataclasses import dataclass
 from importlib import metadata
 
+from . import DISTRIBUTION, __version__
+from .connect_help import message as connection_message
 from .executor import KILLED, Executor
+from .gcs_udp import GcsUdp, GcsUdpError
+from .gcs_udp import parse_endpoint as parse_gcs_endpoint
+from .geodesy import Origin
 from .link import Link, LinkError
-from .mission import MissionError, load_mission
-from .recorder import Recorder
+from .logs.live import LiveError, LiveView
+from .logs.live import parse_endpoint as parse_live_endpoint
+from .logs.write import Recorder
+from .mission import Mission, MissionError, check_targets, load_mission
+from .tasks import registry
 from .vehicle_time import FreeTime, LockstepTime
 
 PR_SET_PDEATHSIG = 1
+EMBEDDED_ORIGIN = (-35.363261, 149.165230, 584.0)  # lat, lon, m AMSL: the simulator's default (vehicle_sim CMAC)
+LOG_NAME_CHARS = 64  # of the mission's name in a log's file name (longer: cut, with a hash of the whole)
 
 
 @dataclass
@@ -47,6 +63,12 @@ class RunOptions:
     yes: bool = False
     sim_params: tuple[str, ...] = ()
     quiet: bool = False
+    connect_timeout: float = 30.0  # wall s: for a TCP connect, and then for the vehicle's first heartbeat
+    foxglove: str | None = None  # [HOST:]PORT of the live view (Foxglove WebSocket)
+    gcs_udp: str | None = None  # HOST:PORT of a ground station that watches (QGroundControl)
+    gcs_udp_commands: bool = False  # let that station's commands through to the vehicle
+    origin: tuple[float, ...] | None = None  # lat, lon[, alt]: the EKF origin the targets are checked about
+    save: str | None = None  # where the mission's one learner saves (instead of its save: under log_dir)
 
 
 def _die_with_parent() -> None:
@@ -105,9 +127,11 @@ class SimReport:
         self.done.set()
 
 
-def launch_sim(seed: int, lockstep: bool, speedup: float, params: tuple[str, ...]
+def launch_sim(seed: int, lockstep: bool, speedup: float, params: tuple[str, ...], origin: Origin | None = None
                ) -> tuple[subprocess.Popen, int, SimErrors, SimReport]:
     args = [sys.executable, "-m", "vehicle_sim", "--tcp", "127.0.0.1:0", "--out", "none", "--seed", str(seed)]
+    if origin is not None:
+        args.append(f"--origin={origin.lat!r},{origin.lon!r},{origin.alt!r}")  # "=": a latitude may be negative
     args += ["--lockstep"] if lockstep else ["--speedup", str(speedup)]
     for p in params:
         args += ["--param", p]
@@ -148,7 +172,9 @@ def is_loopback(connection: str) -> bool:
 def log_path(log_dir: str, name: str) -> str:
     os.makedirs(log_dir, exist_ok=True)
     stamp = dt.datetime.now(dt.UTC).strftime("%Y%m%dT%H%M%SZ")
-    safe = re.sub(r"[^A-Za-z0-9_.-]+", "_", name)
+    safe = re.sub(r"[^A-Za-z0-9_.-]+", "_", name).lstrip(".") or "mission"
+    if len(safe) > LOG_NAME_CHARS:  # a file name has at most 255 bytes: cut, and keep long names apart by a hash
+        safe = f"{safe[:LOG_NAME_CHARS - 9]}-{hashlib.sha256(name.encode()).hexdigest()[:8]}"
     path = os.path.join(log_dir, f"{stamp}_{safe}.mcap")
     k = 1
     while os.path.exists(path):
@@ -166,12 +192,17 @@ def _version(pkg: str) -> str:
 
 def run_mission(opts: RunOptions, out=print, err=None) -> RunResult:
     err = err or (lambda s: print(s, file=sys.stderr))
+    connection = None
     try:
-        mission = load_mission(opts.mission)
+        mission = load_mission(opts.mission, origin=Origin(*opts.origin) if opts.origin else None)
+        connection = opts.connect or mission.vehicle.connection
+        if connection is None and mission.origin is None:  # the embedded simulator's own origin
+            mission.origin = Origin(*EMBEDDED_ORIGIN)
+            check_targets(mission, mission.origin)
+        place_saves(mission, opts.log_dir, opts.save)
     except MissionError as exc:
         err(str(exc))
         return RunResult(2, str(exc))
-    connection = opts.connect or mission.vehicle.connection
     embedded = connection is None
     if not embedded and not is_loopback(connection) and not opts.yes:
         s = mission.safety
@@ -186,14 +217,31 @@ def run_mission(opts: RunOptions, out=print, err=None) -> RunResult:
         if answer.strip().lower() not in ("y", "yes"):
             err("not confirmed: nothing was sent")
             return RunResult(1, "not confirmed")
+    try:
+        fox_endpoint = parse_live_endpoint(opts.foxglove) if opts.foxglove else None
+        gcs_endpoint = parse_gcs_endpoint(opts.gcs_udp) if opts.gcs_udp else None
+    except (LiveError, GcsUdpError) as exc:
+        err(f"murk run: {exc}")
+        return RunResult(2, str(exc))
+    live = None
+    if fox_endpoint:
+        try:
+            live = LiveView(*fox_endpoint, name=f"murk: {mission.name}")
+        except LiveError as exc:
+            err(f"murk run: {exc}")
+            return RunResult(1, str(exc))
+        out(f"live view: ws://{live.host}:{live.port} (Foxglove: Open connection, Foxglove WebSocket)")
     lockstep = opts.lockstep
     speedup = opts.speedup or 1.0
     sim = sim_errors = sim_report = None
     if embedded:
         try:
-            sim, port, sim_errors, sim_report = launch_sim(opts.seed, lockstep, speedup, opts.sim_params)
+            sim, port, sim_errors, sim_report = launch_sim(opts.seed, lockstep, speedup, opts.sim_params,
+                                                           mission.origin)
         except LinkError as exc:
             err(f"murk run: {exc}")
+            if live:
+                live.close()
             return RunResult(1, str(exc))
         sim_errors.listen(lambda line: err(f"murk sim: {line}"))
         connection = f"tcp:127.0.0.1:{port}"
@@ -202,19 +250,29 @@ def run_mission(opts: RunOptions, out=print, err=None) -> RunResult:
     meta = {"wall_start": repr(wall_start), "mission": mission.path, "mission_name": mission.name,
             "connection": connection,
             "embedded_sim": str(embedded), "lockstep": str(lockstep), "speedup": str(speedup), "seed": str(opts.seed),
-            "murk": _version("murk"), "pymavlink": _version("pymavlink"), "mcap": _version("mcap"),
+            "murk": __version__, "distribution": f"{DISTRIBUTION} {_version(DISTRIBUTION)}",
+            "pymavlink": _version("pymavlink"), "mcap": _version("mcap"),
             "python": sys.version.split()[0]}
-    rec = Recorder(path, meta, {os.path.basename(mission.path): mission.text.encode()}, wall_start=wall_start)
+    rec = Recorder(path, meta, {os.path.basename(mission.path): mission.text.encode()}, wall_start=wall_start,
+                   live=live)
     try:
         clock = LockstepTime() if lockstep else FreeTime()
         link = Link(connection, sysid=mission.vehicle.sysid, compid=mission.vehicle.compid, clock=clock,
-                    target_system=mission.vehicle.target_system)
-    except LinkError as exc:
+                    target_system=mission.vehicle.target_system, connect_timeout=opts.connect_timeout)
+    except (LinkError, KeyboardInterrupt) as exc:  # the port would not open: nothing happened, so no log
         rec.close()
-        err(f"murk run: {exc}")
+        os.remove(path)
         if sim:
             sim.kill()
-        return RunResult(1, str(exc), path)
+        if live:
+            live.close()
+        if isinstance(exc, KeyboardInterrupt):
+            err("murk run: interrupted while connecting; nothing was sent")
+            return RunResult(130, "interrupted while connecting")
+        err(connection_message(connection, str(exc).removeprefix(f"cannot open {connection!r}: "), [],
+                               opts.connect_timeout))
+        return RunResult(1, f"never connected: {exc}")
+    gcs = GcsUdp(link, *gcs_endpoint, commands=opts.gcs_udp_commands) if gcs_endpoint else None
     progress = None if opts.quiet else _progress_printer(out)
     ex = Executor(mission, link, rec, progress=progress)
     if sim_errors is not None:
@@ -230,6 +288,11 @@ def run_mission(opts: RunOptions, out=print, err=None) -> RunResult:
     finally:
         for s, h in old.items():
             signal.signal(s, h)
+        if gcs is not None:
+            gcs.close()
+            rec.record("/gcs_udp/stats", "murk.GcsUdpStats", link.clock.now(),
+                       {"destination": f"{gcs.dest[0]}:{gcs.dest[1]}", "commands": gcs.commands,
+                        **dataclasses.asdict(gcs.stats)})
         end = link.clock.now()
         link.close()
         if sim is not None:
@@ -241,29 +304,94 @@ def run_mission(opts: RunOptions, out=print, err=None) -> RunResult:
             if sim_report is not None and sim_report.done.wait(2.0) and sim_report.line:
                 rec.log(end, "info", sim_report.line, "sim")  # the vehicle's view of our pilot input
         rec.close()
+        if live is not None:
+            live.close()
     if progress:
-        out("")
+        progress.end()
+    if not ex.connected:
+        said = [text for _, text in link.said]
+        err(connection_message(connection, ex.outcome.partition(": ")[2], said, opts.connect_timeout))
+        out(f"{mission.name}: never connected; nothing was sent but heartbeats")
+        out(f"log: {path} (what the link heard while it waited)")
+        return RunResult(code, ex.outcome, path, ex.stats)
     out(f"{mission.name}: {ex.outcome}; ticks {ex.stats.ticks}, tick latency p50 {ex.stats.percentile(50):.1f} ms "
         f"p99 {ex.stats.percentile(99):.1f} ms, deadline misses {ex.stats.deadline_misses}")
     out(f"log: {path}")
+    out(f"next: murk logs summary {path}")
     if code != 0 and ex.outcome.startswith("aborted"):
         err(f"murk run: {ex.outcome}")
     return RunResult(code, ex.outcome, path, ex.stats)
 
 
-def _progress_printer(out):
-    tty = sys.stdout.isatty()
-    state = {"k": 0}
+def place_saves(mission: Mission, log_dir: str, save: str | None) -> None:
+    """Each learner's `save:` becomes a path under log_dir; `save` (murk run --save) names the file of the
+    mission's one saving task instead. The task writes it only when it finished."""
+    savers = [spec for spec in mission.tasks if registry.get(spec.kind).option("save") is not None]
+    if save is not None:
+        if len(savers) != 1:
+            raise MissionError(mission.path, None, "", f"--save names one learner's file, but the mission has "
+                               f"{len(savers)} tasks that save (kinds with a save option)")
+        savers[0].options = {**savers[0].options, "save": save}
+        return
+    for spec in savers:
+        if spec.options.get("save"):
+            spec.options = {**spec.options, "save": os.path.join(log_dir, spec.options["save"])}
 
-    def show(s: dict) -> None:
-        state["k"] += 1
-        p = s["pos"]
-        line = (f"[{s['task']}] t={s['t']:7.1f} s  pos=({p[0]:6.1f}, {p[1]:6.1f}, {p[2]:4.1f}) m "
-                f"+-{s['std']:.1f} m  link loss {s['loss']:.1f}%  silent {s['silent']:.1f} s")
-        if tty:
-            sys.stdout.write("\r" + line[:150].ljust(150))
-            sys.stdout.flush()
-        elif state["k"] % 10 == 1:
-            out(line)
 
-    return show
+
+
+LINK_OK_S = 1.5  # vehicle s of silence still shown as "link ok" (telemetry arrives several times a second)
+
+
+def progress_line(s: dict, columns: int) -> str:
+    """One line of `murk run`'s progress, at most columns - 1 characters: vehicle time, mode, task, distance to
+    the target, the estimate's spread, the link. The less important parts go first when the terminal is narrow."""
+    silent, loss = s["silent"], s["loss"]
+    link = (f"link silent {silent:.0f} s" if silent > LINK_OK_S
+            else f"link loss {loss:.1f}%" if loss >= 0.05 else "link ok")
+    # (rank, text): the highest rank goes first when the line is too long
+    parts = [(0, f"t {s['t']:7.1f} s"), (4, f"{s.get('mode') or '?':9s}"), (1, f"task {s['task']}")]
+    if s.get("to_target") is not None:
+        parts.append((3, f"{s['to_target']:5.1f} m to target"))
+    parts += [(2, link), (5, f"+-{s['std']:.1f} m")]
+    while len(parts) > 1:
+        line = "  ".join(text for _, text in parts)
+        if len(line) < columns:
+            return line
+        parts.remove(max(parts))
+    return parts[0][1][: max(columns - 1, 1)]
+
+
+class _Progress:
+    """`murk run`'s progress: one line rewritten in place on a terminal (as wide as it is), one line every
+    NON_TTY_EVERY ticks otherwise."""
+
+    NON_TTY_EVERY = 10
+
+    def __init__(self, out, stream=None, columns: int | None = None):
+        self.out = out
+        self.stream = stream or sys.stdout
+        self.tty = self.stream.isatty()
+        self.columns = columns
+        self.k = 0
+        self.shown = False
+
+    def __call__(self, s: dict) -> None:
+        self.k += 1
+        columns = self.columns or shutil.get_terminal_size((80, 24)).columns
+        line = progress_line(s, columns)
+        if self.tty:
+            self.stream.write("\r" + line.ljust(columns - 1))
+            self.stream.flush()
+            self.shown = True
+        elif self.k % self.NON_TTY_EVERY == 1:
+            self.out(line)
+
+    def end(self) -> None:
+        if self.shown:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+def _progress_printer(out, stream=None, columns: int | None = None) -> _Progress:
+    return _Progress(out, stream, columns)

@@ -3,13 +3,12 @@
 import json
 import os
 import subprocess
-import sys
 
 import pytest
+from harness import MURK
 
 from autonomy.mission import MissionError, load_mission
 
-MURK = os.path.join(os.path.dirname(sys.executable), "murk")
 GOOD_TASK = "  - {kind: goto, n: 1, e: 2, depth: 3}\n"
 
 CASES = [
@@ -76,7 +75,7 @@ def test_plan_waypoints_are_read(tmp_path):
     m.write_text("name: x\ntasks:\n  - {kind: survey, plan: s.plan, depth: 3}\n")
     mission = load_mission(str(m))
     wps = mission.tasks[0].options["waypoints"]
-    assert len(wps) == 3 and wps[1]["lat"] == pytest.approx(-35.363161)
+    assert len(wps) == 3 and wps[1].lat == pytest.approx(-35.363161)
 
 
 def test_murk_run_exits_2_with_one_line_and_no_traceback(tmp_path):

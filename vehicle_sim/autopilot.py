@@ -16,6 +16,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from .ap_estimate import ApEstimate, wrap
@@ -24,9 +25,9 @@ from .failsafes import SEV_CRITICAL, SEV_INFO, SEV_WARNING, Actions, Failsafes, 
 from .geodesy import Origin
 from .params import Params
 
-MODES = {"STABILIZE": 0, "ACRO": 1, "ALT_HOLD": 2, "AUTO": 3, "GUIDED": 4, "CIRCLE": 7, "SURFACE": 9,
-         "POSHOLD": 16, "MANUAL": 19, "MOTOR_DETECT": 20, "SURFTRAK": 21}
-MODE_NAMES = {v: k for k, v in MODES.items()}
+MODE_NAMES = dict(mavutil.mode_mapping_sub)  # ArduSub's custom_mode numbers, as pymavlink knows them
+MODE_NAMES.update({20: "MOTOR_DETECT", 21: "SURFTRAK"})  # ArduSub's modes pymavlink's table lacks (ArduSub/mode.h)
+MODES = {name: number for number, name in MODE_NAMES.items()}
 NEEDS_POSITION = {"AUTO", "GUIDED", "POSHOLD", "CIRCLE"}
 SUPPORTED = {"STABILIZE", "ACRO", "ALT_HOLD", "AUTO", "GUIDED", "CIRCLE", "SURFACE", "POSHOLD", "MANUAL", "SURFTRAK"}
 DEPTH_MODES = {"ALT_HOLD", "AUTO", "GUIDED", "CIRCLE", "SURFACE", "POSHOLD", "SURFTRAK"}  # Z/XY control in SYS_STATUS
@@ -614,6 +615,8 @@ class Autopilot:
             return fwd, lat, thr, self._heading_hold(0.0, dt)
         item = self.mission[self.mission_seq]
         if item.command not in NAV_COMMANDS:
+            if item.command == mavlink.MAV_CMD_DO_CHANGE_SPEED and math.isfinite(item.param2) and item.param2 > 0:
+                self.wp_speed = item.param2  # as ArduSub: the horizontal speed of the legs after it
             self._advance()
             fwd, lat, thr = self._goto(est.n, est.e, est.d, dt)
             return fwd, lat, thr, self._heading_hold(0.0, dt)

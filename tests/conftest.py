@@ -67,6 +67,7 @@ SERIAL = (
     "test_runtime_seams.py::test_a_failing_keepalive_is_logged_and_the_mission_goes_on",
     "test_safe_stop.py::test_a_dead_receive_thread_is_noticed_and_the_vehicle_is_disarmed",
     "test_sweep_ray.py::",
+    "test_keepalive_load.py::",  # the demo at 20x under a 2-core burner: load is what it measures
 )
 # The genuinely slow tests (measured: more than ~10 s of wall time each on the 2-core development machine; the
 # numbers are in docs/benchmarks.md). `make test-fast` leaves them out; a test can also mark itself.
@@ -81,6 +82,12 @@ SLOW = (
     "test_executor_e2e.py::test_pilot_input_failsafe", "test_executor_e2e.py::test_link_cut_mid_mission",
     "test_packaging.py::", "test_task_plugins.py::test_the_orbit_plugin_flies",
     "test_plan_flight.py::", "test_mission_hostile.py::test_murk_run_gives_hostile_files",
+    # ArduSub's autotest replayed with its own timings: each flies 60-400 s of vehicle time (the rest of
+    # test_ardusub_conformance.py stays in the fast set)
+    "test_ardusub_conformance.py::test_dive_mission", "test_ardusub_conformance.py::test_motor_thrust_hover",
+    "test_ardusub_conformance.py::test_altitude_hold", "test_ardusub_conformance.py::test_dive_manual",
+    "test_ardusub_conformance.py::test_guided_wp_relative_alt", "test_ardusub_conformance.py::test_guided_pos_vel",
+    "test_ardusub_conformance.py::test_do_reposition",
 )
 
 

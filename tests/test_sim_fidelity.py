@@ -144,7 +144,8 @@ def test_murk_sim_warns_about_wall_time_ground_stations_and_reports_pilot_gaps()
     lines = []
     while not lines or "Ctrl-C" not in lines[-1]:
         lines.append(proc.stdout.readline())
-    proc.send_signal(signal.SIGINT)
+        assert lines[-1], "".join(lines) + proc.stderr.read()  # it exited before saying how to stop it
+    proc.send_signal(signal.SIGINT)  # at once: a Ctrl-C before it serves stops it the same way
     out, _ = proc.communicate(timeout=30)
     banner = "".join(lines)
     assert "warning: vehicle time runs at 10x wall time" in banner and "GCS failsafe" in banner

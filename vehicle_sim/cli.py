@@ -112,6 +112,7 @@ def serve(args: argparse.Namespace, prog: str = "murk sim") -> int:
         server.stop()
 
     signal.signal(signal.SIGTERM, on_term)
+    signal.signal(signal.SIGINT, on_term)  # Ctrl-C stops it the same way, also before it has begun serving
     clock = "lockstep" if args.lockstep else f"speed-up {args.speedup:g}"
     print(f"{prog}: BlueROV2 (ArduSub-like) sysid {int(server.v.p['MAV_SYSID'])}, seed {args.seed}, {clock}")
     for line in server.endpoints():

@@ -23,6 +23,7 @@ import sys
 import traceback
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
@@ -30,6 +31,9 @@ from .autopilot import FORCE_ARM_MAGIC, MODES, SEV_INFO, SEV_WARNING, MissionIte
 from .params import ParamError, Params
 from .telemetry import COMP_AUTOPILOT, MSG_NAMES, Telemetry
 from .vehicle import Vehicle
+
+if TYPE_CHECKING:
+    from .mavlink_server import Peer  # the link a message came on: an opaque token here, passed back to `send`
 
 MISSION_TIMEOUT = 8.0  # s of silence that cancels a mission transfer
 MISSION_RETRY = 1.0  # s between re-requests of a missing item
@@ -74,7 +78,7 @@ class Transfer:
     count: int
     peer: tuple[int, int]
     items: list[MissionItem]
-    route: object = None
+    route: Peer | None = None
     next_seq: int = 0
     last_activity: float = 0.0
     last_request: float = 0.0
@@ -82,14 +86,14 @@ class Transfer:
 
 class GcsMavlink:
     def __init__(self, vehicle: Vehicle, telemetry: Telemetry, send: Callable[..., None]):
-        """`send(msg, comp, always=False, to=None)`: `to` a link to answer on, None for every link."""
+        """`send(msg, comp, always=False, to=None)`: `to` the link to answer on (a Peer), None for every link."""
         self.v = vehicle
         self.ap = vehicle.autopilot
         self.tm = telemetry
         self.send = send
         self.rejected = 0  # hostile or malformed messages refused
         self._reported: dict[str, int] = {}
-        self._route = None  # the link the message being handled came on
+        self._route: Peer | None = None  # the link the message being handled came on
         self.upload: Transfer | None = None
         self.ap.mission = [self._home_item()]
         self.handlers = {
@@ -124,7 +128,7 @@ class GcsMavlink:
     def for_us(self, target_system: int) -> bool:
         return target_system in (0, self.sysid)
 
-    def handle(self, msg: mavlink.MAVLink_message, route=None) -> None:
+    def handle(self, msg: mavlink.MAVLink_message, route: Peer | None = None) -> None:
         """Act on one message; `route` is the link it came on (answers go back there only)."""
         handler = self.handlers.get(msg.get_type())
         if handler is None:
@@ -138,7 +142,7 @@ class GcsMavlink:
         finally:
             self._route = None
 
-    def reply(self, msg: mavlink.MAVLink_message, route=None) -> None:
+    def reply(self, msg: mavlink.MAVLink_message, route: Peer | None = None) -> None:
         """Send an answer to the link the current message came on (or to `route`)."""
         self.send(msg, COMP_AUTOPILOT, to=route if route is not None else self._route)
 

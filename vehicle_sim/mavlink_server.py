@@ -51,13 +51,15 @@ class Stats:
     unpackable: int = 0  # outbound messages with a value no field can carry (dropped, reported on stderr)
 
 
-@dataclass
+@dataclass(eq=False)
 class Peer:
-    """One source of bytes with its own parser: a TCP client, or one address on a UDP socket (`addr`: where an
-    answer to it goes)."""
+    """One link: a TCP client, or one address on the UDP socket, with its own parser. It is what a received message
+    came on and where an answer to it goes (`route` in gcs_mavlink.py): per-link state (the parser; MAVLink 2
+    signing's keys and timestamps, later) lives here. Compared by identity."""
 
     parser: mavlink.MAVLink = field(default_factory=lambda: _parser())
-    addr: tuple | None = None
+    addr: tuple | None = None  # UDP: the address an answer goes to
+    client: TcpClient | None = None  # TCP: the connection an answer goes to
 
 
 def _parser() -> mavlink.MAVLink:
@@ -79,7 +81,7 @@ class TcpClient:
     def __init__(self, sock: socket.socket, addr):
         self.sock = sock
         self.addr = addr
-        self.peer = Peer()
+        self.peer = Peer(client=self)
         self.out = bytearray()
 
 
@@ -103,7 +105,7 @@ class SimServer:
         self.udp_peers: dict[tuple, Peer] = {}
         self._delayed: list[tuple[float, int, bytes, object]] = []  # latency-injected frames and their link
         self._delayed_n = 0
-        self._running = False
+        self._stopping = False  # set by stop(), also before serve_forever has begun
         self._booted = False
         self._announced = (vehicle.autopilot.mode, vehicle.autopilot.armed)
         if tcp is not None:
@@ -136,8 +138,8 @@ class SimServer:
 
     # ------------------------------------------------------------------ outbound
     def send(self, msg: mavlink.MAVLink_message, comp: int = COMP_AUTOPILOT, always: bool = False,
-             to=None) -> None:
-        """Send to every link, or only to `to` (a TcpClient or a UDP Peer: the link a request came on)."""
+             to: Peer | None = None) -> None:
+        """Send to every link, or only to `to` (the link a request came on)."""
         try:
             buf = self.enc.pack(msg, comp)
         except (struct.error, OverflowError, ValueError, TypeError) as exc:  # a value no field can carry: a bug
@@ -157,14 +159,13 @@ class SimServer:
                 return
         self._write(buf, to)
 
-    def _write(self, buf: bytes, to=None) -> None:
-        if isinstance(to, TcpClient):
-            if to in self.clients:
-                to.out += buf
-                self._flush_client(to)
-            return
-        if isinstance(to, Peer):
-            if self.udp is not None and to.addr is not None:
+    def _write(self, buf: bytes, to: Peer | None = None) -> None:
+        if to is not None:  # an answer: only its link, and nowhere if that link has gone
+            if to.client is not None:
+                if to.client in self.clients:
+                    to.client.out += buf
+                    self._flush_client(to.client)
+            elif self.udp is not None and to.addr is not None:
                 try:
                     self.udp.sendto(buf, to.addr)
                 except OSError:
@@ -225,7 +226,7 @@ class SimServer:
             c.out += self.enc.pack(msg)
         self._flush_client(c)
 
-    def _receive(self, peer: Peer, data: bytes, route=None) -> None:
+    def _receive(self, peer: Peer, data: bytes) -> None:
         self.stats.bytes_in += len(data)
         try:
             msgs = peer.parser.parse_buffer(data) or []
@@ -242,9 +243,9 @@ class SimServer:
                 self.stats.unknown_in += 1
                 continue
             self.stats.messages_in += 1
-            self._dispatch(msg, route)
+            self._dispatch(msg, peer)
 
-    def _dispatch(self, msg: mavlink.MAVLink_message, route=None) -> None:
+    def _dispatch(self, msg: mavlink.MAVLink_message, route: Peer | None = None) -> None:
         if msg.get_srcSystem() == int(self.v.p["MAV_SYSID"]):
             return  # our own echo
         if msg.get_type() == "COMMAND_LONG" and msg.command == MAV_CMD_LOCKSTEP:
@@ -273,7 +274,7 @@ class SimServer:
             self._announced = state
             self.send(self.tm.heartbeat())
 
-    def _lockstep_command(self, msg, route=None) -> None:
+    def _lockstep_command(self, msg, route: Peer | None = None) -> None:
         if not self.gcs.for_us(msg.target_system):
             return
         ack = mavlink.MAVLink_command_ack_message
@@ -337,7 +338,7 @@ class SimServer:
         if not data:
             self._drop_client(c)
             return
-        self._receive(c.peer, data, c)
+        self._receive(c.peer, data)
 
     def _udp_read(self) -> None:
         for _ in range(64):
@@ -352,16 +353,15 @@ class SimServer:
                 if len(self.udp_peers) > 64:
                     self.udp_peers.clear()
                 peer = self.udp_peers[addr] = Peer(addr=addr)
-            self._receive(peer, data, peer)
+            self._receive(peer, data)
 
     def serve_forever(self) -> None:
-        self._running = True
         if self.lockstep:
-            while self._running:
+            while not self._stopping:
                 self.poll(0.2)
             return
         clock = FreeClock(self.speedup)
-        while self._running:
+        while not self._stopping:
             target = clock.target(self.v.time)
             started = time.monotonic()
             while self.v.time + DT <= target + 1e-9:
@@ -374,7 +374,7 @@ class SimServer:
             self.poll(min(max(wait, 0.0), 0.05))
 
     def stop(self) -> None:
-        self._running = False
+        self._stopping = True
 
     def close(self) -> None:
         for c in list(self.clients):

@@ -47,6 +47,8 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 if TYPE_CHECKING:
     from .link import Link
 
+MANUAL_HZ = 4.0  # MANUAL_CONTROL frames per vehicle second (Link.keepalive schedules them; link.py re-exports it)
+
 PR_SET_PDEATHSIG = 1
 RT_PRIORITY = 1  # the lowest SCHED_RR priority: above every normal process, below every real-time one
 RT_CPU_LIMIT_US = (200_000, 500_000)  # RLIMIT_RTTIME soft / hard: CPU us without blocking before the kernel stops it
@@ -60,11 +62,14 @@ PAIR_BUFFER = 1 << 20  # bytes asked for on each side of the socket pair (the OS
 
 @dataclass
 class ChildClock:
-    """The child's vehicle clock: the parent's vehicle time at a wall instant, run on at the vehicle's rate."""
+    """The child's vehicle clock: the parent's vehicle time at a wall instant, run on at the vehicle's measured
+    rate (`speedup`); `fastest` is the rate the vehicle may run at (its stated speed-up), which bounds the wall time
+    between two MANUAL_CONTROL frames."""
 
     vehicle: float = 0.0
     wall: float = 0.0
     speedup: float = 1.0
+    fastest: float = 1.0
 
     def now(self) -> float:
         return self.vehicle + (time.monotonic() - self.wall) * self.speedup
@@ -72,9 +77,15 @@ class ChildClock:
     def wall_for(self, vehicle_seconds: float) -> float:
         return vehicle_seconds / self.speedup if self.speedup > 0 else vehicle_seconds
 
-    def anchor(self, vehicle: float, wall: float, speedup: float) -> None:
+    def manual_period_wall(self, vehicle_period: float) -> float:
+        """The longest wall time between two MANUAL_CONTROL frames: `vehicle_period` at the fastest rate."""
+        return vehicle_period / max(self.fastest, self.speedup, 1e-9)
+
+    def anchor(self, vehicle: float, wall: float, speedup: float, fastest: float | None = None) -> None:
         ahead = self.now()
         self.speedup = speedup
+        if fastest is not None:
+            self.fastest = fastest
         self.vehicle, self.wall = vehicle, wall
         if self.now() < ahead:  # never backwards: hold the extrapolation until the parent's clock has caught up
             self.vehicle += ahead - self.now()
@@ -134,7 +145,8 @@ class KeepaliveProcess:
         for sock, opt in ((child_sock, socket.SO_SNDBUF), (parent_sock, socket.SO_RCVBUF)):
             sock.setsockopt(socket.SOL_SOCKET, opt, PAIR_BUFFER)  # room for the reports of a parent that lags
         parent_pid = os.getpid()
-        clock = ChildClock(link.clock.now(), time.monotonic(), link.clock.rate)  # read before: no lock after
+        clock = ChildClock(link.clock.now(), time.monotonic(), link.clock.rate,  # read before: no lock after
+                           link.clock.speedup)
         pid = os.fork()
         if pid == 0:  # the child: never returns
             code = 0
@@ -169,7 +181,7 @@ class KeepaliveProcess:
         now = time.monotonic()
         if now - self._last_clock_push >= CLOCK_PUSH_WALL_S:
             self._last_clock_push = now
-            self.push("clock", link.clock.now(), now, link.clock.rate)
+            self.push("clock", link.clock.now(), now, link.clock.rate, link.clock.speedup)
         conn = link.conn
         if self.kind == "tcp" and getattr(conn, "port", None) is not self._conn_port and conn.port is not None:
             self._conn_port = conn.port
@@ -289,11 +301,16 @@ def _child_main(link: Link, sock: socket.socket, kind: str, parent_pid: int, clo
         if not _send_record(sock, record):
             dropped[0] += 1
 
+    last_manual_wall = [time.monotonic()]
+
     def child_send(msg) -> None:
         frame = bytes(msg.pack(enc))
         enc.seq = (enc.seq + 1) % 256
         writer.write(frame)
-        report(("sent", time.monotonic(), frame, clock.now()))
+        sent = time.monotonic()
+        if msg.get_type() == "MANUAL_CONTROL":
+            last_manual_wall[0] = sent
+        report(("sent", sent, frame, clock.now()))
 
     # the child's own copy of the link: its clock, send path and no listeners (the log is the parent's)
     link.clock = clock
@@ -301,15 +318,20 @@ def _child_main(link: Link, sock: socket.socket, kind: str, parent_pid: int, clo
     link.listeners = []
     link._ka_child = None
     report(("ready", realtime))
+    manual_s = 1.0 / MANUAL_HZ
     while True:
+        period_wall = clock.manual_period_wall(manual_s)
         try:
-            readable, _, _ = select.select([sock], [], [], max(0.002, min(IDLE_WALL_S,
-                                                                          clock.wall_for(0.25 / 4.0))))
+            readable, _, _ = select.select([sock], [], [], max(0.002, min(IDLE_WALL_S, period_wall / 4.0)))
         except InterruptedError:
             readable = []
         if readable:
             if _child_commands(link, sock, clock, writer) == "stop":
                 return
+        if time.monotonic() - last_manual_wall[0] >= clock.manual_period_wall(manual_s):
+            # the vehicle may be running faster than measured (a starved simulator catching up): the sticks go
+            # out at least every 1/MANUAL_HZ of vehicle time at its fastest rate, not only by the measured clock
+            link._next_manual = min(link._next_manual, clock.now())
         try:
             link.keepalive()
         except Exception as exc:  # noqa: BLE001 - a failed send is reported and retried; the child never stops
@@ -341,7 +363,7 @@ def _child_commands(link: Link, sock: socket.socket, clock: ChildClock, writer: 
         elif what == "target":
             link.target_system, link.target_component = rec[1], rec[2]
         elif what == "clock":
-            clock.anchor(rec[1], rec[2], rec[3])
+            clock.anchor(*rec[1:5])
         elif what == "udp":
             for k, v in rec[1].items():
                 setattr(link.conn, k, v)

@@ -32,11 +32,10 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
-from .keepalive import KeepaliveProcess  # noqa: E402
+from .keepalive import MANUAL_HZ, KeepaliveProcess  # noqa: E402
 from .tasks.api import NEUTRAL_STICKS  # noqa: E402
 from .vehicle_time import ClockEvent, FreeTime, VehicleTime  # noqa: E402
 
-MANUAL_HZ = 4.0
 HEARTBEAT_HZ = 1.0
 PILOT_RELEASE_S = 1.0  # vehicle seconds without the other pilot's input before we take the sticks back
 TROUBLE_DETAIL = 5  # tracebacks kept per kind of error the link survives (all are counted)

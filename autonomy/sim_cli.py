@@ -3,7 +3,7 @@
 vehicle_sim imports nothing of ours, and it keeps its argparse parser (`python -m vehicle_sim`, which `murk run`
 launches). This module reads that parser's options (names, types, defaults, help; every vehicle parameter is one)
 and declares the same options to click, so `murk sim --help` looks like the rest of the CLI and shows each default
-once, in the form it is typed (`127.0.0.1:5760`, `-35.363261,149.16523,584`); the parsed values go back to
+once, in the form it is typed (`127.0.0.1:5760`, `-35.363261,149.16523,584.0`); the parsed values go back to
 `vehicle_sim.cli.serve` as the Namespace argparse would have made. An option added to the simulator appears here
 by itself.
 """

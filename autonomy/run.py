@@ -277,11 +277,32 @@ def run_mission(opts: RunOptions, out=print, err=None) -> RunResult:
         return RunResult(code, ex.outcome, path, ex.stats)
     out(f"{mission.name}: {ex.outcome}; ticks {ex.stats.ticks}, tick latency p50 {ex.stats.percentile(50):.1f} ms "
         f"p99 {ex.stats.percentile(99):.1f} ms, deadline misses {ex.stats.deadline_misses}")
+    for task in ex.tasks:
+        line = task.headline()
+        if line:
+            out(f"{task.kind}: {line}")
     out(f"log: {path}")
+    for curve in _learning_curves(path):
+        out(f"learning curve: {curve}")
     out(f"next: murk logs summary {path}")
     if code != 0 and ex.outcome.startswith("aborted"):
         err(f"murk run: {ex.outcome}")
     return RunResult(code, ex.outcome, path, ex.stats)
+
+
+def _learning_curves(path: str) -> list[str]:
+    """The learning-curve PNGs beside the log, for tasks that logged episodes (autonomy/logs/plots.py)."""
+    from .logs.plots import write_learning_curves
+    from .logs.read import LogError, open_log
+
+    try:
+        log = open_log(path)
+    except LogError:
+        return []
+    if not any(t.endswith("/episode") and t.startswith("/learning/") for t in log.topics):
+        return []
+    stem = os.path.splitext(os.path.basename(path))[0]
+    return write_learning_curves(log, os.path.dirname(path) or ".", stem)
 
 
 LINK_OK_S = 1.5  # vehicle s of silence still shown as "link ok" (telemetry arrives several times a second)

@@ -173,6 +173,45 @@ def learning_curve(log: RunLog, task: str, ax) -> dict[str, np.ndarray]:
     return {"reward": reward}
 
 
+def episode_curve(log: RunLog, task: str, ax) -> dict[str, np.ndarray]:
+    """Per episode: its return (sum of rewards) and whether it ended at the goal, coloured by phase
+    (demonstration, learning, evaluation), with the learning episodes' running success rate."""
+    steps = log.messages(f"/learning/{task}/step")
+    episodes = [d for _, d in log.messages(f"/learning/{task}/episode")]
+    ret: dict[int, float] = {}
+    for _, d in steps:
+        ret[d["episode"]] = ret.get(d["episode"], 0.0) + float(d.get("reward") or 0.0)
+    rows = np.array([[d["episode"], ret.get(d["episode"], 0.0), float(d["reached"])] for d in episodes]).reshape(-1, 3)
+    phases = [d.get("phase", "learning") for d in episodes]
+    for phase, colour in (("demonstration", "goldenrod"), ("learning", "tab:blue"), ("evaluation", "tab:green")):
+        sel = np.array([p == phase for p in phases], dtype=bool)
+        if sel.any():
+            ax.plot(rows[sel, 0], rows[sel, 1], "o-", color=colour, ms=4,
+                    label=f"{phase}: reached {int(rows[sel, 2].sum())} of {int(sel.sum())}")
+    ax.set_xlabel("episode")
+    ax.set_ylabel("return (sum of rewards)")
+    ax.set_title(f"{task}: learning curve")
+    if len(rows):
+        ax.legend(fontsize=8)
+    return {"episodes": rows}
+
+
+def write_learning_curves(log: RunLog, out_dir: str, stem: str) -> list[str]:
+    """For each task that logged episodes: OUT_DIR/STEM_learning_<task>.png (episode_curve); the paths."""
+    paths = []
+    for task, topics in learning_topics(log).items():
+        if f"/learning/{task}/episode" not in topics:
+            continue
+        fig, ax = plt.subplots(figsize=(8, 3.5))
+        episode_curve(log, task, ax)
+        path = os.path.join(out_dir, f"{stem}_learning_{task}.png")
+        fig.tight_layout()
+        fig.savefig(path, dpi=100)
+        plt.close(fig)
+        paths.append(path)
+    return paths
+
+
 def hetero_noise_map(log: RunLog, ax) -> dict[str, np.ndarray]:
     """learn_hetero_pg: the last model's predicted std of one fix over the grid it logged, with the fixes."""
     maps = log.messages("/learning/learn_hetero_pg/noise_map")

@@ -48,6 +48,9 @@ class Summary:
         for task in self.tasks:
             out.append(f"task {task.get('index')}: " + ", ".join(f"{k}={_short(v)}" for k, v in task.items()
                                                                    if k != "index"))
+            if "evaluation_reached" in task:  # a learner's greedy evaluation from perturbed starts
+                out.append(f"  evaluation: reached {task['evaluation_reached']} of {task['evaluation_episodes']} "
+                           "from perturbed starts (greedy, judged on the filter's estimate)")
         return out
 
 

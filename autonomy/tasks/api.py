@@ -112,6 +112,10 @@ class Task:
     def summary(self) -> dict[str, Any]:
         return {"kind": self.kind, "done": self.done}
 
+    def headline(self) -> str | None:
+        """One line `murk run` prints after the mission (a learner's evaluation, say); none by default."""
+        return None
+
     def markers(self) -> list[Marker]:
         """What the task plans, drawn in the log before it flies (targets, legs, rings); none by default."""
         return []

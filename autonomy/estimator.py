@@ -6,7 +6,8 @@ State (NED, body frame for velocities):  x = [n, e, d, psi, u, v, w, b_u, b_v]
 Process: constant velocity in the body frame (random-walk accelerations), positions integrate the rotated
 velocity. Measurements: DVL velocity (position delta / time delta) = (u + b_u, v + b_v, w); heading; depth from
 pressure; USBL fix = (n, e, d) with a covariance from the configured model (eq. 6.11, the linear vendor model,
-the fix's reported horiz_accuracy, or a learned model set later), chi-square gated. A USBL fix is measured
+the fix's reported horiz_accuracy, or the learned model autonomy/usbl_noise.py hands over as `learned_sigma`,
+constant_sigma until its first fit), chi-square gated. A USBL fix is measured
 range / 1500 m/s + a processing delay before it arrives: the filter keeps HISTORY_S of measurements with the
 state after each, rewinds to the fix's own time, applies it there and replays what came after (filterpy has no
 such buffer). With neither DVL nor USBL (a real ArduSub without them) it fuses LOCAL_POSITION_NED instead.
@@ -118,7 +119,9 @@ class Estimator:
     def __init__(self, cfg: EstimatorConfig | None = None):
         self.cfg = cfg or EstimatorConfig()
         self.stats = EstimatorStats()
+        # usbl_model "learned": per-axis std (m) at a NED position, set by autonomy/usbl_noise.py once fitted
         self.learned_sigma: Callable[[np.ndarray], float] | None = None
+        self.last_usbl: tuple[float, np.ndarray] | None = None  # (measured at, NED) of the newest fix taken
         self.ekf = _Ekf()
         self.t: float | None = None
         self._init_state()
@@ -264,6 +267,7 @@ class Estimator:
             sigma = self.learned_sigma(self.ekf.x[:3, 0].copy())
         else:
             sigma = usbl_sigma(self.cfg, self.ekf.x[:3, 0] if self._positioned else p)
+        self.last_usbl = (measured_at, p)
         self.add(Measurement(measured_at, "usbl", p, np.full(3, max(sigma, 1e-3))))
 
     def local_position(self, t: float, pos: tuple[float, float, float], sigma: float = 0.3) -> None:

@@ -34,6 +34,7 @@ from .nav_feed import NavFeed
 from .tasks import build_task
 from .tasks.api import NEUTRAL_STICKS, Command, Observation, Task, TaskContext, TaskFailed, UsblReading
 from .tasks.jobs import JobRunner
+from .usbl_noise import LearnedUsblNoise
 
 TICK_S = 1.0
 NEUTRAL_AXES = NEUTRAL_STICKS  # x, y, z, r
@@ -93,6 +94,8 @@ class Executor:
                             plausible_time=lambda t: link.clock.plausible_time(t, HISTORY_S))
         self.stats = TickStats()
         self.jobs = JobRunner(link.clock, lambda level, text: self.rec.log(link.clock.now(), level, text, "jobs"))
+        self.usbl_noise = LearnedUsblNoise(self.estimator, self.jobs, record=self._record_usbl_noise) \
+            if self.estimator.cfg.usbl_model == "learned" else None
         self.stop_requested: str | None = None
         self._inbox: deque[Received] = deque()
         self._inbox_lock = threading.Lock()
@@ -119,6 +122,11 @@ class Executor:
                                     "MISSION_ITEM_REACHED": self._item_reached, "STATUSTEXT": self._statustext,
                                     "SIM_STATE": self._sim_state}
         link.listeners.append(self._on_link)
+
+    @property
+    def tasks(self) -> list[Task]:
+        """The mission's tasks as built (empty until the tasks phase)."""
+        return list(self._tasks)
 
     # ------------------------------------------------------------------ plumbing
     def _on_link(self, rec: Received, direction: str) -> None:
@@ -195,14 +203,24 @@ class Executor:
         self._usbl = UsblReading(rec.vehicle_time, (n, e, origin.alt - msg.alt), float(msg.horiz_accuracy), False)
         self._usbl_new = True
         self.rec.location_fix(rec.vehicle_time, msg.lat / 1e7, msg.lon / 1e7, msg.alt, float(msg.horiz_accuracy) or 1.0)
+        if self.usbl_noise is not None and self.estimator.last_usbl is not None:
+            self.usbl_noise.fix(*self.estimator.last_usbl)
 
     def _took_dvl(self, rec: Received, t: float) -> None:
         msg = rec.msg
         self.rec.record("/sensors/dvl", "murk.Dvl", t, {"t": t, "position_delta": list(msg.position_delta),
                                                         "dt": msg.time_delta_usec / 1e6, "confidence": msg.confidence})
+        if self.usbl_noise is not None:
+            self.usbl_noise.dvl(t, tuple(msg.position_delta))
 
     def _took_depth(self, rec: Received, t: float) -> None:
         self._depth = self.estimator.ekf.x[2, 0]
+
+    def _record_usbl_noise(self, data: dict) -> None:
+        self.rec.record("/estimator/usbl_noise", "murk.UsblNoise", data["t"], data)
+        self.rec.log(data["t"], "info", f"learned USBL noise fit {data['fit']} on {data['pairs']} fix pairs: "
+                     f"sigma {data['sigma_m'][0]:.2f} m at 0 m .. {data['sigma_m'][-1]:.2f} m at "
+                     f"{data['ranges_m'][-1]:g} m", "estimator")
 
     def _local_position(self, rec: Received, t: float) -> None:
         self._ap_pos = (rec.msg.x, rec.msg.y, rec.msg.z)
@@ -264,6 +282,8 @@ class Executor:
         """Wait for the tick due at vehicle time `due`, take in what arrived, observe and record the estimate."""
         self.wait_tick(due)
         self.drain()
+        if self.usbl_noise is not None and not self._finishing:
+            self.usbl_noise.tick(self.link.clock.now())
         obs = self.observe()
         self.record_estimate(obs)
         return obs

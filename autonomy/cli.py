@@ -264,7 +264,7 @@ def reproduce(ctx: click.Context, figure: str | None, list_figures: bool) -> Non
         click.echo("all     every figure in turn")
         ctx.exit(0)
     if figure is None or figure in ("-h", "--help"):
-        from learning.experiments import FIGURES
+        from .reproduce import FIGURES
 
         click.echo(ctx.get_help() + f"\n\nFigures: {', '.join(FIGURES)}, or all (murk reproduce --list).")
         ctx.exit(0 if figure else 2)

@@ -1,4 +1,5 @@
-"""`murk reproduce FIG | all`: run one figure's experiment (learning/experiments/FIG.py) or every figure in turn
+"""`murk reproduce FIG | all`: run one figure's experiment (learning/experiments/FIG.py, or autonomy/experiments/FIG.py
+for a figure that flies the simulated vehicle) or every figure in turn
 on the sweep engine (learning/experiments/sweep, docs/sweeps.md). Exit status: 0 drawn; 1 a sweep that could not
 start, or a figure drawn without some failed trials (or with nothing to draw); 2 an unknown figure or bad option."""
 
@@ -10,8 +11,17 @@ import importlib.util
 import re
 import sys
 
-from learning.experiments import FIGURES
+from learning.experiments import FIGURES as LEARNING_FIGURES
 from learning.experiments.sweep import SweepError, TrialsFailed
+
+# figures that fly the simulated vehicle need autonomy, so they live in autonomy/experiments (learning imports
+# nothing of ours); `murk reproduce` knows both
+VEHICLE_FIGURES = ("fig5_7",)
+FIGURES = LEARNING_FIGURES + VEHICLE_FIGURES
+
+
+def figure_module(figure: str) -> str:
+    return f"autonomy.experiments.{figure}" if figure in VEHICLE_FIGURES else f"learning.experiments.{figure}"
 
 EXIT_INCOMPLETE, EXIT_USAGE = 1, 2
 LIST_WIDTH = 110  # characters of a figure's description in `murk reproduce --list`
@@ -28,7 +38,7 @@ class ReproduceError(RuntimeError):
 def _main(figure: str):
     if figure not in FIGURES:
         raise ReproduceError(f"unknown figure {figure!r} (available: {', '.join(FIGURES)}, or all)", EXIT_USAGE)
-    return importlib.import_module(f"learning.experiments.{figure}").main
+    return importlib.import_module(figure_module(figure)).main
 
 
 def describe_figures() -> list[tuple[str, str]]:
@@ -36,7 +46,7 @@ def describe_figures() -> list[tuple[str, str]]:
     list needs neither torch nor the figure's own dependencies)."""
     out = []
     for figure in FIGURES:
-        spec = importlib.util.find_spec(f"learning.experiments.{figure}")
+        spec = importlib.util.find_spec(figure_module(figure))
         with open(spec.origin, encoding="utf-8") as fh:
             doc = ast.get_docstring(ast.parse(fh.read())) or ""
         paragraph = " ".join(doc.split("\n\n")[0].split())

@@ -53,7 +53,7 @@ def test_version():
 
 
 def test_reproduce_lists_its_figures_and_shows_each_figures_options():
-    from learning.experiments import FIGURES
+    from autonomy.reproduce import FIGURES
 
     out = invoke("reproduce", "--list").output.splitlines()
     assert [ln.split()[0] for ln in out] == [*FIGURES, "all"]

@@ -1,5 +1,7 @@
 """The rings mission (dissertation 5.5.4) on the simulator over MAVLink: a learner that has learned beats its own
-untrained self from the same perturbed starts (judged on truth), and fits off the tick path never miss a deadline."""
+untrained self from the same perturbed starts (judged on truth), fits off the tick path never miss a deadline, the
+run ends with the greedy evaluation `make run` prints, and eight demonstrated transitions (fig5_7) give a value
+that peaks in the goal ring."""
 
 import glob
 import math
@@ -7,11 +9,13 @@ import os
 import subprocess
 
 import numpy as np
-from harness import MURK, fly_mission
+import yaml
+from harness import MISSIONS, MURK, fly_mission, murk, murk_run
 from intervals import wilson
 
 K = 20
 GOAL, RADIUS = (8.0, 0.0), 2.5
+MAX_TRANSITIONS = 400  # what the learning run took before issue 16 (20 episodes of at most 20 ticks)
 BASE = """
 name: {name}
 safety: {{geofence: {{radius: 60}}, max_depth: 10, max_duration: 4000}}
@@ -25,11 +29,24 @@ def run(tmp_path, name, *args, **fmt):
     return fly_mission(tmp_path, name, BASE.format(name=name, **fmt), *args)
 
 
-def reached_on_truth(topics) -> list[bool]:
+def shipped_rings(name: str, **overrides) -> str:
+    """missions/rings.yaml with its learn_spgp task's options overridden (and no save: unless given)."""
+    with open(os.path.join(MISSIONS, "rings.yaml")) as fh:
+        doc = yaml.safe_load(fh)
+    task = doc["tasks"][0]
+    task.pop("save", None)
+    task.update(overrides)
+    doc["name"] = name
+    return yaml.safe_dump(doc, sort_keys=False)
+
+
+def reached_on_truth(topics, phase: str | None = None) -> list[bool]:
     truth = [(t, d["pose"]["position"]["y"], d["pose"]["position"]["x"]) for t, d in topics["/nav/truth"]]
     t0 = topics["/mission/events"][0][0] - topics["/mission/events"][0][1]["t"]
     out = []
     for _, ep in topics["/learning/learn_spgp/episode"]:
+        if phase is not None and ep["phase"] != phase:
+            continue
         inside = [math.hypot(n - GOAL[0], e - GOAL[1]) <= RADIUS for t, n, e in truth
                   if ep["t_start"] <= t - t0 <= ep["t"]]
         out.append(any(inside))
@@ -37,21 +54,54 @@ def reached_on_truth(topics) -> list[bool]:
 
 
 def test_trained_learner_beats_the_untrained_one_from_perturbed_starts(tmp_path):
+    """The shipped rings task learns (seed 0), then flies K greedy episodes from the evaluation seed's perturbed
+    starts; the untrained learner flies the same starts (the starts have their own random stream)."""
     saved = tmp_path / "rings.npz"
-    learn = run(tmp_path, "learn", "--lockstep", episodes=20, seed=0, extra=f"learn: true, save: {saved}")
+    learn = fly_mission(tmp_path, "learn", shipped_rings("learn", seed=0, learn=True, evaluate=K,
+                                                         evaluation_seed=123, save=str(saved)), "--lockstep")
     steps = learn["/learning/learn_spgp/step"]
-    assert len(steps) > 100 and all("value_mean" in d and "value_var" in d for _, d in steps)
+    learned = [d for _, d in steps if d["learned"]]
+    assert 100 < len(learned) <= MAX_TRANSITIONS
+    assert all("value_mean" in d and "value_var" in d for _, d in steps)
     assert os.path.exists(saved)
-    trained = run(tmp_path, "trained", "--lockstep", episodes=K, seed=123, extra=f"learn: false, load: {saved}")
-    untrained = run(tmp_path, "untrained", "--lockstep", episodes=K, seed=123, extra="learn: false")
-    a, b = reached_on_truth(trained), reached_on_truth(untrained)
+    untrained = fly_mission(tmp_path, "untrained", shipped_rings("untrained", seed=123, learn=False, episodes=K,
+                                                                 evaluate=0), "--lockstep")
+    a, b = reached_on_truth(learn, "evaluation"), reached_on_truth(untrained)
     assert len(a) == len(b) == K
+    starts = [[d["start"] for _, d in topics["/learning/learn_spgp/episode"] if d["phase"] == phase]
+              for topics, phase in ((learn, "evaluation"), (untrained, "learning"))]
+    assert starts[0] == starts[1]  # the same perturbed starts
     ci_a, ci_b = wilson(sum(a), K), wilson(sum(b), K)
-    print(f"rings, K={K} perturbed starts: trained {sum(a)}/{K} (95% CI {ci_a[0]:.2f}-{ci_a[1]:.2f}), "
-          f"untrained {sum(b)}/{K} (95% CI {ci_b[0]:.2f}-{ci_b[1]:.2f})")
+    print(f"rings, K={K} perturbed starts after {len(learned)} transitions: trained {sum(a)}/{K} "
+          f"(95% CI {ci_a[0]:.2f}-{ci_a[1]:.2f}), untrained {sum(b)}/{K} (95% CI {ci_b[0]:.2f}-{ci_b[1]:.2f})")
     assert ci_a[0] > ci_b[1]
     # the value maps can be rebuilt from the log: every step logs state, action, reward, value moments
     assert {"state", "action", "reward", "value_mean", "value_var", "next_state"} <= set(steps[0][1])
+
+
+def test_the_run_ends_with_the_greedy_evaluation(tmp_path):
+    """`make run`'s last words: the greedy policy's "reached k of n" and the learning curve's PNG, and `murk logs
+    summary` shows the evaluation too."""
+    m = tmp_path / "short.yaml"
+    m.write_text(shipped_rings("short", episodes=1, max_steps=3, evaluate=2, demonstrate=0))
+    proc, log = murk_run(m, tmp_path / "short", "--lockstep")
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    line = next(ln for ln in proc.stdout.splitlines() if ln.startswith("learn_spgp: greedy policy"))
+    assert " of 2 from perturbed starts" in line and "after 1 learning episodes" in line
+    curve = next(ln for ln in proc.stdout.splitlines() if ln.startswith("learning curve: ")).split(": ", 1)[1]
+    assert curve.endswith("_learning_learn_spgp.png") and os.path.getsize(curve) > 2000
+    summary = murk("logs", "summary", log)
+    assert summary.returncode == 0 and "  evaluation: reached " in summary.stdout and " of 2 " in summary.stdout
+
+
+def test_eight_demonstrated_transitions_give_a_value_highest_in_the_goal_ring():
+    """fig5_7's mechanism: SPGP-Sarsa with m = 2 pseudo inputs on eight demonstrated transitions (lockstep)."""
+    from autonomy.experiments.fig5_7 import DEMO_TRANSITIONS, M, trial, value_peak_in_goal
+
+    r = trial({"policy": "learner", "seed": 0, "evaluate": 0})
+    assert r["transitions"] == DEMO_TRANSITIONS and len(r["Z"]) == M
+    assert value_peak_in_goal(np.array(r["value"]))
+    assert all(u < 1.0 for u in r["update_s"])
 
 
 def test_free_running_rings_with_fits_has_at_most_one_percent_deadline_misses(tmp_path):

@@ -58,7 +58,8 @@ def test_trained_learner_beats_the_untrained_one_from_perturbed_starts(tmp_path)
     starts; the untrained learner flies the same starts (the starts have their own random stream)."""
     saved = tmp_path / "rings.npz"
     learn = fly_mission(tmp_path, "learn", shipped_rings("learn", seed=0, learn=True, evaluate=K,
-                                                         evaluation_seed=123, save=str(saved)), "--lockstep")
+                                                         evaluation_seed=123), "--lockstep",
+                        "--save", str(saved))
     steps = learn["/learning/learn_spgp/step"]
     learned = [d for _, d in steps if d["learned"]]
     assert 100 < len(learned) <= MAX_TRANSITIONS
@@ -120,7 +121,7 @@ def test_replay_of_a_logged_run_reproduces_the_online_learner(tmp_path):
     from learning.spgp_sarsa import SPGPSarsa
 
     saved = tmp_path / "online.npz"
-    run(tmp_path, "online", "--lockstep", episodes=4, seed=5, extra=f"learn: true, fit: true, save: {saved}")
+    run(tmp_path, "online", "--lockstep", "--save", str(saved), episodes=4, seed=5, extra="learn: true, fit: true")
     log_path = glob.glob(str(tmp_path / "online" / "*.mcap"))[0]
     res = replay(open_log(log_path), "learn_spgp")
     online = SPGPSarsa.load(str(saved))

@@ -56,7 +56,7 @@ tasks:
 """
 
 
-def _fly(text: str, folder: str, tag: str, seed: int):
+def _fly(text: str, folder: str, tag: str, seed: int, save: str | None = None):
     from autonomy.logs.read import open_log
     from autonomy.run import RunOptions, run_mission
 
@@ -64,7 +64,7 @@ def _fly(text: str, folder: str, tag: str, seed: int):
     with open(path, "w") as fh:
         fh.write(text)
     res = run_mission(RunOptions(mission=path, lockstep=True, log_dir=os.path.join(folder, tag), seed=seed,
-                                 quiet=True), out=lambda s: None)
+                                 quiet=True, save=save), out=lambda s: None)
     if res.code != 0:
         raise RuntimeError(f"{tag}: {res.outcome}")
     return open_log(res.log)
@@ -111,10 +111,10 @@ def trial(cfg: dict) -> dict:
             return {"policy": "demonstrator", "seed": cfg["seed"], "episodes": episodes_on_truth(log)}
         saved = os.path.join(folder, "learner.npz")
         extra = (f"learn: true, demonstrate: {DEMO_TRANSITIONS}, episodes: 0, evaluate: {cfg['evaluate']}, "
-                 f"evaluation_seed: {EVAL_SEED}, pseudo_input_layout: demonstration, save: {saved}")
+                 f"evaluation_seed: {EVAL_SEED}, pseudo_input_layout: demonstration")
         log = _fly(MISSION.format(tag="learner", seed=cfg["seed"], m=M, extra=extra,
                                   actions=",".join(ACTIONS)), folder, "learner",
-                   cfg["seed"])
+                   cfg["seed"], save=saved)
         learner = SPGPSarsa.load(saved)
     steps = [d for _, d in log.messages("/learning/learn_spgp/step")]
     demo = [d for d in steps if d["phase"] == "demonstration"]

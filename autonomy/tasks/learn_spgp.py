@@ -28,6 +28,7 @@ learner greedily), load, save.
 from __future__ import annotations
 
 import math
+import os
 import time
 from typing import Any
 
@@ -41,7 +42,8 @@ from learning.transition import Transition
 from .api import NEUTRAL_STICKS, Command, Marker, Observation, Task
 from .jobs import Job
 from .perturbed_start import PerturbedStart
-from .registry import BOOL, INT, NUM, NUMBERS, STR, Option, TaskKind, depth, non_negative, positive
+from .places import Target
+from .registry import BOOL, INT, NUM, NUMBERS, STR, Option, TaskKind, depth, non_negative, positive, saved_path
 
 STICKS = {"forward": (600, 0, 500, 0), "backward": (-600, 0, 500, 0), "yaw_left": (0, 0, 500, -1000),
           "yaw_right": (0, 0, 500, 1000), "hold": NEUTRAL_STICKS}  # MANUAL_CONTROL x, y, z, r for one tick
@@ -76,7 +78,8 @@ KIND = TaskKind("learn_spgp", "autonomy.tasks.learn_spgp:LearnSPGP",
     Option("max_steps", INT, 30, check=positive, doc="ticks before an episode is cut"),
     Option("learn", BOOL, True, doc="false: fly a loaded learner greedily"),
     Option("load", STR, doc="a saved learner (.npz) to start from"),
-    Option("save", STR, doc="where to save the learner at the end (.npz)"),
+    Option("save", STR, check=saved_path, doc="where to save the learner when the task finished (.npz), under the "
+           "log directory"),
     Option("pseudo_inputs", INT, 30, check=positive, doc="m"),
     Option("length_scales", NUMBERS, list(LENGTH_SCALES), length=5, check=lambda v, env: None if min(v) > 0 else
            "every length scale must be > 0",
@@ -103,7 +106,8 @@ KIND = TaskKind("learn_spgp", "autonomy.tasks.learn_spgp:LearnSPGP",
     Option("evaluation_seed", INT, 123, doc="the evaluation episodes' perturbed starts"),
     Option("policy", STR, "learner", check=lambda v, env: None if v in POLICIES else
            f"'{v}' is not a policy (allowed: {', '.join(POLICIES)})",
-           doc="learner, or demonstrator: fly the demonstrator throughout (a reference)")))
+           doc="learner, or demonstrator: fly the demonstrator throughout (a reference)")),
+    targets=lambda v, origin: [Target(*v["start"], v["depth"]), Target(*v["goal"], v["depth"])])
 
 
 def fit_job(payload: dict[str, Any]) -> dict[str, Any]:
@@ -408,7 +412,8 @@ class LearnSPGP(Task):
 
     def close(self) -> None:
         save = self.options.get("save")
-        if save and self.learning:
+        if save and self.learning and self.done:  # only what a finished task learned (`murk run` placed the path)
+            os.makedirs(os.path.dirname(save) or ".", exist_ok=True)
             self.learner.save(save)
 
 

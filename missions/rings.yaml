@@ -1,5 +1,6 @@
 # Dissertation 5.5.4 on the simulator: SPGP-Sarsa learns to drive from the start ring to the goal ring at 1 Hz.
-# `make run` flies it and saves the learner; `learn: false` with `load:` flies a saved learner greedily.
+# `make run` flies it, then flies the greedy policy from 20 perturbed starts (`evaluate`: "reached k of n") and saves
+# the learner; `learn: false` with `load:` flies a saved learner greedily.
 # `fit: true` also refits the hyperparameters and pseudo inputs in a separate process after each episode.
 name: rings
 safety:
@@ -22,4 +23,6 @@ tasks:
     seed: 0
     learn: true
     fit: false
+    evaluate: 20           # greedy episodes after learning, from the perturbed starts of evaluation_seed
+    evaluation_seed: 123
     save: rings_spgp.npz   # under the log directory (logs/)

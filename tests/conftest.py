@@ -66,8 +66,7 @@ SERIAL = (
 SLOW = (
     "test_learn_hetero_pg_task.py::", "test_learn_spgp_task.py::test_trained_learner_beats",
     "test_learn_spgp_task.py::test_replay_of_a_logged_run", "test_drive.py::test_drive_20000_steps",
-    "test_learn_spgp_task.py::test_the_run_ends_with_the_greedy_evaluation", "test_usbl_noise.py::test_residual_pairs",
-    "test_usbl_noise.py::test_a_lockstep_mission_with_the_learned_model",
+    "test_learn_spgp_task.py::test_the_run_ends_with_the_greedy_evaluation",
     "test_drive.py::test_an_untrained_learner", "test_executor_e2e.py::test_estimator_beats_dead_reckoning",
     "test_executor_e2e.py::test_lockstep_runs_are_reproducible", "test_distributional.py::test_tabular_qtd_two_state",
     "test_reproduce.py::test_quick_reproduction", "test_reproduce.py::test_figures_3_6", "test_stream_digests.py::",

@@ -1,7 +1,7 @@
 """The rings mission (dissertation 5.5.4) on the simulator over MAVLink: a learner that has learned beats its own
 untrained self from the same perturbed starts (judged on truth), fits off the tick path never miss a deadline, the
 run ends with the greedy evaluation `make run` prints, and eight demonstrated transitions (fig5_7) give a value
-that peaks in the goal ring."""
+that peaks at the goal ring."""
 
 import glob
 import math
@@ -95,13 +95,13 @@ def test_the_run_ends_with_the_greedy_evaluation(tmp_path):
     assert summary.returncode == 0 and "  evaluation: reached " in summary.stdout and " of 2 " in summary.stdout
 
 
-def test_eight_demonstrated_transitions_give_a_value_highest_in_the_goal_ring():
+def test_eight_demonstrated_transitions_give_a_value_highest_at_the_goal_ring():
     """fig5_7's mechanism: SPGP-Sarsa with m = 2 pseudo inputs on eight demonstrated transitions (lockstep)."""
-    from autonomy.experiments.fig5_7 import DEMO_TRANSITIONS, M, trial, value_peak_in_goal
+    from autonomy.experiments.fig5_7 import DEMO_TRANSITIONS, M, trial, value_peak_near_goal
 
     r = trial({"policy": "learner", "seed": 0, "evaluate": 0})
     assert r["transitions"] == DEMO_TRANSITIONS and len(r["Z"]) == M
-    assert value_peak_in_goal(np.array(r["value"]))
+    assert value_peak_near_goal(np.array(r["value"]))
     assert all(u < 1.0 for u in r["update_s"])
 
 

@@ -6,7 +6,8 @@ One repetition (a trial) flies `learn_spgp` (autonomy/tasks/learn_spgp.py) on th
 the goal ring at the pulses' 0.3-0.9 m/s): the demonstrator (from a start facing the goal ring; it drives
 forward, turning back towards the goal when more than 10 deg off) flies DEMO_TRANSITIONS transitions into the
 goal ring while SPGP-Sarsa takes each one online; the m = 2 pseudo inputs are then seated on the
-first and last demonstrated inputs (the `demonstration` layout; the seed plots them on the trajectory) and the
+demonstrated inputs of highest evidence (5.12) among every pair of them (the `demonstration` layout; the seed
+plots them on the trajectory) and the
 hyperparameters stay at the task's initial guess (no evidence maximisation on eight transitions). The greedy
 policy then flies from EVAL_STARTS perturbed starts (+-1 m, heading +-25 deg, evaluation seed 123), each judged on
 the simulator's truth (entering the goal ring within the episode's 20 ticks). The reference is the simulator's own
@@ -15,7 +16,8 @@ task's rewards) per start a Monte-Carlo value of a near-optimal policy for this 
 start: a heading correction, then a straight run).
 
 Claims. "Near-optimal value and policy from 8 transitions" is read as three measurements: (value) the learned value
-map (max over actions, heading towards the goal, surge 0.3 m/s) is highest within the goal ring (in how many
+map (max over actions, heading towards the goal, surge 0.3 m/s) peaks inside the goal ring or within one tick's
+travel (AROUND_GOAL_M) outside it, where the true value of this task peaks (the ring is terminal) (in how many
 repetitions); (policy) the greedy policy's success rate from the 20 starts is not separated from the
 demonstrator's (Fisher's exact test, two-sided, 5%, all repetitions pooled) and its mean discounted return is at
 least NEAR_OPTIMAL of the demonstrator's. "Policy updates take 0.013 +- 7e-4 s" (2.8 GHz i7): our wall time of
@@ -28,6 +30,8 @@ quick-mode budget of 10 s on a loaded machine; its rows say what it did not meas
 
 from __future__ import annotations
 
+import hashlib
+import importlib.util
 import math
 import os
 import tempfile
@@ -42,11 +46,17 @@ EVAL_STARTS, EVAL_SEED = 20, 123
 START, GOAL, RADIUS, DEPTH = (0.0, 0.0), (6.0, 0.0), 2.5, 2.0  # 3.5 m from the start to the goal ring
 GAMMA = 0.9  # the task's discount
 SEED_UPDATE_S = 0.013
+AROUND_GOAL_M = 1.0  # one tick's travel at the pulses' top speed (0.9 m/s): the states that enter the ring next
 NEAR_OPTIMAL = 0.9  # of the demonstrator's mean discounted return
 DEFAULT_REPS, FULL_REPS = 3, 20  # the seed repeated the experiment twenty times
 MAP_SPEED, MAP_RES = 0.3, 33
 MAP_N, MAP_E = (-4.0, 12.0), (-6.0, 6.0)
 ACTIONS = ("forward", "backward", "yaw_left", "yaw_right")  # the seed's: "yaw and translate forward and backward"
+# the sweep engine's cache key hashes only `learning` modules; these decide what a trial flies too, so a hash of
+# them goes into every trial's config (an edit to one recomputes the trials instead of reusing stale ones)
+VEHICLE_CODE = ("autonomy.tasks.learn_spgp", "autonomy.tasks.perturbed_start", "autonomy.estimator",
+                "autonomy.executor", "vehicle_sim.vehicle", "vehicle_sim.dynamics", "vehicle_sim.autopilot",
+                "vehicle_sim.controllers")
 MISSION = """name: fig5_7_{tag}
 safety: {{geofence: {{radius: 60}}, max_depth: 10, max_duration: 4000}}
 finish: hold
@@ -54,6 +64,15 @@ tasks:
   - {{kind: learn_spgp, start: [0, 0], goal: [6, 0], ring_radius: 2.5, depth: 2, max_steps: 20, seed: {seed},
      pseudo_inputs: {m}, heading_jitter_deg: 25, start_jitter: 1.0, actions: "{actions}", {extra}}}
 """
+
+
+def vehicle_code() -> str:
+    """16 hex digits over the sources of VEHICLE_CODE."""
+    h = hashlib.sha256()
+    for name in VEHICLE_CODE:
+        with open(importlib.util.find_spec(name).origin, "rb") as fh:
+            h.update(name.encode() + b"\n" + fh.read().replace(b"\r\n", b"\n"))
+    return h.hexdigest()[:16]
 
 
 def _fly(text: str, folder: str, tag: str, seed: int, save: str | None = None):
@@ -99,7 +118,8 @@ def value_maps(learner, actions: list[str]) -> tuple[np.ndarray, np.ndarray]:
 
 
 def trial(cfg: dict) -> dict:
-    """One repetition: cfg = {"policy": "learner" | "demonstrator", "seed": S, "evaluate": K}."""
+    """One repetition: cfg = {"policy": "learner" | "demonstrator", "seed": S, "evaluate": K} (and vehicle_code,
+    which only keys the cache)."""
     from learning.spgp_sarsa import SPGPSarsa
 
     actions = list(ACTIONS)
@@ -132,10 +152,17 @@ def fisher_two_sided(a: int, n1: int, b: int, n2: int) -> float:
     return float(fisher_exact([[a, n1 - a], [b, n2 - b]])[1])
 
 
-def value_peak_in_goal(vmap: np.ndarray) -> bool:
+def value_peak_distance(vmap: np.ndarray) -> float:
+    """The value map's peak: its distance (m) from the goal ring's centre."""
     ns, es = np.linspace(*MAP_N, MAP_RES), np.linspace(*MAP_E, MAP_RES)
     i, j = np.unravel_index(int(np.argmax(vmap)), vmap.shape)
-    return math.hypot(ns[i] - GOAL[0], es[j] - GOAL[1]) <= RADIUS
+    return math.hypot(ns[i] - GOAL[0], es[j] - GOAL[1])
+
+
+def value_peak_near_goal(vmap: np.ndarray) -> bool:
+    """'Concentrated around the goal': the peak is inside the goal ring or within AROUND_GOAL_M outside it. The
+    ring is terminal (no bootstrap from inside it), so the true value is highest on the states one tick before it."""
+    return value_peak_distance(vmap) <= RADIUS + AROUND_GOAL_M
 
 
 def main(argv: list[str] | None = None) -> list[Claim]:
@@ -148,9 +175,11 @@ def main(argv: list[str] | None = None) -> list[Claim]:
                  full=f"the seed's {FULL_REPS} repetitions (the default runs {DEFAULT_REPS})")
     reps = extra.reps or (1 if args.quick else FULL_REPS if args.full else DEFAULT_REPS)
     evaluate = 0 if args.quick else EVAL_STARTS
-    jobs = [{"policy": "learner", "seed": args.seed + k, "evaluate": evaluate} for k in range(reps)]
+    code = vehicle_code()
+    jobs = [{"policy": "learner", "seed": args.seed + k, "evaluate": evaluate, "vehicle_code": code}
+            for k in range(reps)]
     if not args.quick:
-        jobs.append({"policy": "demonstrator", "seed": args.seed, "evaluate": EVAL_STARTS})
+        jobs.append({"policy": "demonstrator", "seed": args.seed, "evaluate": EVAL_STARTS, "vehicle_code": code})
     res, report = run_trials("fig5_7", trial, [Trial(j, seed=j["seed"]) for j in jobs], args.sweep)
     learned = [r for r in res if r["policy"] == "learner"]
     ref = next((r for r in res if r["policy"] == "demonstrator"), None)
@@ -174,14 +203,17 @@ def main(argv: list[str] | None = None) -> list[Claim]:
 
 
 def _claims(learned: list[dict], ref: dict | None, mode: str, quick: bool) -> list[Claim]:
-    peaks = sum(value_peak_in_goal(np.array(r["value"])) for r in learned)
+    peaks = sum(value_peak_near_goal(np.array(r["value"])) for r in learned)
+    dist = [value_peak_distance(np.array(r["value"])) for r in learned]
     t = [r["transitions"] for r in learned]
     ev = [e for r in learned for e in r["episodes"] if e["phase"] == "evaluation"]
     k, n = sum(e["reached"] for e in ev), len(ev)
     ret = float(np.mean([e["return"] for e in ev])) if ev else float("nan")
     claims = [Claim("Fig. 5.7: from eight transitions 'the highest value is concentrated around the goal'",
-                    f"value-map peak inside the goal ring in {peaks} of {len(learned)} repetitions "
-                    f"(t = {min(t)}..{max(t)} transitions, m = {M})", peaks == len(learned), mode)]
+                    f"value-map peak within {AROUND_GOAL_M:g} m outside the goal ring (or inside it) in {peaks} of "
+                    f"{len(learned)} repetitions (peak {min(dist):.1f}..{max(dist):.1f} m from the goal centre, ring "
+                    f"radius {RADIUS:g} m, start centre {math.dist(START, GOAL):g} m away; t = {min(t)}..{max(t)} "
+                    f"transitions, m = {M})", peaks == len(learned), mode)]
     if ref is not None:
         rk = sum(e["reached"] for e in ref["episodes"])
         rn = len(ref["episodes"])

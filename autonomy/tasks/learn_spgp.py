@@ -27,6 +27,7 @@ learner greedily), load, save.
 
 from __future__ import annotations
 
+import itertools
 import math
 import os
 import time
@@ -55,6 +56,7 @@ PROGRESS_GAIN = 1.0  # reward per metre closed towards the goal
 STEP_COST = 0.1
 GOAL_BONUS = 5.0
 FIT_MAX_ITER = 60
+MAX_Z_SUBSETS = 500  # the demonstration layout scores every m-subset of the demonstrated inputs up to this many
 LENGTH_SCALES = (4.0, 4.0, 0.5, 1.0, 0.7)  # the kernel's initial guess before issue 16
 DEMO_HEADING_DEG = 10.0  # the demonstrator yaws towards the goal until its heading is this close
 START_STREAM = 1  # the perturbed starts' random stream: numpy default_rng([seed, START_STREAM])
@@ -87,7 +89,8 @@ KIND = TaskKind("learn_spgp", "autonomy.tasks.learn_spgp:LearnSPGP",
     Option("pseudo_input_layout", STR, "random", check=lambda v, env: None if v in LAYOUTS else
            f"'{v}' is not a layout (allowed: {', '.join(LAYOUTS)})",
            doc="random: anywhere near the rings; corridor: per action, along the start-goal line at headings "
-               "about the goal's bearing; demonstration: on m of the demonstration's inputs, once it is flown"),
+               "about the goal's bearing; demonstration: on the m demonstrated inputs of highest evidence (5.12), "
+               "once it is flown"),
     Option("actions", STR, ",".join(ACTION_NAMES), check=lambda v, env: _bad_actions(v),
            doc=f"the action set, comma-separated, of {', '.join(ACTION_NAMES)}"),
     Option("epsilon", NUM, 0.1, check=non_negative, doc="exploration while learning"),
@@ -208,13 +211,30 @@ class LearnSPGP(Task):
         return np.stack(rows)
 
     def _seat_on_demonstration(self) -> None:
-        """The demonstration layout: Z on m of the demonstration's inputs, evenly spaced (first and last for m=2);
-        the statistics are rebuilt from the history."""
+        """The demonstration layout: Z on m of the demonstration's inputs, the m-subset with the highest evidence
+        (5.12) at the current hyperparameters (the dissertation learns Z by maximising (5.12); here over the
+        demonstrated inputs only, every subset when there are at most MAX_Z_SUBSETS, else the first m); the
+        statistics are then rebuilt from the history."""
         L = self.learner
         if L.t == 0:
             return
-        idx = np.unique(np.round(np.linspace(0, L.t - 1, L.m)).astype(int))
-        Z = L.X[idx].copy()
+        X = L.X[:L.t].copy()
+        subsets = list(itertools.combinations(range(len(X)), min(L.m, len(X))))
+        if len(subsets) > MAX_Z_SUBSETS or len(X) < L.m:
+            Z = X[:L.m]
+        else:
+            theta = L._pack()
+            n_hyp = L.kernel.n_params + 1
+
+            def evidence(idx: tuple[int, ...]) -> float:
+                th = theta.copy()
+                th[n_hyp:] = X[list(idx)].ravel()
+                try:
+                    return L.log_marginal_likelihood(th)
+                except RuntimeError:  # a subset whose Kmm is not PD (repeated inputs): never chosen
+                    return -math.inf
+
+            Z = X[list(max(subsets, key=evidence))]
         if len(Z) < L.m:  # fewer demonstrated inputs than m: the rest stay where they were
             Z = np.concatenate([Z, L.Z[len(Z):]])
         L.set_hyperparameters(Z=Z)

@@ -15,6 +15,13 @@ value: the demonstrator flown from the same starts (`policy: demonstrator`), its
 task's rewards) per start a Monte-Carlo value of a near-optimal policy for this task (it reaches the ring from every
 start: a heading correction, then a straight run).
 
+The reward. The seed does not give this experiment's reward; its value map peaks at the goal, as the distance-
+and goal-based rewards of its other navigation tasks make it. The rings task's default reward (`reward:
+progress`: metres closed + a bonus on entering) makes the true value nearly flat along the straight run (the
+demonstrator's discounted return from the start ring, ~5.5-6.1, is about what the last step into the ring earns,
+0.9 + 5), so a value "concentrated around the goal" could not appear whatever was learned; fig5_7 flies `reward:
+goal` (0.1 per tick, 5 on entering the goal ring), whose value rises towards the goal.
+
 Claims. "Near-optimal value and policy from 8 transitions" is read as three measurements: (value) the learned value
 map (max over actions, heading towards the goal, surge 0.3 m/s) peaks inside the goal ring or within one tick's
 travel (AROUND_GOAL_M) outside it, where the true value of this task peaks (the ring is terminal) (in how many
@@ -62,7 +69,7 @@ safety: {{geofence: {{radius: 60}}, max_depth: 10, max_duration: 4000}}
 finish: hold
 tasks:
   - {{kind: learn_spgp, start: [0, 0], goal: [6, 0], ring_radius: 2.5, depth: 2, max_steps: 20, seed: {seed},
-     pseudo_inputs: {m}, heading_jitter_deg: 25, start_jitter: 1.0, actions: "{actions}", {extra}}}
+     pseudo_inputs: {m}, heading_jitter_deg: 25, start_jitter: 1.0, actions: "{actions}", reward: goal, {extra}}}
 """
 
 

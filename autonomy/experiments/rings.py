@@ -10,7 +10,8 @@ along the start-goal corridor.
 
     python -m autonomy.experiments.rings [--out DIR] [--configs NAME,...] [--cache DIR]
 
-Each configuration's result is cached as JSON under --cache (one file per configuration, keyed by its overrides),
+Each configuration's result is cached as JSON under --cache (one file per configuration, keyed by its mission text
+and fig5_7's VEHICLE_CODE hash),
 so a stopped run resumes. Writes DIR/rings.csv, DIR/rings.png (successes with Wilson 95% intervals) and prints
 the markdown table docs/results/chapter5_vehicle.md quotes.
 """
@@ -33,12 +34,12 @@ EVAL_STARTS, EVAL_SEED, LEARN_SEED = 20, 123, 0
 CONFIGS: dict[str, dict] = {
     "untrained": {"learn": False, "episodes": EVAL_STARTS, "evaluate": 0, "seed": EVAL_SEED},
     "fit: false (shipped)": {"fit": False},
-    "fit: true, prior weight 1": {"fit": True, "fit_prior_weight": 1.0},
-    "fit: true, no prior (L2 about 0)": {"fit": True, "fit_prior_weight": 0.0},
+    "fit: true (prior weight 1)": {"fit": True, "fit_prior_weight": 1.0},
+    "fit: true (no prior: L2 about 0)": {"fit": True, "fit_prior_weight": 0.0},
     # as fig5_7: a demonstration first (16 transitions, then 19 learning episodes: at most 396 transitions), the
     # pseudo inputs along the start-goal corridor
     "demonstration 16 + corridor Z": {"demonstrate": 16, "episodes": 19, "pseudo_input_layout": "corridor"},
-    "demonstration 16 + corridor Z, fit: true": {"demonstrate": 16, "episodes": 19,
+    "demonstration 16 + corridor Z (fit: true)": {"demonstrate": 16, "episodes": 19,
                                                  "pseudo_input_layout": "corridor", "fit": True},
 }
 GOAL_KEY = 17  # the issue's goal: at least 17 of 20
@@ -107,11 +108,15 @@ def main(argv: list[str] | None = None) -> list[dict]:
     cache = args.cache or os.path.join(args.out, "trials")
     os.makedirs(cache, exist_ok=True)
     rows = []
-    for name in [c.strip() for c in args.configs.split(",")]:
-        if name not in CONFIGS:
-            raise SystemExit(f"rings: unknown configuration {name!r} (known: {', '.join(CONFIGS)})")
+    from .fig5_7 import vehicle_code
+
+    names = [c.strip() for c in args.configs.split(",")]
+    unknown = [n for n in names if n not in CONFIGS]
+    if unknown:
+        raise SystemExit(f"rings: unknown configuration {unknown[0]!r} (known: {', '.join(CONFIGS)})")
+    for name in names:
         text, _ = shipped_rings(CONFIGS[name])
-        key = hashlib.sha256(text.encode()).hexdigest()[:16]
+        key = hashlib.sha256((text + vehicle_code()).encode()).hexdigest()[:16]  # the mission and the code it flies
         path = os.path.join(cache, f"rings_{key}.json")
         if os.path.exists(path):
             with open(path) as fh:

@@ -62,6 +62,7 @@ DEMO_HEADING_DEG = 10.0  # the demonstrator yaws towards the goal until its head
 START_STREAM = 1  # the perturbed starts' random stream: numpy default_rng([seed, START_STREAM])
 PHASES = ("demonstration", "learning", "evaluation")
 POLICIES = ("learner", "demonstrator")
+REWARDS = ("progress", "goal")
 
 
 def _bad_actions(v: str) -> str | None:
@@ -107,6 +108,10 @@ KIND = TaskKind("learn_spgp", "autonomy.tasks.learn_spgp:LearnSPGP",
     Option("evaluate", INT, 0, check=non_negative,
            doc="greedy episodes from perturbed starts after learning: the summary's reached k of n"),
     Option("evaluation_seed", INT, 123, doc="the evaluation episodes' perturbed starts"),
+    Option("reward", STR, "progress", check=lambda v, env: None if v in REWARDS else
+           f"'{v}' is not a reward (allowed: {', '.join(REWARDS)})",
+           doc="progress: PROGRESS_GAIN per metre closed - STEP_COST per tick + GOAL_BONUS on entering the goal "
+               "ring; goal: the same without the progress term (the value then peaks at the goal ring)"),
     Option("policy", STR, "learner", check=lambda v, env: None if v in POLICIES else
            f"'{v}' is not a policy (allowed: {', '.join(POLICIES)})",
            doc="learner, or demonstrator: fly the demonstrator throughout (a reference)")),
@@ -354,7 +359,8 @@ class LearnSPGP(Task):
         demo_done = False
         if self.prev is not None:
             s0, a0, d0 = self.prev
-            r = PROGRESS_GAIN * (d0 - dist) - STEP_COST + (GOAL_BONUS if reached else 0.0)
+            progress = PROGRESS_GAIN * (d0 - dist) if self.options["reward"] == "progress" else 0.0
+            r = progress - STEP_COST + (GOAL_BONUS if reached else 0.0)
             learned = self.learns_now
             t_update = time.perf_counter()
             if learned:

@@ -110,8 +110,12 @@ GEOFENCE_KEYS = {"radius": NUM, "polygon": list}
 LINK_LOSS_KEYS = {"action": STR, "timeout": NUM}
 ESTIMATOR_KEYS = {"usbl_model": STR, "alpha_a": NUM, "alpha_x": NUM, "floor": NUM, "k": NUM, "constant_sigma": NUM,
                   "beacon": list, "processing_delay": NUM, "dvl_sigma": NUM, "heading_sigma_deg": NUM,
-                  "depth_sigma": NUM, "converged_std": NUM, "initial_std": NUM, "gate": BOOL}
+                  "depth_sigma": NUM, "converged_std": NUM, "initial_std": NUM, "gate": BOOL,
+                  "experimental_learned": BOOL}
 USBL_MODELS = ("eq6_11", "linear", "reported", "constant", "learned")
+# usbl_model: learned is refused until it beats a mis-configured model (issue 16; docs/results/vehicle.md)
+LEARNED_REFUSED = ("'learned' does not yet beat a mis-configured eq6_11 (docs/results/vehicle.md); to fly it "
+                   "anyway add experimental_learned: true to estimator")
 
 
 def _positive(ck: Checker, vals: dict, key: str, where: str, allow_zero: bool = False) -> None:
@@ -187,9 +191,12 @@ def load_mission(path: str, origin: Origin | None = None) -> Mission:
                 v = tuple(ck.numbers(node, "estimator.beacon", 3))
             elif key == "usbl_model" and v not in USBL_MODELS:
                 ck.fail(node, "estimator.usbl_model", f"'{v}' is not a model (allowed: {', '.join(USBL_MODELS)})")
-            elif key not in ("gate", "usbl_model") and v <= 0:
+            elif key == "usbl_model" and v == "learned" and not est.get("experimental_learned", (False,))[0]:
+                ck.fail(node, "estimator.usbl_model", LEARNED_REFUSED)
+            elif key not in ("gate", "usbl_model", "experimental_learned") and v <= 0:
                 ck.fail(node, f"estimator.{key}", f"must be > 0, got {v:g}")
-            estimator[key] = v
+            if key != "experimental_learned":
+                estimator[key] = v
 
     finish = "surface"
     if "finish" in top:

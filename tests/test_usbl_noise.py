@@ -5,6 +5,7 @@ sets the covariance of the next USBL fix."""
 import math
 
 import numpy as np
+import pytest
 
 from autonomy.estimator import Estimator, EstimatorConfig
 from autonomy.tasks.jobs import JobResult
@@ -90,3 +91,18 @@ def test_learned_sigma_sets_the_usbl_covariance():
     assert m1.sigma[0] < m0.sigma[0]
     assert est1.position_std() < est0.position_std()  # the tighter fix tightens the filter
     assert est0.last_usbl[0] == 2.0 and np.allclose(est0.last_usbl[1], (3.0, 4.0, 2.0))
+
+
+def test_validation_refuses_learned_with_one_line_until_it_beats_a_misconfigured_model(tmp_path):
+    from autonomy.mission import MissionError, load_mission
+
+    task = "tasks:\n  - {kind: goto, n: 5, e: 0, depth: 2}\n"
+    refused = tmp_path / "refused.yaml"
+    refused.write_text("name: x\nestimator: {usbl_model: learned}\n" + task)
+    with pytest.raises(MissionError) as err:
+        load_mission(str(refused))
+    assert "estimator.usbl_model" in str(err.value) and "experimental_learned" in str(err.value)
+    assert "\n" not in str(err.value)
+    flown = tmp_path / "flown.yaml"
+    flown.write_text("name: x\nestimator: {usbl_model: learned, experimental_learned: true}\n" + task)
+    assert load_mission(str(flown)).estimator == {"usbl_model": "learned"}

@@ -13,7 +13,7 @@ along the start-goal corridor.
 Each configuration's result is cached as JSON under --cache (one file per configuration, keyed by its mission text
 and fig5_7's VEHICLE_CODE hash),
 so a stopped run resumes. Writes DIR/rings.csv, DIR/rings.png (successes with Wilson 95% intervals) and prints
-the markdown table docs/results/chapter5_vehicle.md quotes.
+the markdown table docs/results/vehicle.md quotes.
 """
 
 from __future__ import annotations

@@ -8,7 +8,7 @@ NEES (2 degrees of freedom: 2 is consistent, below is under-confident, above ove
 
     python -m autonomy.experiments.usbl_noise [--out DIR] [--seed S] [--quick]
 
-Writes DIR/usbl_noise.csv and prints the markdown table docs/results/chapter5_vehicle.md quotes.
+Writes DIR/usbl_noise.csv and prints the markdown table docs/results/vehicle.md quotes.
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ SURVEY = [[60, 0], [60, 15], [5, 15], [5, 30], [60, 30]]  # n, e (m); the beacon
 QUICK_SURVEY = [[25, 0], [25, 10]]
 MODELS = {"mis-configured (eq. 6.11 defaults)": "{usbl_model: eq6_11}",
           "true (linear, the simulator's constants)": "{usbl_model: linear, floor: 0.1, k: 0.01}",
-          "learned (heteroscedastic GP)": "{usbl_model: learned}"}
+          "learned (heteroscedastic GP)": "{usbl_model: learned, experimental_learned: true}"}
 MISSION = """name: usbl_{tag}
 safety: {{geofence: {{radius: 150}}, max_depth: 20, max_duration: 3000}}
 params: {{SIM_USBL_MODEL: 1}}

@@ -27,8 +27,8 @@ def quick_all(tmp_path_factory):
 
 
 @pytest.mark.parametrize("figure", ["fig5_2", "fig5_3", "fig5_5", "fig5_6", "fig6_3", "fig6_4", "fig6_5",
-                                    "fig6_6", "fig3_3", "fig3_4", "fig3_5", "fig3_6", "fig3_7", "fig4_5", "fig4_7",
-                                    "fig4_8"])
+                                    "fig6_6", "fig3_3", "fig3_4", "fig3_5", "fig3_6", "fig3_7", "fig8_1", "fig8_3",
+                                    "fig4_5", "fig4_7", "fig4_8"])
 def test_quick_reproduction_writes_png_csv_and_claims(quick_all, figure):
     out, stdout = quick_all
     assert os.path.getsize(out / f"{figure}.png") > 2000
@@ -39,10 +39,12 @@ def test_quick_reproduction_writes_png_csv_and_claims(quick_all, figure):
     assert re.search(r"trials: \d+ computed, \d+ cached, 0 failed", stdout[figure])
 
 
-def test_figures_3_6_and_3_7_share_their_trials(quick_all):
+def test_figures_3_6_3_7_and_8_3_share_their_trials(quick_all):
     _, stdout = quick_all
-    assert re.search(r"ch3_control: 10 trials: 10 computed, 0 cached", stdout["fig3_6"])
-    assert re.search(r"ch3_control: 10 trials: 0 computed, 10 cached", stdout["fig3_7"])
+    assert re.search(r"ch3_control: 20 trials: 20 computed, 0 cached", stdout["fig3_6"])
+    for figure in ("fig3_7", "fig8_3"):
+        assert re.search(r"ch3_control: 20 trials: 0 computed, 20 cached", stdout[figure])
+        assert re.search(r"ch3_control_grid: 2 trials: 0 computed, 2 cached", stdout[figure])
 
 
 def test_unknown_figure_is_a_usage_error():

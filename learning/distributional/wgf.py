@@ -55,6 +55,43 @@ def sinkhorn_divergence(x, y, eps: float = 1e-2, scaling: float = 0.5, sweeps: i
                                                          + sinkhorn(y, y, eps, scaling, sweeps))
 
 
+def sinkhorn_plans(x: np.ndarray, y: np.ndarray, eps: float, scaling: float = 0.5, sweeps: int = 5) -> np.ndarray:
+    """The entropic plans P (B, N, M) between uniform particle sets x (B, N) and y (B, M), numpy, with the same
+    log-domain epsilon-scaling as `sinkhorn` (from the batch's cost scale down to eps)."""
+    n, m = x.shape[-1], y.shape[-1]
+    la, lb = -math.log(n), -math.log(m)
+    C = (x[..., :, None] - y[..., None, :]) ** 2
+    f, g = np.zeros(x.shape), np.zeros(y.shape)
+    e, temps = max(float(C.max()), eps), []
+    while e > eps:
+        temps.append(e)
+        e *= scaling
+    for t in temps + [eps]:
+        for _ in range(sweeps):
+            M = (f[..., :, None] - C) / t + la
+            mx = M.max(-2, keepdims=True)
+            g = -t * (mx[..., 0, :] + np.log(np.exp(M - mx).sum(-2)))
+            M = (g[..., None, :] - C) / t + lb
+            mx = M.max(-1, keepdims=True)
+            f = -t * (mx[..., 0] + np.log(np.exp(M - mx).sum(-1)))
+    return np.exp((f[..., :, None] + g[..., None, :] - C) / eps + la + lb)
+
+
+def envelope_divergence(x, y, eps: float, scaling: float = 0.5, sweeps: int = 5):
+    """A surrogate of the Sinkhorn divergence S(x, y) for gradient steps in x (torch, batched (B, N)): with the
+    plans P (x to y) and Q (x to itself) solved without autograd (sinkhorn_plans), <P, C(x, y)> - <Q, C(x, x)> / 2
+    has the gradient of S in x at the solved potentials (Danskin's envelope theorem: d OT / d x_i =
+    2 sum_j P_ij (x_i - y_j)), so no graph runs through the Sinkhorn iterations. Its value is not S (the entropy
+    terms and OT(y, y) are left out): use it to step, not to report."""
+    torch = _torch()
+    xn, yn = x.detach().numpy(), y.detach().numpy()
+    P = torch.from_numpy(sinkhorn_plans(xn, yn, eps, scaling, sweeps))
+    Q = torch.from_numpy(sinkhorn_plans(xn, xn, eps, scaling, sweeps))
+    cxy = ((x[..., :, None] - y[..., None, :]) ** 2 * P).sum((-2, -1))
+    cxx = ((x[..., :, None] - x[..., None, :]) ** 2 * Q).sum((-2, -1))
+    return cxy - 0.5 * cxx
+
+
 def exact_w2_squared(x: np.ndarray, y: np.ndarray) -> float:
     """W2^2 between two equal-size uniform 1-D particle sets: the mean squared gap of the sorted samples."""
     return float(np.mean((np.sort(x) - np.sort(y)) ** 2))
@@ -115,14 +152,18 @@ def qr_step(z: np.ndarray, tz: np.ndarray, tau: np.ndarray, alpha: float) -> np.
 
 
 class TabularWGF:
-    """Algorithm 2 with tabular particles z(s, a) (N each), target a* greedy on the mean (line 4)."""
+    """Algorithm 2 with tabular particles z(s, a) (N each), target a* greedy on the mean (line 4). Each update is
+    one proximal step (3.11) solved in numpy (prox1d.py: the same loss as prox_step, warm-started Sinkhorn
+    potentials and their envelope gradient), annealing the temperature from eps_start (None: the cost's scale)
+    down to eps by the factor `scaling`."""
 
     def __init__(self, n_states: int, n_actions: int, n: int = 16, gamma: float = 1.0, h: float = 1.0,
                  eps: float = 1e-2, lr: float = 0.2, max_steps: int = 50, tol: float = 1e-8, init: float = 0.0,
-                 spread: float = 1e-3, seed: int = 0):
+                 spread: float = 1e-3, seed: int = 0, eps_start: float | None = None, scaling: float = 0.5):
         rng = np.random.default_rng(seed)
         self.z = init + spread * rng.standard_normal((n_states, n_actions, n))  # distinct particles
         self.gamma, self.h, self.eps, self.lr, self.max_steps, self.tol = gamma, h, eps, lr, max_steps, tol
+        self.eps_start, self.scaling = eps_start, scaling
 
     def atoms(self, s: int) -> np.ndarray:
         return self.z[s]
@@ -131,7 +172,8 @@ class TabularWGF:
         from ..persistence import save_npz
 
         save_npz(path, "tabular_wgf", {"gamma": self.gamma, "h": self.h, "eps": self.eps, "lr": self.lr,
-                                       "max_steps": self.max_steps, "tol": self.tol}, z=self.z)
+                                       "max_steps": self.max_steps, "tol": self.tol, "eps_start": self.eps_start,
+                                       "scaling": self.scaling}, z=self.z)
 
     @classmethod
     def load(cls, path: str) -> TabularWGF:
@@ -139,17 +181,21 @@ class TabularWGF:
 
         meta, arr = load_npz(path, "tabular_wgf")
         ns, na, n = arr["z"].shape
-        q = cls(ns, na, n, meta["gamma"], meta["h"], meta["eps"], meta["lr"], meta["max_steps"], meta["tol"])
+        q = cls(ns, na, n, meta["gamma"], meta["h"], meta["eps"], meta["lr"], meta["max_steps"], meta["tol"],
+                eps_start=meta.get("eps_start"), scaling=meta.get("scaling", 0.5))
         q.z = arr["z"]
         return q
 
     def update(self, s: int, a: int, r: float, s2: int, done: bool) -> ProxResult:
+        from .prox1d import prox_step as prox_step_np
+
         if done:
             tz = np.full(self.z.shape[2], float(r))
         else:
             a_star = int(np.argmax(self.z[s2].mean(1)))
             tz = r + self.gamma * self.z[s2, a_star]
-        res = prox_step(self.z[s, a], tz, self.h, self.eps, self.lr, self.max_steps, self.tol)
+        res = prox_step_np(self.z[s, a], tz, self.h, self.eps, self.lr, self.max_steps, self.tol,
+                           eps_start=self.eps_start, scaling=self.scaling)
         self.z[s, a] = res.z
         return res
 
@@ -158,8 +204,9 @@ class TabularQR:
     """The quantile-regression baseline with the same interface (tau_i midpoints, one step per update)."""
 
     def __init__(self, n_states: int, n_actions: int, n: int = 16, gamma: float = 1.0, alpha: float = 0.1,
-                 init: float = 0.0):
-        self.z = np.full((n_states, n_actions, n), float(init))
+                 init: float = 0.0, spread: float = 0.0, seed: int = 0):
+        rng = np.random.default_rng(seed)
+        self.z = init + spread * rng.standard_normal((n_states, n_actions, n))
         self.tau = (2.0 * np.arange(n) + 1.0) / (2.0 * n)
         self.gamma, self.alpha = gamma, alpha
 
@@ -187,6 +234,9 @@ class TabularQR:
         self.z[s, a] = qr_step(self.z[s, a], tz, self.tau, self.alpha)
 
 
+NETWORK_SCALING, NETWORK_SWEEPS = 0.3, 3  # the network's Sinkhorn schedule per minibatch update
+
+
 class NetworkDistributional:
     """Particles from a two-layer, 256-unit network: obs -> (n_actions, N), trained on replayed minibatches either
     with the WGF proximal loss (`inner` Adam steps on S(z_theta, z_0) + 2 h F(z_theta), z_0 the network's output
@@ -196,7 +246,8 @@ class NetworkDistributional:
     def __init__(self, obs_dim: int, n_actions: int, n: int = 16, loss: str = "wgf", gamma: float = 0.99,
                  lr: float = 1e-3, h: float = 1.0, eps: float = 0.5, inner: int = 2, sync: int = 200, seed: int = 0):
         """eps is in squared return units: returns here reach tens, and a coarser schedule (scaling 0.3, 3 sweeps
-        per temperature) keeps a minibatch update near 15 ms instead of ~90 ms at eps = 0.01."""
+        per temperature) keeps a minibatch update cheap. The proximal term steps by its envelope gradient
+        (envelope_divergence: the plans solved in numpy, no autograd graph through the Sinkhorn iterations)."""
         torch = _torch()
         if loss not in ("wgf", "qr"):
             raise ValueError("loss must be wgf or qr")
@@ -241,7 +292,8 @@ class NetworkDistributional:
             return self.net(torch.as_tensor(obs, dtype=torch.float32)[None]).reshape(self.n_actions, self.n).numpy()
 
     def update(self, s, a, r, s2, done) -> float:
-        """One update on a minibatch (arrays of B transitions); returns the last loss."""
+        """One update on a minibatch (arrays of B transitions); returns the last loss (for WGF the envelope
+        surrogate's value, which steps like the proximal loss but is not its value)."""
         torch = _torch()
         s, s2 = torch.as_tensor(s, dtype=torch.float32), torch.as_tensor(s2, dtype=torch.float32)
         a = torch.as_tensor(a, dtype=torch.long)
@@ -257,7 +309,7 @@ class NetworkDistributional:
             z = self.net(s).reshape(B, self.n_actions, self.n)[torch.arange(B), a]
             if self.loss == "wgf":
                 zd = z.double()
-                loss = (sinkhorn_divergence(zd, z0, self.eps, 0.3, 3)
+                loss = (envelope_divergence(zd, z0, self.eps, NETWORK_SCALING, NETWORK_SWEEPS)
                         + 2.0 * self.h * potential(zd, tz.double())).mean()
             else:  # quantile regression (pinball) loss, mean over targets and batch, sum over atoms
                 u = tz[:, None, :] - z[:, :, None]

@@ -1,79 +1,105 @@
-"""Fig. 3.4: how well quantile regression (QR) and WGF particles recover the first two moments of a Gaussian
-mixture (appendix 8.1.1), for 5, 10, 20 and 50 atoms.
+"""Fig. 3.4: how well quantile regression (QR) and WGF recover the first two moments of a five-component Gaussian
+mixture (3.8.1, appendix 8.1.1), for 5, 10, 20 and 50 atoms (ch3_regression.py: the mixture, the stream, the two
+learners).
 
-The mixture: the seed lists six means and six stds for "five components"; murk takes the first five (ERRATA):
-means (-5, -3, 0, 5, 6), stds (1, 2, 1, 2, 1), equal weights (mean 0.6, std 4.42). Both learners see the same
-stream: K rounds of N fresh samples (N = the atom count). QR takes one quantile step per sample (alpha = 0.05 x
-the mixture's std, the usual constant step); WGF takes one proximal step (3.11) per round towards the round's
-samples (h = 0.5, eps = 0.01, at most 50 gradient steps). Error: the RMSE over trials of the particles' mean and std
-from the mixture's.
+The seed's claim: "Our data shows there to be no statistical difference between QR and WGF regression", from 100
+independent trials. Step sizes are tuned alike: each method's step on the same grid GRID (QR: alpha / the
+mixture's std; WGF: h, at the minimum temperature EPS), chosen per atom count by TUNE_TRIALS tuning trials (seeds
+apart from the evaluation's) as the grid value with the least mean squared moment error (mean and std errors
+summed). Then TRIALS evaluation trials per method and atom count, both methods on the same streams.
+
+The test, per moment and atom count: the per-trial absolute errors, WGF minus QR, paired t-test (Holm over the
+four atom counts) and TOST with margin MARGIN x the mixture's std. A row holds if no difference is significant
+and every atom count is equivalent within the margin; does not hold if a difference is significant; else not
+separated.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from ..distributional.wgf import prox_step, qr_step
-from .common import Claim, finish, parse
+from . import claim_tests as T
+from .ch3_regression import ROUNDS, TRUE_MEAN, TRUE_STD, regression_trial, rmse
+from .common import Claim, finish, parse, write_csv
 from .sweep import Trial, run_trials
 
-MEANS = np.array([-5.0, -3.0, 0.0, 5.0, 6.0])
-STDS = np.array([1.0, 2.0, 1.0, 2.0, 1.0])
-TRUE_MEAN = float(MEANS.mean())
-TRUE_STD = float(np.sqrt(np.mean(STDS ** 2 + MEANS ** 2) - TRUE_MEAN ** 2))
+ATOMS = (5, 10, 20, 50)
+GRID = (0.01, 0.03, 0.1, 0.3, 1.0)
+EPS = 0.25  # beta^-1: the appendix's minimum temperature (8.1.3; Fig. 8.1 ablates it)
+TRIALS, TUNE_TRIALS = 100, 10
+TUNE_SEED = 50_000
+MARGIN = 0.1  # x the mixture's std (0.44 return units): the equivalence margin on the mean absolute error
+METHODS = ("qr", "wgf")
 
 
-def sample(rng: np.random.Generator, n: int) -> np.ndarray:
-    k = rng.integers(len(MEANS), size=n)
-    return rng.normal(MEANS[k], STDS[k])
-
-
-def trial(job) -> dict:
-    n, rounds, seed, max_steps = job
-    import torch
-
-    torch.set_num_threads(1)  # tiny tensors: intra-op threads only cost
-    rng = np.random.default_rng(seed)
-    tau = (2.0 * np.arange(n) + 1.0) / (2.0 * n)
-    qr = np.zeros(n)
-    wgf = 1e-3 * rng.standard_normal(n)
-    for _ in range(rounds):
-        y = sample(rng, n)
-        for yi in y:
-            qr = qr_step(qr, np.array([yi]), tau, 0.05 * TRUE_STD)
-        wgf = prox_step(wgf, y, h=0.5, eps=1e-2, max_steps=max_steps).z
-    return {"n": n, "seed": seed, "qr_mean": qr.mean(), "qr_std": qr.std(), "wgf_mean": wgf.mean(),
-            "wgf_std": wgf.std()}
+def tune_score(rs: list[dict]) -> float:
+    return float(np.mean([r["mean_err"] ** 2 + r["std_err"] ** 2 for r in rs]))
 
 
 def main(argv: list[str] | None = None) -> list[Claim]:
     args = parse("fig3_4", argv, __doc__)
-    atoms, trials, rounds, max_steps = ([5, 10], 2, 5, 8) if args.quick else ([5, 10, 20, 50], 30, 40, 30)
-    mode = f"{'quick' if args.quick else 'full'}, {trials} trials, {rounds} rounds"
-    jobs = [(n, rounds, args.seed + 1000 * n + k, max_steps) for n in atoms for k in range(trials)]
-    res, report = run_trials("fig3_4", trial, [Trial(j, seed=j[2]) for j in jobs], args.sweep)
+    atoms, grid, trials, tune_trials, rounds = ((5, 10), (0.1, 1.0), 3, 2, 5) if args.quick else \
+        (ATOMS, GRID, TRIALS, TUNE_TRIALS, ROUNDS)
+    kind = "quick" if args.quick else "full" if args.full else "default"
+    mode = f"{kind}, {trials} trials per method and atom count, {rounds} rounds; steps tuned on {tune_trials} " \
+           f"trials per grid value"
+    tune = [(m, n, g, EPS, rounds, 50, TUNE_SEED + 1000 * n + k) for m in METHODS for n in atoms for g in grid
+            for k in range(tune_trials)]
+    tres, treport = run_trials("fig3_4_grid", regression_trial, [Trial(j, seed=j[-1]) for j in tune], args.sweep)
+    chosen = {}
+    grid_rows = []
+    for m in METHODS:
+        for n in atoms:
+            scores = {g: tune_score([r for r in tres if r["method"] == m and r["n"] == n and r["step"] == g])
+                      for g in grid}
+            chosen[m, n] = min(scores, key=scores.get)
+            grid_rows += [[m, n, g, s, int(g == chosen[m, n])] for g, s in scores.items()]
+    jobs = [(m, n, chosen[m, n], EPS, rounds, 50, args.seed + 1000 * n + k) for m in METHODS for n in atoms
+            for k in range(trials)]
+    res, report = run_trials("fig3_4", regression_trial, [Trial(j, seed=j[-1]) for j in jobs], args.sweep)
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 2, figsize=(9, 3.6))
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
     rows, claims = [], []
-    for name, idx in (("mean", 0), ("std", 1)):
-        truth = (TRUE_MEAN, TRUE_STD)[idx]
-        for method, style in (("qr", "s--"), ("wgf", "o-")):
-            rmse = [float(np.sqrt(np.mean([(r[f"{method}_{name}"] - truth) ** 2 for r in res if r["n"] == n])))
-                    for n in atoms]
-            axes[idx].plot(atoms, rmse, style, label=method.upper())
-            rows += [[name, method, n, v] for n, v in zip(atoms, rmse, strict=True)]
-        axes[idx].set_xlabel("atoms")
-        axes[idx].set_ylabel(f"RMSE of the {name}")
-        axes[idx].legend()
-    for name in ("mean", "std"):
-        q = [v for m, meth, _, v in rows if m == name and meth == "qr"]
-        w = [v for m, meth, _, v in rows if m == name and meth == "wgf"]
-        claims.append(Claim(f"WGF estimates the {name} more accurately than QR",
-                            "RMSE WGF / QR by atoms " + ", ".join(f"{n}: {a:.2f}/{b:.2f}" for n, a, b in
-                                                                 zip(atoms, w, q, strict=True)),
-                            bool(np.mean(w) < np.mean(q)), mode))
-    return finish("fig3_4", args.out, fig, ["moment", "method", "atoms", "rmse"], rows, claims, [report])
+    for ax, moment in zip(axes, ("mean", "std"), strict=True):
+        pos = np.arange(len(atoms))
+        comps, parts = [], []
+        for k, (m, dx) in enumerate(zip(METHODS, (-0.18, 0.18), strict=True)):
+            errs = [[abs(r[f"{moment}_err"]) for r in res if r["method"] == m and r["n"] == n] for n in atoms]
+            if all(len(e) > 0 for e in errs):
+                parts_v = ax.violinplot(errs, positions=pos + dx, widths=0.32, showmedians=True)
+                for b in parts_v["bodies"]:
+                    b.set_facecolor(f"C{k}")
+            ax.plot([], [], color=f"C{k}", label=f"{m.upper()} (steps " + ", ".join(
+                f"{chosen[m, n]:g}" for n in atoms) + ")")
+            rows += [[moment, m, n, chosen[m, n], rmse([r for r in res if r["method"] == m and r["n"] == n], moment)]
+                     for n in atoms]
+        for n in atoms:
+            by_seed = {m: {r["seed"]: abs(r[f"{moment}_err"]) for r in res if r["method"] == m and r["n"] == n}
+                       for m in METHODS}
+            seeds = sorted(set(by_seed["qr"]) & set(by_seed["wgf"]))
+            if len(seeds) < 2:
+                continue
+            c = T.difference([by_seed["wgf"][s] for s in seeds], [by_seed["qr"][s] for s in seeds], paired=True)
+            comps.append(c)
+            q = rmse([r for r in res if r["method"] == "qr" and r["n"] == n], moment)
+            w = rmse([r for r in res if r["method"] == "wgf" and r["n"] == n], moment)
+            parts.append(f"{n}: RMSE WGF {w:.3f} / QR {q:.3f}, |err| WGF - QR {c.text()}")
+        ax.set_xticks(pos, [str(n) for n in atoms])
+        ax.set_xlabel("atoms")
+        ax.set_ylabel(f"|error| of the {moment} (truth {TRUE_MEAN if moment == 'mean' else TRUE_STD:.2f})")
+        ax.legend(fontsize=7)
+        margin = MARGIN * TRUE_STD
+        verdict = T.no_difference_verdict(comps, margin) if comps else T.TIE
+        claims.append(Claim(f"3.8.1 (Fig. 3.4): \"no statistical difference between QR and WGF regression\" in the "
+                            f"{moment}", "by atoms " + "; ".join(parts) + f" (paired t, Holm; TOST margin "
+                            f"{margin:.2f})", verdict == T.HOLDS, mode, verdict))
+    import os
+
+    os.makedirs(args.out, exist_ok=True)
+    write_csv(os.path.join(args.out, "fig3_4_grid.csv"), ["method", "atoms", "step", "tune_mse", "chosen"], grid_rows)
+    return finish("fig3_4", args.out, fig, ["moment", "method", "atoms", "step", "rmse"], rows, claims,
+                  [treport, report])
 
 
 if __name__ == "__main__":

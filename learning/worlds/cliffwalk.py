@@ -10,7 +10,7 @@ the start (a fall, counted). Actions 0 up, 1 right, 2 down, 3 left; moves off th
   path (13 steps: -13) have exactly equal expected return (ERRATA: as printed they do not).
 - `fall` (section 3.8.2): the classic rewards, plus a 5% chance that a step from a cell next to the cliff (row 2,
   columns 1..10) falls in regardless of the action.
-Episodes end at the goal or after MAX_STEPS (500) steps; gamma = 1.
+Episodes end at the goal or after `horizon` steps (MAX_STEPS = 500, appendix 8.1.5); gamma = 1.
 """
 
 from __future__ import annotations
@@ -42,10 +42,12 @@ class CliffWalk:
     n_states = ROWS * COLS
     n_actions = 4
 
-    def __init__(self, variant: str = "modified", bottom_std: float = BOTTOM_STD):
+    def __init__(self, variant: str = "modified", bottom_std: float = BOTTOM_STD, horizon: int = MAX_STEPS):
         if variant not in ("modified", "fall", "classic"):
             raise ValueError("variant must be modified, fall or classic")
-        self.variant, self.bottom_std = variant, bottom_std
+        if horizon < 1:
+            raise ValueError("horizon must be at least 1 step")
+        self.variant, self.bottom_std, self.horizon = variant, bottom_std, horizon
         self.rng = np.random.default_rng()
         self.pos = START
         self.steps = 0
@@ -75,14 +77,14 @@ class CliffWalk:
         if is_cliff(r, c):
             self.falls += 1
             self.pos = START
-            return index(*START), -100.0, False, self.steps >= MAX_STEPS, {"fall": True}
+            return index(*START), -100.0, False, self.steps >= self.horizon, {"fall": True}
         if self.variant == "modified" and on_bottom_path(r, c):
             rew = float(np.clip(self.rng.normal(-1.0, self.bottom_std), -10.0, 10.0))
         else:
             rew = self.expected_reward(r, c)
         self.pos = (r, c)
         done = self.pos == GOAL
-        return index(r, c), rew, done, self.steps >= MAX_STEPS and not done, {"fall": False}
+        return index(r, c), rew, done, self.steps >= self.horizon and not done, {"fall": False}
 
     def optimal_values(self) -> np.ndarray:
         """Q* (n_states, 4) of the expected rewards by value iteration (gamma = 1, the goal absorbing)."""

@@ -25,11 +25,19 @@ ATOMS, TRIALS = 10, 50
 
 
 def main(argv: list[str] | None = None) -> list[Claim]:
-    args = parse("fig8_1", argv, __doc__)
+    import argparse
+
+    pre = argparse.ArgumentParser(prog="murk reproduce fig8_1", add_help=False)
+    pre.add_argument("--trials", type=int, default=None)
+    extra, rest = pre.parse_known_args(argv)
+    if extra.trials is not None and extra.trials < 2:
+        pre.error("--trials must be at least 2")
+    args = parse("fig8_1", rest, __doc__ + f"\nAlso: --trials N (per cell; default {TRIALS}).")
     temps, steps, trials, rounds = ((0.1, 0.9), (0.1, 1.0), 2, 4) if args.quick else \
-        (TEMPERATURES, STEPS, TRIALS, ROUNDS)
+        (TEMPERATURES, STEPS, extra.trials or TRIALS, ROUNDS)
     kind = "quick" if args.quick else "full" if args.full else "default"
-    mode = f"{kind}, {trials} trials per cell, {ATOMS} atoms, {rounds} rounds"
+    mode = f"{kind}, {trials} trials per cell" + ("" if args.quick or trials == TRIALS else f" (the seed's {TRIALS})") \
+        + f", {ATOMS} atoms, {rounds} rounds"
     jobs = [("wgf", ATOMS, h, e, rounds, 50, args.seed + k) for e in temps for h in steps for k in range(trials)]
     res, report = run_trials("fig8_1", regression_trial, [Trial(j, seed=j[-1]) for j in jobs], args.sweep)
     cell = {(e, h): [r for r in res if r["eps"] == e and r["step"] == h] for e in temps for h in steps}

@@ -12,9 +12,11 @@ dropped and counted; a zero time field is stamped at receipt.
 
 from __future__ import annotations
 
+import logging
 import math
 import os
 import struct
+import sys
 import threading
 import time
 import traceback
@@ -27,6 +29,7 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
+from .tasks.api import NEUTRAL_STICKS  # noqa: E402
 from .vehicle_time import ClockEvent, FreeTime, VehicleTime  # noqa: E402
 
 MANUAL_HZ = 4.0
@@ -37,16 +40,45 @@ STALL_S = 0.2  # wall s a partial frame may wait for its next byte
 RECEIVE_THREAD, KEEPALIVE_THREAD = "murk-link-rx", "murk-link-tx"
 DECODE_ERRORS = (mavlink.MAVError, struct.error, ValueError, TypeError, IndexError, OverflowError, UnicodeError)
 LOCKSTEP_CMD = mavlink.MAV_CMD_USER_1
+
 FORCE_ARM_MAGIC, FORCE_DISARM_MAGIC = 2989, 21196  # ArduPilot's param2 values that skip the (pre-)arm checks
-MODES = {"STABILIZE": 0, "ACRO": 1, "ALT_HOLD": 2, "AUTO": 3, "GUIDED": 4, "CIRCLE": 7, "SURFACE": 9,
-         "POSHOLD": 16, "MANUAL": 19}
-MODE_NAMES = {v: k for k, v in MODES.items()}
+MODE_NAMES = dict(mavutil.mode_mapping_sub)  # ArduSub's custom_mode numbers, as pymavlink knows them
+MODES = {name: number for number, name in MODE_NAMES.items()}
 GCS_LIKE = {mavlink.MAV_TYPE_GCS, mavlink.MAV_TYPE_ONBOARD_CONTROLLER, mavlink.MAV_TYPE_GIMBAL,
             mavlink.MAV_TYPE_ADSB, mavlink.MAV_TYPE_CAMERA}
 
 
 class LinkError(RuntimeError):
     """Something a person should read: the vehicle did not answer, refused, or the connection string is wrong."""
+
+
+# pymavlink reports connection retries and reconnects with print() ("[Errno 111] Connection refused sleeping",
+# "EOF on TCP socket", "Attempting reconnect"). They go to this logger instead of the user's terminal: each Link
+# keeps what was said while it lived (Link.said), for the run's log and for the message of a failed connection.
+PYMAVLINK_LOG = logging.getLogger("pymavlink")
+PYMAVLINK_LOG.setLevel(logging.INFO)
+PYMAVLINK_LOG.propagate = False
+SAID_KEPT = 64  # pymavlink's last lines a Link keeps
+RECONNECT_RETRIES = 3  # TCP connects tried after a connection drops (one a second); the first connect: connect_timeout
+
+
+def _pymavlink_print(*args, sep: str | None = " ", end: str | None = "\n", file=None, flush: bool = False) -> None:
+    if file is not None and file is not sys.stdout:  # not one of its console notices: leave it alone
+        print(*args, sep=sep, end=end, file=file, flush=flush)
+        return
+    PYMAVLINK_LOG.info((" " if sep is None else sep).join(str(a) for a in args))
+
+
+mavutil.print = _pymavlink_print  # a module global shadows the builtin for mavutil's own calls
+
+
+class _Said(logging.Handler):
+    def __init__(self, lines: deque[tuple[float, str]]):
+        super().__init__(logging.INFO)
+        self.lines = lines
+
+    def emit(self, record: logging.LogRecord) -> None:
+        self.lines.append((time.time(), record.getMessage()))
 
 
 @dataclass
@@ -121,8 +153,13 @@ class _Waiter:
 
 class Link:
     def __init__(self, connection: str, sysid: int = 255, compid: int = 191, clock: VehicleTime | None = None,
-                 target_system: int = 1, target_component: int = 1, baud: int = 115200):
+                 target_system: int = 1, target_component: int = 1, baud: int = 115200,
+                 connect_timeout: float = 30.0):
         self.connection = connection
+        self.connect_timeout = connect_timeout  # wall s: for a TCP connect, and then for the first heartbeat
+        self.said: deque[tuple[float, str]] = deque(maxlen=SAID_KEPT)  # (wall time, what pymavlink printed)
+        self._said = _Said(self.said)
+        PYMAVLINK_LOG.addHandler(self._said)
         self.sysid, self.compid = sysid, compid
         self.target_system, self.target_component = target_system, target_component
         self.clock = clock if clock is not None else FreeTime()  # vehicle time, and how to wait on it
@@ -133,7 +170,7 @@ class Link:
         self.armed = False
         self.system_status = 0
         self.pilot_override = False
-        self.manual_axes = (0, 0, 500, 0)  # x, y, z, r
+        self.manual_axes = NEUTRAL_STICKS  # x, y, z, r
         self._pilot_seen_at = -math.inf
         self._send_lock = threading.Lock()
         self._waiters: list[_Waiter] = []
@@ -162,9 +199,16 @@ class Link:
         try:
             self.conn = mavutil.mavlink_connection(device, baud=baud, source_system=sysid,
                                                    source_component=compid, dialect="ardupilotmega",
-                                                   autoreconnect=True)
+                                                   autoreconnect=True, retries=max(1, math.ceil(connect_timeout)))
+        except ModuleNotFoundError as exc:  # pymavlink imports pyserial only for a serial port
+            PYMAVLINK_LOG.removeHandler(self._said)
+            raise LinkError(f"cannot open {connection!r}: a serial link needs pyserial (no module {exc.name!r}): "
+                            "pip install 'murk-marine[serial]'") from None
         except Exception as exc:  # pymavlink raises OSError, ValueError, serial errors...
+            PYMAVLINK_LOG.removeHandler(self._said)
             raise LinkError(f"cannot open {connection!r}: {exc}") from None
+        if hasattr(self.conn, "retries"):  # TCP: later reconnects (autoreconnect) try as pymavlink does by default
+            self.conn.retries = RECONNECT_RETRIES
 
     # ------------------------------------------------------------------ lifecycle
     def start(self, heartbeat_timeout: float = 30.0) -> mavlink.MAVLink_message:
@@ -210,6 +254,7 @@ class Link:
             self.conn.close()
         except OSError as exc:  # closing a socket the vehicle already dropped
             self._trouble("closing the connection", exc)
+        PYMAVLINK_LOG.removeHandler(self._said)
 
     # ------------------------------------------------------------------ receiving
     def _receive_loop(self) -> None:
@@ -370,23 +415,6 @@ class Link:
     def keepalive_running(self) -> bool:
         return any(t.name == KEEPALIVE_THREAD and t.is_alive() for t in self._threads)
 
-    def wait_for(self, pred, timeout: float = 3.0, nudge: Callable[[], None] | None = None):
-        """Block until a message after this call satisfies pred (wall timeout); returns it or None."""
-        w = _Waiter(pred)
-        with self._waiters_lock:
-            self._waiters.append(w)
-        try:
-            deadline = time.monotonic() + timeout
-            while time.monotonic() < deadline:
-                if w.event.wait(0.25):
-                    return w.msg
-                if nudge is not None:
-                    nudge()
-            return None
-        finally:
-            with self._waiters_lock:
-                self._waiters.remove(w)
-
     def request(self, msg, pred, timeout: float = 1.5, retries: int = 3, advance: bool = True):
         """Send msg and wait for the answer pred picks, re-sending up to `retries` times. Before a re-send the
         clock may let vehicle time pass (`advance`: in lockstep an answer held back by latency comes only when the
@@ -414,6 +442,16 @@ class Link:
             self.conn.mav.send(msg)
             self.stats.sent += 1
         self._tell_listeners(Received(msg, self.clock.now(), time.time()), "out")
+
+    def send_raw(self, data: bytes) -> None:
+        """Frames from elsewhere (a ground station murk relays for) to the vehicle, as they came."""
+        with self._send_lock:
+            self.conn.write(data)
+
+    def pilot_input_seen(self) -> None:
+        """Another ground station's pilot has the sticks (seen on a relayed link): ours stop, the task pauses."""
+        self._pilot_seen_at = self.clock.now()
+        self.pilot_override = True
 
     def keepalive(self) -> None:
         """Heartbeat at 1 Hz and MANUAL_CONTROL at MANUAL_HZ of vehicle time, whatever the vehicle is doing."""

@@ -5,13 +5,11 @@ import glob
 import math
 import os
 import subprocess
-import sys
 
 import numpy as np
+from harness import MURK, fly_mission
 from intervals import wilson
-from logread import fly_mission
 
-MURK = os.path.join(os.path.dirname(sys.executable), "murk")
 K = 20
 GOAL, RADIUS = (8.0, 0.0), 2.5
 BASE = """
@@ -40,7 +38,7 @@ def reached_on_truth(topics) -> list[bool]:
 
 def test_trained_learner_beats_the_untrained_one_from_perturbed_starts(tmp_path):
     saved = tmp_path / "rings.npz"
-    learn = run(tmp_path, "learn", "--lockstep", episodes=20, seed=0, extra=f"learn: true, save: {saved}")
+    learn = run(tmp_path, "learn", "--lockstep", "--save", str(saved), episodes=20, seed=0, extra="learn: true")
     steps = learn["/learning/learn_spgp/step"]
     assert len(steps) > 100 and all("value_mean" in d and "value_var" in d for _, d in steps)
     assert os.path.exists(saved)
@@ -67,12 +65,12 @@ def test_free_running_rings_with_fits_has_at_most_one_percent_deadline_misses(tm
 
 
 def test_replay_of_a_logged_run_reproduces_the_online_learner(tmp_path):
-    from autonomy.logs import open_log
-    from autonomy.replay import replay
+    from autonomy.logs.read import open_log
+    from autonomy.logs.replay import replay
     from learning.spgp_sarsa import SPGPSarsa
 
     saved = tmp_path / "online.npz"
-    run(tmp_path, "online", "--lockstep", episodes=4, seed=5, extra=f"learn: true, fit: true, save: {saved}")
+    run(tmp_path, "online", "--lockstep", "--save", str(saved), episodes=4, seed=5, extra="learn: true, fit: true")
     log_path = glob.glob(str(tmp_path / "online" / "*.mcap"))[0]
     res = replay(open_log(log_path), "learn_spgp")
     online = SPGPSarsa.load(str(saved))
@@ -92,7 +90,7 @@ def test_replay_of_a_logged_run_reproduces_the_online_learner(tmp_path):
     # the value maps `murk logs plot` draws are the online learner's, evaluated independently here
     import matplotlib.pyplot as plt
 
-    from autonomy.log_plots import spgp_value_maps
+    from autonomy.logs.plots import spgp_value_maps
     from learning.kernels import Featurizer
 
     fig, (a1, a2) = plt.subplots(1, 2)

@@ -37,12 +37,23 @@ def tune_score(rs: list[dict]) -> float:
 
 
 def main(argv: list[str] | None = None) -> list[Claim]:
-    args = parse("fig3_4", argv, __doc__)
+    import argparse
+
+    pre = argparse.ArgumentParser(prog="murk reproduce fig3_4", add_help=False)
+    pre.add_argument("--trials", type=int, default=None)
+    pre.add_argument("--tune-trials", type=int, default=None)
+    extra, rest = pre.parse_known_args(argv)
+    for flag, v in (("--trials", extra.trials), ("--tune-trials", extra.tune_trials)):
+        if v is not None and v < 2:
+            pre.error(f"{flag} must be at least 2")
+    args = parse("fig3_4", rest, __doc__ + f"\nAlso: --trials N (per method and atom count; default {TRIALS}), "
+                 f"--tune-trials N (per grid value; default {TUNE_TRIALS}).")
     atoms, grid, trials, tune_trials, rounds = ((5, 10), (0.1, 1.0), 3, 2, 5) if args.quick else \
-        (ATOMS, GRID, TRIALS, TUNE_TRIALS, ROUNDS)
+        (ATOMS, GRID, extra.trials or TRIALS, extra.tune_trials or TUNE_TRIALS, ROUNDS)
     kind = "quick" if args.quick else "full" if args.full else "default"
+    reduced = not args.quick and (trials, tune_trials) != (TRIALS, TUNE_TRIALS)
     mode = f"{kind}, {trials} trials per method and atom count, {rounds} rounds; steps tuned on {tune_trials} " \
-           f"trials per grid value"
+           f"trials per grid value" + (f" (the protocol's {TRIALS} / {TUNE_TRIALS})" if reduced else "")
     tune = [(m, n, g, EPS, rounds, 50, TUNE_SEED + 1000 * n + k) for m in METHODS for n in atoms for g in grid
             for k in range(tune_trials)]
     tres, treport = run_trials("fig3_4_grid", regression_trial, [Trial(j, seed=j[-1]) for j in tune], args.sweep)

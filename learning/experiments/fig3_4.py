@@ -28,7 +28,7 @@ GRID = (0.01, 0.03, 0.1, 0.3, 1.0)
 EPS = 0.25  # beta^-1: the appendix's minimum temperature (8.1.3; Fig. 8.1 ablates it)
 TRIALS, TUNE_TRIALS = 100, 10
 TUNE_SEED = 50_000
-MARGIN = 0.1  # x the mixture's std (0.44 return units): the equivalence margin on the mean absolute error
+MARGIN = 0.1  # x the mixture's std (0.46 return units): the equivalence margin on the mean absolute error
 METHODS = ("qr", "wgf")
 
 

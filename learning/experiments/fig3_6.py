@@ -9,7 +9,8 @@ interval over trials. The claim rows test 3.8.3's words about Fig. 3.6 (tests: c
 - "the WGF method learns the quickest": the per-trial mean return over all episodes (the area under the learning
   curve), WGF minus QR, under SSD and under epsilon-greedy (Holm over the two);
 - (3.1, the Fig. 3.6 caption) SSD preserves the risk-neutral policy's performance: the last 10 episodes' return,
-  SSD vs epsilon-greedy per learner, Welch and TOST with margin 2 (return units; an optimal episode returns -13).
+  SSD vs epsilon-greedy per learner, paired on the seed (both policies' trial k share its starts, exploration draws
+  and initial atoms), t-test and TOST with margin 2 (return units; an optimal episode returns -13).
 """
 
 from __future__ import annotations
@@ -86,18 +87,21 @@ def claims_for(res, mode: str, episodes: int) -> list[Claim]:
                             + " (Welch, Holm)", verdict == T.HOLDS, mode, verdict))
 
     comps, parts = [], []
-    for lr in C.LEARNERS:
-        s = [np.mean(r["returns"][-10:]) for r in C.select(res, lr, "ssd")]
-        e = [np.mean(r["returns"][-10:]) for r in C.select(res, lr, "egreedy")]
-        if len(s) >= 2 and len(e) >= 2:
-            c = T.difference(s, e)
+    for lr in C.LEARNERS:  # paired on the seed: a trial's seed fixes its starts, exploration draws and atoms
+        last = {b: {r["seed"]: np.mean(r["returns"][-10:]) for r in C.select(res, lr, b)} for b in ("ssd", "egreedy")}
+        seeds = sorted(set(last["ssd"]) & set(last["egreedy"]))
+        if len(seeds) >= 2:
+            s, e = [last["ssd"][k] for k in seeds], [last["egreedy"][k] for k in seeds]
+            c = T.difference(s, e, paired=True)
             comps.append(c)
-            parts.append(f"{lr.upper()}: SSD {np.mean(s):.1f}, epsilon-greedy {np.mean(e):.1f}, SSD - eps {c.text()}")
+            same = sum(a == b for a, b in zip(s, e, strict=True))
+            parts.append(f"{lr.upper()}: SSD {np.mean(s):.1f}, epsilon-greedy {np.mean(e):.1f}, SSD - eps {c.text()}, "
+                         f"identical in {same} of {len(seeds)} trials")
     if comps:
         verdict = T.no_difference_verdict(comps, RETURN_MARGIN)
         claims.append(Claim("3.1 / Fig. 3.6 caption: SSD preserves the expected performance of the risk-neutral "
                             "policy (\"realize the same final solution\")", "return over the last 10 episodes: "
-                            + "; ".join(parts) + f" (Welch, Holm; TOST margin {RETURN_MARGIN})",
+                            + "; ".join(parts) + f" (paired t on the shared seeds, Holm; TOST margin {RETURN_MARGIN})",
                             verdict == T.HOLDS, mode, verdict))
     return claims
 

@@ -95,7 +95,7 @@ def main(argv: list[str] | None = None) -> list[Claim]:
             comps.append(c)
             q = rmse([r for r in res if r["method"] == "qr" and r["n"] == n], moment)
             w = rmse([r for r in res if r["method"] == "wgf" and r["n"] == n], moment)
-            parts.append(f"{n}: RMSE WGF {w:.3f} / QR {q:.3f}, |err| WGF - QR {c.text()}")
+            parts.append(f"{n}: RMSE WGF {w:.3f} / QR {q:.3f}, abs err WGF - QR {c.text()}")
         ax.set_xticks(pos, [str(n) for n in atoms])
         ax.set_xlabel("atoms")
         ax.set_ylabel(f"|error| of the {moment} (truth {TRUE_MEAN if moment == 'mean' else TRUE_STD:.2f})")

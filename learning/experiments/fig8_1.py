@@ -74,7 +74,7 @@ def main(argv: list[str] | None = None) -> list[Claim]:
             claims.append(Claim(f"3.8.1 / 8.1.2 (Fig. 8.1): \"Ablations informed the parameterization of the proximal "
                                 f"loss\": {name} matters for the {moment}",
                                 f"at {at}: RMSE from {line[lo]:.3f} ({name} = {values[lo]:g}) to {line[hi]:.3f} "
-                                f"({name} = {values[hi]:g}); |err| worst - best {c.text()} (Welch); best cell "
+                                f"({name} = {values[hi]:g}); abs err worst - best {c.text()} (Welch); best cell "
                                 f"beta^-1 = {temps[bi]:g}, h = {steps[bj]:g}", verdict == T.HOLDS, mode, verdict))
     return finish("fig8_1", args.out, fig, ["moment", "beta_inv", "h", "rmse"], rows, claims, [report])
 

@@ -2,10 +2,11 @@
 Algorithm 4) with no episodic resets.
 
 Each step the behaviour policy takes action 0 with probability 0.7, the learner updates action a's atoms towards
-r + gamma * (the target policy's atoms at the next observation), and the target policy (greedy, SSD or
+r + gamma * (the target policy's atoms at the next observation), or towards r alone when the step arrives at a goal
+vertex (the target's return ends there, section 4.1; the stream goes on), and the target policy (greedy, SSD or
 tolerance-SSD) only chooses a'. The loop is learning/distributional/continual.run, shared with the chapter-4
-experiments; this module adds the log, the progress bar, loading and saving. The step size halves every HALVE_EVERY
-steps; every EVAL_EVERY steps a counterfactual evaluation runs the target policy in a separate world instance from
+experiments; this module adds the log, the progress bar, loading and saving. Step size, start value and halving
+interval: the ones fig4_4 picked (continual.LINEAR_ALPHA, ATOM_INIT, HALVE_EVERY); every EVAL_EVERY steps a counterfactual evaluation runs the target policy in a separate world instance from
 the evaluation start (at most 1,000 steps, discounted return, ending at a goal vertex). Taxi protocol (4.1): now
 and then a request for a goal arrives; the robot stops learning, follows the target policy until it reaches a goal
 (or 1,000 steps pass), then goes back to the behaviour policy and learning. The learner sees only the 131,073-dim
@@ -41,10 +42,12 @@ class DriveConfig:
     atoms: int = 32
     policy: str = "greedy"  # the target policy: greedy | ssd | tolerance
     margin: float = 0.05  # tolerance-SSD's margin (return units)
-    alpha: float = 0.5  # step size per observation: divided by the mean number of active features
+    alpha: float = continual.LINEAR_ALPHA  # step size per observation: divided by the number of active features
+    init: float = continual.ATOM_INIT  # where every atom starts (through the bias feature)
+    halve_every: int = continual.HALVE_EVERY  # steps between halvings of the step size
     seed: int = 0
     log_path: str | None = None
-    load: str | None = None  # start from a saved learner (LinearQTD.save) instead of -1/(1 - gamma)
+    load: str | None = None  # start from a saved learner (LinearQTD.save) instead of `init`
     save: str | None = None  # save the learner at the end
     progress: bool = True
 
@@ -62,7 +65,7 @@ class DriveResult:
 
 def evaluate(q: LinearQTD, cfg: DriveConfig, town: RoadNetwork, seed: int) -> tuple[float, int, bool]:
     """The counterfactual evaluation: the target policy in a separate world instance (continual.evaluate)."""
-    return continual.evaluate(q, town, cfg.policy, cfg.margin, seed, GAMMA)
+    return continual.evaluate(q, town, cfg.policy, cfg.margin, seed, GAMMA)[:3]
 
 
 class _LogSink:
@@ -97,7 +100,7 @@ def drive(cfg: DriveConfig) -> DriveResult:
         if q.dim != OBS_DIM or q.n_actions != 2 or q.n_atoms != cfg.atoms:
             raise ValueError(f"{cfg.load}: a learner of {q.n_atoms} atoms over {q.dim} features, not this drive's")
     else:
-        q = continual.pessimistic_learner(OBS_DIM, 2, cfg.atoms, GAMMA, active, cfg.alpha)
+        q = continual.linear_learner(OBS_DIM, 2, cfg.atoms, GAMMA, active, cfg.alpha, cfg.init)
     Q = world.value_iteration()
     res = DriveResult(optimal_return=float(Q[world.start].max()), log_path=cfg.log_path)
     rec = _open_log(cfg)
@@ -118,8 +121,8 @@ def drive(cfg: DriveConfig) -> DriveResult:
         from tqdm import tqdm
 
         bar = tqdm(total=cfg.steps, unit="step", desc=f"murk drive ({cfg.policy})", mininterval=0.5)
-    sched = continual.Schedule(cfg.steps, evaluate_every=EVAL_EVERY, eval_seed=lambda step: cfg.seed * 7919 + step,
-                               taxi_every=TAXI_EVERY)
+    sched = continual.Schedule(cfg.steps, halve_every=cfg.halve_every, evaluate_every=EVAL_EVERY,
+                               eval_seed=lambda step: cfg.seed * 7919 + step, taxi_every=TAXI_EVERY)
     t0 = time.perf_counter()
     try:
         sink.record("/mission/events", "murk.MissionEvent", 0.0, {"event": "started", "t": 0.0, "detail": {

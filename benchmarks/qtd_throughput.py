@@ -1,8 +1,16 @@
 """Continual off-policy QTD on the road network (Algorithm 4): the behaviour policy takes action 0 with
-probability 0.7, the target policy is greedy on the mean, 32 atoms, 131,073-dim sparse observations. Times the
-learner's step (target atoms for a', the update; torch single-threaded) over a pre-generated observation stream,
-with the fused torch path (LinearQTD.update_greedy: one gather, one write-back) and with the plain numpy gather /
-scatter, in the same run; observation generation is timed apart. Prints one JSON line.
+probability 0.7, the target policy is greedy on the mean, 32 atoms, 131,073-dim sparse observations, torch
+single-threaded. Three measurements in one run:
+
+- the update alone, over a pre-generated observation stream: the loop's path (LinearQTD.continual_update: one
+  gather of x2's rows for both actions, one scatter-add, x's atoms carried from the previous step) against the
+  plain numpy path (a gather per use, numpy's fancy-index scatter: LinearQTD.update_plain), same stream, same run;
+- `end_to_end_steps_per_s`: the loop murk drive runs (continual.run: the world's step with the real observe() and
+  its dropout and clutter draws, the update and the target policy), the world's static scans built beforehand;
+- `obs_gen_us`: observe() alone.
+
+Rates are wall clock (`*_per_s`) and, since the team's machine is shared, per CPU second of this process
+(`cpu_*`: time.process_time). Prints one JSON line.
 
     python benchmarks/qtd_throughput.py
 """
@@ -18,52 +26,79 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
+from learning.distributional import continual  # noqa: E402
 from learning.distributional.policies import greedy  # noqa: E402
 from learning.distributional.qtd import LinearQTD  # noqa: E402
-from learning.worlds.road_network import OBS_DIM, RoadNetwork  # noqa: E402
+from learning.worlds.road_network import GAMMA, OBS_DIM, RoadNetwork  # noqa: E402
 
-STEPS, ATOMS = 3000, 32
+STEPS, E2E_STEPS, OBS_CALLS, ATOMS = 3000, 10_000, 3000, 32
+
+
+def clocks() -> tuple[float, float]:
+    return time.perf_counter(), time.process_time()
+
+
+def rates(t0: tuple[float, float], n: int) -> tuple[float, float]:
+    wall, cpu = clocks()
+    return n / (wall - t0[0]), n / (cpu - t0[1])
 
 
 def stream(net: RoadNetwork, rng: np.random.Generator):
     o, _ = net.reset(seed=0)
     out = []
-    t0 = time.perf_counter()
-    for _ in range(STEPS + 1):
-        a = 0 if rng.random() < 0.7 else 1
-        o2, r, *_ = net.step(a)
-        out.append((o, a, r, o2))
+    for _ in range(STEPS):
+        a = continual.behaviour_action(rng)
+        o2, r, _, _, info = net.step(a)
+        out.append((o, a, r, o2, info["goal"]))
         o = o2
-    return out, (time.perf_counter() - t0) / (STEPS + 1) * 1e6
+    return out
 
 
-def run(q: LinearQTD, data, plain: bool, rng) -> float:
-    t0 = time.perf_counter()
-    for o, a, r, o2 in data:
+def run_update(q: LinearQTD, data, plain: bool, rng) -> tuple[float, float]:
+    choose = continual.chooser("greedy", 0.0, rng)
+    W = q._by_action_row.numpy()
+    t0 = clocks()
+    for o, a, r, o2, done in data:
         if plain:
-            W = q.W.numpy()
-            a2 = greedy(np.stack([W[o2 + b * q.dim].sum(0) for b in range(2)]), rng)
-            q.update_plain(o, a, r, o2, a2)
+            a2 = greedy(np.stack([W[o2 * q.n_actions + b].sum(0) for b in range(q.n_actions)]), rng)
+            q.update_plain(o, a, r, o2, a2, done)
         else:
-            q.update_greedy(o, a, r, o2, rng)
-    return len(data) / (time.perf_counter() - t0)
+            q.continual_update(o, a, r, o2, done, choose)
+    return rates(t0, len(data))
 
 
 def main() -> None:
     import torch
 
-    torch.set_num_threads(1)  # see LinearQTD.update: intra-op threads slow these small gathers down
+    torch.set_num_threads(1)  # intra-op threads slow these small gathers down (qtd.py)
     net = RoadNetwork(0)
     for v in range(len(net.vertices)):  # the world's static scans (per vertex, inside the world) built up front
         net.static_scan(v)
     rng = np.random.default_rng(0)
-    data, obs_us = stream(net, rng)
+    data = stream(net, rng)
     active = float(np.mean([len(o) for o, *_ in data]))
-    fast = run(LinearQTD(OBS_DIM, 2, ATOMS, gamma=0.99, alpha=0.01 / active), data, False, rng)
-    plain = run(LinearQTD(OBS_DIM, 2, ATOMS, gamma=0.99, alpha=0.01 / active), data, True, rng)
+    fast, fast_cpu = run_update(continual.linear_learner(OBS_DIM, 2, ATOMS, GAMMA, active, 0.5, 0.0), data, False,
+                                rng)
+    plain, plain_cpu = run_update(continual.linear_learner(OBS_DIM, 2, ATOMS, GAMMA, active, 0.5, 0.0), data, True,
+                                  rng)
+    net.reset(seed=1)
+    t0 = clocks()
+    for _ in range(OBS_CALLS):
+        net.observe()
+    obs_per_s, obs_cpu = rates(t0, OBS_CALLS)
+    world = net.instance(2)
+    obs, _ = world.reset(seed=2)
+    q = continual.linear_learner(OBS_DIM, 2, ATOMS, GAMMA, float(len(obs)), continual.LINEAR_ALPHA,
+                                 continual.ATOM_INIT)
+    t0 = clocks()
+    continual.run(q, world, obs, "greedy", 0.0, np.random.default_rng(2), continual.Schedule(E2E_STEPS), GAMMA)
+    e2e, e2e_cpu = rates(t0, E2E_STEPS)
     print(json.dumps({"benchmark": "qtd_throughput", "obs_dim": OBS_DIM, "active_features": round(active, 1),
                       "atoms": ATOMS, "steps_per_s": round(fast, 1), "plain_steps_per_s": round(plain, 1),
-                      "obs_gen_us": round(obs_us, 1)}))
+                      "speedup": round(fast / plain, 2), "end_to_end_steps_per_s": round(e2e, 1),
+                      "obs_gen_us": round(1e6 / obs_per_s, 1), "cpu_steps_per_s": round(fast_cpu, 1),
+                      "cpu_plain_steps_per_s": round(plain_cpu, 1), "cpu_speedup": round(fast_cpu / plain_cpu, 2),
+                      "cpu_end_to_end_steps_per_s": round(e2e_cpu, 1), "cpu_obs_gen_us": round(1e6 / obs_cpu, 1)}))
 
 
 if __name__ == "__main__":

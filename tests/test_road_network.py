@@ -34,18 +34,65 @@ def test_graph_structure(net):
     assert len(fwd) == n and len(bwd) == n
 
 
-def test_roles_and_equal_branch_values(net):
-    assert len(net.goals) == 2 and net.split not in net.goals
-    assert any(v.sidewalk for v in net.vertices)
+def test_the_split_as_printed(net):
+    """4.3.1-4.3.2: at the split (the seed's 117; ours vertex 5) a1 = action 0 is the left-hand edge, the one the
+    behaviour policy takes with Pr 0.7, and it is the left path, across the crosswalk; a2 = action 1 goes straight
+    on, the forward path, with deterministic rewards. The start (the seed's 123; ours vertex 6) is 4 steps before."""
+    assert (net.start, net.split) == (6, 5) and net.goals == {1, 4}
+    v = net.vertices[net.split]
+
+    def turn(a):
+        w = net.vertices[net.succ[net.split][a]]
+        return (math.atan2(w.y - v.y, w.x - v.x) - v.heading + math.pi) % (2 * math.pi) - math.pi
+
+    assert turn(0) == pytest.approx(math.pi / 2) and turn(1) == pytest.approx(0.0)  # left, then straight on
+    assert net.left_path[0] == net.succ[net.split][0] and net.forward_path[0] == net.succ[net.split][1]
+    assert all(net.vertices[u].sidewalk for u in net.left_path[:-1])
+    assert not any(net.vertices[u].sidewalk for u in net.forward_path)
+    assert {net.left_path[-1], net.forward_path[-1]} == net.goals
+    u = net.start
+    for _ in range(4):
+        u = net.succ[u][0]
+    assert u == net.split
+    from learning.distributional.continual import BEHAVIOUR_P0
+    assert BEHAVIOUR_P0 == 0.7
+
+
+def test_equal_optimal_values_and_the_goal_terminated_returns(net):
     Q = net.value_iteration()
     assert Q[net.split, 0] == pytest.approx(Q[net.split, 1], abs=1e-12)  # the two branches: equal expected return
-    # the sidewalk branch is the risky one: its rewards have spread, the other's do not
+    assert Q[net.split, 0] == pytest.approx(-(1 + 0.99 + 0.99 ** 2), abs=1e-12)  # 3 steps of -1, then the goal's 0
+    assert Q[net.start].max() == pytest.approx(-sum(0.99 ** k for k in range(7)), abs=1e-12)
+    left = net.return_samples(net.split, 0, 200_000, np.random.default_rng(0))
+    forward = net.return_samples(net.split, 1, 1000, np.random.default_rng(0))
+    assert left.mean() == pytest.approx(Q[net.split, 0], abs=0.005) and 0.33 < left.std() < 0.35
+    assert np.all(forward == Q[net.split, 1])  # a Dirac
+    assert net.true_quantiles(net.split, 0, 4).std() == pytest.approx(0.289, abs=0.003)
+    assert net.true_quantiles(net.split, 0, 32).std() == pytest.approx(0.336, abs=0.003)
+    # the crosswalk's rewards: N(-1, 0.2) clipped to [-2, 0]
     rng = np.random.default_rng(0)
-    side = [v for v in net.vertices if v.sidewalk]
-    assert side and all(not net.vertices[g].sidewalk for g in net.goals)
-    draws = [net.reward(next(i for i, v in enumerate(net.vertices) if v.sidewalk), rng) for _ in range(4000)]
+    draws = [net.reward(net.left_path[0], rng) for _ in range(4000)]
     assert np.mean(draws) == pytest.approx(-1.0, abs=0.02) and 0.15 < np.std(draws) < 0.25
     assert min(draws) >= -2.0 and max(draws) <= 0.0
+
+
+def test_the_crosswalk_variants():
+    """base: the left path's lane and the opposite lane beside it (column 0, northbound, the same block);
+    reduced: the left path's lane only. The split's values and return distributions are the same."""
+    base, reduced = RoadNetwork(0, observing=False), RoadNetwork(0, crosswalk="reduced", observing=False)
+    lane = set(base.left_path[:-1])
+    cross_b = {u for u, v in enumerate(base.vertices) if v.sidewalk}
+    cross_r = {u for u, v in enumerate(reduced.vertices) if v.sidewalk}
+    assert cross_r == lane and cross_b == lane | set(base.opposite_lane) and len(base.opposite_lane) == 3
+    for u in base.opposite_lane:  # beside the lane (same block, 40 m over), running the other way
+        w, v = base.vertices[u], base.vertices[base.left_path[0]]
+        assert math.cos(w.heading - v.heading) == pytest.approx(-1.0) and abs(w.x - v.x) == 40.0
+    assert np.allclose(base.value_iteration(), reduced.value_iteration())
+    assert np.allclose(base.true_quantiles(5, 0, 8), reduced.true_quantiles(5, 0, 8))
+    with pytest.raises(ValueError):
+        RoadNetwork(0, crosswalk="none")
+    o, r, *_ = reduced.step(0)
+    assert o is None and r == -1.0  # observing=False: no observation drawn
 
 
 def test_a_wall_lights_the_expected_cells():
@@ -107,7 +154,10 @@ def test_a_neighbours_scan_is_this_one_shifted(net):
 
 def test_observations(net):
     o, _ = net.reset(seed=1)
-    assert o[-1] == OBS_DIM - 1 == 131072 and np.all(np.diff(o) > 0) and o.dtype == np.int64
+    assert o[-1] == OBS_DIM - 1 == 131072 and len(np.unique(o)) == len(o) and o.dtype == np.int64
+    base = net.static_scan(net.state)
+    kept = np.isin(base, o).mean()
+    assert 0.9 < kept < 1.0 and 0 < len(np.setdiff1d(o[:-1], base)) <= 20  # 5% dropout, up to 20 clutter cells
     counts = [len(net.static_scan(v)) for v in range(0, 134, 7)]
     assert 800 < np.mean(counts) and max(counts) < 0.05 * OBS_DIM  # mostly zeros, but a realistic scene
     o2 = net.observe()

@@ -3,10 +3,11 @@ QTD update, the target policy's choice, a counterfactual evaluation in a separat
 learning loop (`run`) that `murk drive` (autonomy/drive.py) and the chapter-4 experiments share.
 
 `run` steps the world `Schedule.steps` times without resets: the behaviour policy acts and the learner updates
-off-policy towards the target policy (greedy, SSD or tolerance-SSD); the step size halves every `halve_every`
-steps; at the steps `evaluate_every` names, a counterfactual evaluation; with `taxi_every`, now and then a request
-for a goal arrives and the robot follows the target policy without learning until it reaches a goal (the taxi
-protocol, section 4.1). What happens is told to a `sink` (`record(topic, schema, t, data)`; murk drive passes its
+off-policy towards the target policy (greedy, SSD or tolerance-SSD), whose return ends at a goal vertex (a
+behaviour step into a goal is a terminal transition for the update; the stream itself goes on); the step size
+halves every `halve_every` steps; at the steps `evaluate_every` names, a counterfactual evaluation; with
+`taxi_every`, now and then a request for a goal arrives and the robot follows the target policy without learning
+until it reaches a goal (the taxi protocol, section 4.1). What happens is told to a `sink` (`record(topic, schema, t, data)`; murk drive passes its
 MCAP recorder, experiments the do-nothing NULL_SINK), and at the split vertex, before each action, to
 `at_split(q, x)`.
 """
@@ -20,26 +21,59 @@ from typing import Any, Protocol
 import numpy as np
 
 from . import policies
-from .qtd import LinearQTD
+from .qtd import LinearQTD, TabularQTD
 
-BEHAVIOUR_P0 = 0.7  # the behaviour policy takes action 0 with this probability
+BEHAVIOUR_P0 = 0.7  # the behaviour policy takes a1 (action 0, the left-hand edge) with this probability (4.3.1)
 EVAL_STEPS = 1000
-HALVE_EVERY = 10_000  # steps between halvings of the step size
+HALVE_EVERY = 10_000  # steps between halvings of the step size (4.3.1)
+# picked by fig4_4 (docs/results/chapter4.md): the linear learner's step size per observation, the tabular one's,
+# and where every atom starts
+LINEAR_ALPHA = 0.5
+TABULAR_ALPHA = 0.5
+ATOM_INIT = 0.0
 
 
 def behaviour_action(rng: np.random.Generator) -> int:
     return 0 if rng.random() < BEHAVIOUR_P0 else 1
 
 
-def pessimistic_learner(obs_dim: int, n_actions: int, n_atoms: int, gamma: float, active: float,
-                        alpha: float = 0.5) -> LinearQTD:
-    """Linear QTD whose atoms all start at -1/(1 - gamma), the return of paying the step cost forever, through the
-    always-active bias feature (the last index). Started at 0, the action the behaviour policy takes less looks
-    better merely for being updated less, and a greedy target brakes forever. `alpha` is per observation: divided
-    by the number of active features."""
+def linear_learner(obs_dim: int, n_actions: int, n_atoms: int, gamma: float, active: float, alpha: float,
+                   init: float) -> LinearQTD:
+    """Linear QTD whose atoms all start at `init` through the always-active bias feature (the last index).
+    `alpha` is per observation: divided by the number of active features `active`."""
     q = LinearQTD(obs_dim, n_actions, n_atoms, gamma=gamma, alpha=alpha / active)
-    q.init_bias(obs_dim - 1, -1.0 / (1.0 - gamma))
+    q.init_bias(obs_dim - 1, init)
     return q
+
+
+def tabular_learner(n_states: int, n_actions: int, n_atoms: int, gamma: float, alpha: float,
+                    init: float) -> TabularQTD:
+    """Tabular QTD (the oracle-state baseline of 4.3.3) with every atom of every state-action at `init`."""
+    q = TabularQTD(n_states, n_actions, n_atoms, gamma=gamma, alpha=alpha)
+    q.set_all(init)
+    return q
+
+
+def chooser(policy: str, margin: float, rng: np.random.Generator) -> Callable[[np.ndarray], int]:
+    """The target policy as a function of the atoms (n_actions, n) at one observation, for the loop's hot path:
+    greedy on the mean (ties uniform), SSD, or tolerance-SSD with `margin`; the same choices, and the same draws
+    from rng, as policies.greedy / policies.ssd (tests compare them)."""
+    if policy not in ("greedy", "ssd", "tolerance"):
+        raise ValueError("policy must be greedy, ssd or tolerance")
+    m = margin if policy == "tolerance" else 0.0
+
+    def greedy(Z: np.ndarray) -> int:
+        means = Z.mean(1, dtype=float)
+        best = np.flatnonzero(means == means.max())
+        return int(best[0]) if len(best) == 1 else int(best[rng.integers(len(best))])
+
+    def ssd(Z: np.ndarray) -> int:
+        dom = policies.dominant_set(Z, m)
+        if len(dom) == 1:
+            return int(dom[0])
+        return greedy(Z) if len(dom) == 0 else int(dom[policies._argmax_random(Z[dom].mean(1, dtype=float), rng)])
+
+    return greedy if policy == "greedy" else ssd
 
 
 def target_choice(q, obs, policy: str, margin: float, rng: np.random.Generator) -> tuple[int, np.ndarray]:
@@ -50,33 +84,26 @@ def target_choice(q, obs, policy: str, margin: float, rng: np.random.Generator) 
     return policies.ssd(Z, rng, margin=margin if policy == "tolerance" else 0.0), Z
 
 
-def learn_step(q, world, obs, policy: str, margin: float, rng: np.random.Generator):
-    """One behaviour step and its off-policy QTD update (a' from the target policy): returns (obs', r, info)."""
-    a = behaviour_action(rng)
-    obs2, r, _, _, info = world.step(a)
-    if policy == "greedy":  # the fused path: one gather and one write-back per step
-        q.update_greedy(obs, a, r, obs2, rng)
-    else:
-        a2, Z2 = target_choice(q, obs2, policy, margin, rng)
-        q.update(obs, a, r, obs2, a2, next_atoms=Z2[a2])
-    return obs2, r, info
-
-
-def evaluate(q, town, policy: str, margin: float, seed: int, gamma: float) -> tuple[float, int, bool]:
+def evaluate(q, town, policy: str, margin: float, seed: int, gamma: float,
+             learner_input: Callable[[np.ndarray, int], np.ndarray] | None = None) -> tuple[float, int, bool, int]:
     """The target policy from the evaluation start in `town.instance(seed)`: the discounted return to a goal
-    (at most EVAL_STEPS steps), the steps taken, and whether a goal was reached."""
+    (at most EVAL_STEPS steps), the steps taken, whether a goal was reached, and the action it took at the
+    first visit of the split vertex (-1: never there)."""
     world = town.instance(seed)
     rng = np.random.default_rng(seed)
     obs, _ = world.reset(seed=seed)
-    ret, disc = 0.0, 1.0
+    ret, disc, at_split = 0.0, 1.0, -1
     for k in range(EVAL_STEPS):
-        a, _ = target_choice(q, obs, policy, margin, rng)
+        x = obs if learner_input is None else learner_input(obs, world.state)
+        a, _ = target_choice(q, x, policy, margin, rng)
+        if at_split < 0 and world.state == world.split:
+            at_split = a
         obs, r, _, _, info = world.step(a)
         ret += disc * r
         disc *= gamma
         if info["goal"]:
-            return ret, k + 1, True
-    return ret, EVAL_STEPS, False
+            return ret, k + 1, True, at_split
+    return ret, EVAL_STEPS, False, at_split
 
 
 # ---------------------------------------------------------------------- the loop
@@ -107,6 +134,7 @@ class Schedule:
 @dataclass
 class RunResult:
     evaluations: list[tuple[int, float, int, bool]] = field(default_factory=list)  # (step, return, steps, goal)
+    split_actions: list[int] = field(default_factory=list)  # each evaluation's action at the split (-1: not there)
     taxi_rides: int = 0
 
 
@@ -115,10 +143,18 @@ def run(q, world, obs, policy: str, margin: float, rng: np.random.Generator, sch
         learner_input: Callable[[np.ndarray, int], np.ndarray] | None = None,
         on_step: Callable[[int], None] | None = None) -> RunResult:
     """Algorithm 4 on `world` from observation `obs` (module docstring). `learner_input(obs, vertex)`: what the
-    learner sees instead of the observation (the tabular learner is told the vertex); then every update takes the
-    target's atoms explicitly instead of the linear learner's fused greedy path."""
+    learner sees instead of the observation (the tabular learner is told the vertex).
+
+    The target's return ends at a goal (section 4.1: each request is served by a policy that terminates at a
+    goal-point): a behaviour step that arrives at a goal vertex (info["goal"]) is a terminal transition for the
+    update (target r alone), and the behaviour stream goes on from that goal vertex without a reset."""
     res = RunResult()
-    x = obs if learner_input is None else learner_input(obs, world.state)
+    choose = chooser(policy, margin, rng)
+
+    def feats(o: np.ndarray, v: int) -> np.ndarray:
+        return o if learner_input is None else learner_input(o, v)
+
+    x = feats(obs, world.state)
     taxi, ride = False, 0
     for step in range(1, sched.steps + 1):
         if world.state == world.split and at_split is not None:
@@ -129,29 +165,27 @@ def run(q, world, obs, policy: str, margin: float, rng: np.random.Generator, sch
         if taxi:  # serve the request: follow the target policy, no learning
             a, _ = target_choice(q, x, policy, margin, rng)
             obs, r, _, _, info = world.step(a)
-            x = obs if learner_input is None else learner_input(obs, info["vertex"])
+            x = feats(obs, info["vertex"])
             ride += 1
             if info["goal"] or ride >= EVAL_STEPS:
                 taxi = False
                 sink.record("/drive/taxi", "murk.DriveTaxi", float(step),
                             {"step": step, "ride_steps": ride, "served": bool(info["goal"])})
-        elif learner_input is None:
-            obs, r, _ = learn_step(q, world, obs, policy, margin, rng)
-            x = obs
-        else:
+        else:  # a behaviour step and its off-policy update (a' from the target policy)
             a = behaviour_action(rng)
-            obs2, r, _, _, info = world.step(a)
-            x2 = learner_input(obs2, info["vertex"])
-            a2, Z2 = target_choice(q, x2, policy, margin, rng)
-            q.update(x, a, r, x2, a2, next_atoms=Z2[a2])
-            obs, x = obs2, x2
+            obs, r, _, _, info = world.step(a)
+            x2 = feats(obs, info["vertex"])
+            q.continual_update(x, a, r, x2, info["goal"], choose)
+            x = x2
         if sched.halve_every is not None and step % sched.halve_every == 0:
             q.set_alpha(q.alpha / 2)
         if sched.evaluate_every is not None and (step % sched.evaluate_every == 0 or step == sched.steps):
-            ev = evaluate(q, world, policy, margin, sched.eval_seed(step), gamma)
-            res.evaluations.append((step, *ev))
+            ev = evaluate(q, world, policy, margin, sched.eval_seed(step), gamma, learner_input)
+            res.evaluations.append((step, *ev[:3]))
+            res.split_actions.append(ev[3])
             sink.record("/drive/evaluation", "murk.DriveEvaluation", float(step),
-                        {"step": step, "return": ev[0], "steps": ev[1], "reached_goal": ev[2]})
+                        {"step": step, "return": ev[0], "steps": ev[1], "reached_goal": ev[2],
+                         "split_action": ev[3]})
         if step % sched.progress_every == 0:
             sink.record("/drive/progress", "murk.DriveProgress", float(step),
                         {"step": step, "alpha": q.alpha, "vertex": int(world.state)})

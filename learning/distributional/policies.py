@@ -57,10 +57,9 @@ def dominates(za, zb, margin: float = 0.0) -> bool:
 def dominant_set(Z, margin: float = 0.0) -> np.ndarray:
     """The actions that (margin-)dominate every other action."""
     S = partial_sums(Z)
-    k = len(S)
-    ok = [all(np.all(S[a] >= S[b] - margin - 1e-12 * (1.0 + np.abs(S[b]))) for b in range(k) if b != a)
-          for a in range(k)]
-    return np.flatnonzero(ok)
+    ok = np.all(S[:, None, :] >= S[None, :, :] - margin - 1e-12 * (1.0 + np.abs(S[None, :, :])), axis=2)
+    np.fill_diagonal(ok, True)
+    return np.flatnonzero(ok.all(1))
 
 
 def ssd(Z, rng: np.random.Generator, margin: float = 0.0) -> int:

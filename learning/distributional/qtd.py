@@ -10,12 +10,16 @@ j. ERRATA: the printed update climbs the loss; murk descends it with the quantil
 At a terminal transition the target is r alone. Features are sparse binary vectors given as their active indices
 (the bias is one more always-active index) or dense vectors; the learner sees nothing but these.
 
-Storage: one (n_actions * dim, n) float32 tensor, a row per (action, feature), so a sparse update touches only the
-active rows: torch index_select gathers them and index_put_ writes them back updated (numpy's fancy-index scatter
-is the slow path; `update_plain` keeps it, for the benchmark's comparison).
+Storage: one (dim, n_actions, n) float32 tensor, a row of every action's atoms per feature, so a sparse update
+touches only the active rows: torch index_select gathers them (all actions at once) and index_put_ adds the step
+into them (numpy's fancy-index gather and scatter are the slow path; `update_plain` keeps it, for the
+benchmark's comparison). Torch's intra-op threads cost more than they give on rows this small: run the learner
+with torch.set_num_threads(1) (murk drive, the experiments and the benchmark do).
 """
 
 from __future__ import annotations
+
+from collections.abc import Callable
 
 import numpy as np
 
@@ -41,14 +45,24 @@ class LinearQTD:
         self.gamma, self.alpha = gamma, alpha
         self.tau = quantile_levels(n_atoms)
         self._tau_t = torch.tensor(self.tau, dtype=torch.float32)
-        self.W = torch.full((n_actions * dim, n_atoms), float(init), dtype=torch.float32)
+        self._tau32 = self.tau.astype(np.float32)
+        self._set_weights(torch.full((dim, n_actions, n_atoms), float(init), dtype=torch.float32))
         self.updates = 0
+
+    def _set_weights(self, W) -> None:
+        """W (dim, n_actions, n): a row of every action's atoms per feature, so the atoms of all actions at an
+        observation are one gather of its active rows. _by_row / _by_action_row: views (dim, A n) and (dim A, n)."""
+        self.W = W
+        self._by_row = W.view(self.dim, self.n_actions * self.n_atoms)
+        self._by_action_row = W.view(self.dim * self.n_actions, self.n_atoms)
+        self._next = None  # continual_update's carried atoms: (x2, all atoms at x2), valid until W changes otherwise
+        self._mark = np.zeros(self.dim, dtype=bool)
 
     # -------------------------------------------------------------- evaluation
     def _rows(self, x: np.ndarray, a: int):
         import torch
 
-        return torch.as_tensor(np.asarray(x, dtype=np.int64) + a * self.dim)
+        return torch.from_numpy(np.asarray(x, dtype=np.int64) * self.n_actions + a)
 
     def atoms(self, x, a: int) -> np.ndarray:
         """The n atoms of action a at features x (active indices, int; or a dense float vector), unsorted."""
@@ -59,33 +73,43 @@ class LinearQTD:
 
         x = np.asarray(x)
         if x.dtype.kind in "iu":
-            return torch.index_select(self.W, 0, self._rows(x, a)).sum(0)
+            return torch.index_select(self._by_action_row, 0, self._rows(x, a)).sum(0)
         if x.shape != (self.dim,):
             raise ValueError(f"a dense observation must have {self.dim} entries")
-        return torch.as_tensor(x, dtype=torch.float32) @ self.W[a * self.dim:(a + 1) * self.dim]
+        return torch.as_tensor(x, dtype=torch.float32) @ self.W[:, a]
+
+    def _all_atoms32(self, x) -> np.ndarray:
+        """(n_actions, n) float32 atoms of every action at x: one gather of the active rows."""
+        import torch
+
+        x = np.asarray(x)
+        if x.dtype.kind in "iu":
+            idx = torch.from_numpy(x.astype(np.int64, copy=False))
+            return torch.index_select(self._by_row, 0, idx).sum(0).numpy().reshape(self.n_actions, self.n_atoms)
+        if x.shape != (self.dim,):
+            raise ValueError(f"a dense observation must have {self.dim} entries")
+        return (torch.as_tensor(x, dtype=torch.float32) @ self._by_row).numpy().reshape(self.n_actions,
+                                                                                           self.n_atoms)
 
     def all_atoms(self, x) -> np.ndarray:
         """(n_actions, n) atoms of every action at x."""
-        return np.stack([self.atoms(x, a) for a in range(self.n_actions)])
+        return self._all_atoms32(x).astype(float)
 
     # -------------------------------------------------------------- learning (Algorithm 5)
     def update(self, x, a: int, r: float, x2, a2: int, done: bool = False, next_atoms=None) -> np.ndarray:
         """One semi-gradient step for every atom of action a; returns the TD target atoms. `next_atoms`: the atoms
         of a2 at x2 when the caller already computed them (the target policy needed them to choose a2).
-
-        Sparse features take one gather of the active rows, their sum, and one write-back of the same rows
-        (index_put_: the indices are unique, so no accumulation is needed). Torch's intra-op threads cost more than
-        they give on rows this small: run the learner with torch.set_num_threads(1) (murk drive and the benchmark
-        do; measured 601 vs 1,971 steps/s on this 2-core machine)."""
+        The general path (any caller, any a'); the continual loop's hot path is continual_update."""
         import torch
 
         if not np.isfinite(r):
             raise ValueError("reward must be finite")
+        self._next = None
         x = np.asarray(x)
         sparse = x.dtype.kind in "iu"
         if sparse:
             rows = self._rows(x, a)
-            R = torch.index_select(self.W, 0, rows)
+            R = torch.index_select(self._by_action_row, 0, rows)
             z = R.sum(0)
         else:
             z = self._atoms_t(x, a)
@@ -96,45 +120,64 @@ class LinearQTD:
             target = float(r) + self.gamma * nxt
         step = self.alpha * (self._tau_t - (target[None, :] < z[:, None]).float().mean(1))
         if sparse:
-            self.W.index_put_((rows,), R + step)
+            self._by_action_row.index_put_((rows,), R + step)
         else:
             xt = torch.as_tensor(x, dtype=torch.float32)
-            self.W[a * self.dim:(a + 1) * self.dim] += xt[:, None] * step[None, :]
+            self.W[:, a] += xt[:, None] * step[None, :]
         self.updates += 1
         return target.numpy().astype(float)
 
-    def update_greedy(self, x: np.ndarray, a: int, r: float, x2: np.ndarray, rng: np.random.Generator) -> int:
-        """update() with a' greedy on the mean at x2 (ties uniform), fused for sparse features: one gather of the
-        rows of (x, a) and of (x2, every action), one write-back. Returns a'. The hot path of continual learning
-        with a greedy target (benchmarks/qtd_throughput.py)."""
+    def continual_update(self, x: np.ndarray, a: int, r: float, x2: np.ndarray, done: bool,
+                         choose: Callable[[np.ndarray], int]) -> int:
+        """One step of Algorithm 4's stream for sparse features (the hot path of murk drive and the chapter-4
+        experiments): a' = choose(atoms of every action at x2) (the target policy), then update() towards
+        r + gamma g(x2, a'), or towards r alone when `done` (the step arrived where the target's return ends).
+        Returns a'.
+
+        Cost: one gather of x2's rows for every action at once (the target policy needs them all) and one
+        scatter-add into x's rows of action a. The atoms at x are not gathered again: they are the atoms the
+        previous call gathered at its x2 (this call's x, the same array object), corrected for what the previous
+        update added (its step times the number of features the two observations share, counted through a mark
+        array). Any other change of W drops that carry."""
         import torch
 
         if not np.isfinite(r):
             raise ValueError("reward must be finite")
-        x, x2 = np.asarray(x, dtype=np.int64), np.asarray(x2, dtype=np.int64)
-        k, k2 = len(x), len(x2)
-        rows = np.concatenate([x + a * self.dim] + [x2 + b * self.dim for b in range(self.n_actions)])
-        rows_t = torch.from_numpy(rows)
-        R = torch.index_select(self.W, 0, rows_t)
-        z = R[:k].sum(0).numpy()  # the 32-atom arithmetic is cheaper in numpy than as tiny torch ops
-        Z2 = R[k:].reshape(self.n_actions, k2, self.n_atoms).sum(1).numpy()
-        means = Z2.mean(1)
-        ties = np.flatnonzero(means == means.max())
-        a2 = int(ties[rng.integers(len(ties))]) if len(ties) > 1 else int(ties[0])
-        target = r + self.gamma * Z2[a2]
-        step = (self.alpha * qr_direction(z, target, self.tau)).astype(np.float32)
-        self.W.index_copy_(0, rows_t[:k], R[:k] + torch.from_numpy(step))
+        nxt = self._next
+        if nxt is not None and nxt[0] is x:
+            z = nxt[1][a]
+        else:
+            z = self._all_atoms32(x)[a]
+        Z2 = self._all_atoms32(x2)
+        a2 = int(choose(Z2))
+        if done:
+            below = (np.float32(r) < z).astype(np.float32)
+        else:
+            target = np.float32(r) + np.float32(self.gamma) * Z2[a2]
+            below = (target[None, :] < z[:, None]).mean(1, dtype=np.float32)
+        step = np.float32(self.alpha) * (self._tau32 - below)
+        rows = torch.from_numpy(x * self.n_actions + a)
+        self._by_action_row.index_put_((rows,), torch.from_numpy(step), accumulate=True)
+        mark = self._mark
+        mark[x] = True
+        shared = int(np.count_nonzero(mark[x2]))
+        mark[x] = False
+        if shared:
+            Z2[a] += np.float32(shared) * step
+        self._next = (x2, Z2)
         self.updates += 1
         return a2
 
     def update_plain(self, x: np.ndarray, a: int, r: float, x2: np.ndarray, a2: int, done: bool = False) -> None:
-        """The same update written the straightforward numpy way (dense rows gathered and scattered at the active
-        indices): the baseline `benchmarks/qtd_throughput.py` measures against. Sparse features only."""
-        W = self.W.numpy()  # shares memory with the tensor
-        rows = np.asarray(x, dtype=np.int64) + a * self.dim
+        """The same update written the straightforward numpy way (rows gathered and scattered at the active
+        indices, one gather per use): the baseline `benchmarks/qtd_throughput.py` measures against. Sparse
+        features only."""
+        self._next = None
+        W = self._by_action_row.numpy()  # shares memory with the tensor
+        rows = np.asarray(x, dtype=np.int64) * self.n_actions + a
         z = W[rows].sum(0)
         target = np.full(self.n_atoms, r, np.float32) if done else \
-            r + self.gamma * W[np.asarray(x2, dtype=np.int64) + a2 * self.dim].sum(0)
+            r + self.gamma * W[np.asarray(x2, dtype=np.int64) * self.n_actions + a2].sum(0)
         W[rows] += (self.alpha * qr_direction(z, target, self.tau)).astype(np.float32)
         self.updates += 1
 
@@ -142,12 +185,16 @@ class LinearQTD:
         """Start every atom of every action at `value` through the always-active bias feature `index` (for the
         road network: -1/(1 - gamma), the return of paying the step cost forever, so an action the behaviour
         policy rarely takes does not look better merely for being visited less)."""
-        for a in range(self.n_actions):
-            self.W[a * self.dim + index] = float(value)
+        self._next = None
+        self.W[index] = float(value)
 
     def set_alpha(self, alpha: float) -> None:
         self.alpha = float(alpha)
 
+    def set_all(self, value: float) -> None:
+        """Every weight to `value` (for one-hot features: every atom of every state-action starts there)."""
+        self._next = None
+        self.W[:] = float(value)
 
     def save(self, path: str) -> None:
         from ..persistence import save_npz
@@ -164,18 +211,52 @@ class LinearQTD:
 
         meta, z = load_npz(path, "linear_qtd")
         q = LinearQTD(meta["dim"], meta["n_actions"], meta["n_atoms"], meta["gamma"], meta["alpha"])
-        if z["W"].shape != tuple(q.W.shape):
+        W = z["W"]
+        if W.shape == (q.n_actions * q.dim, q.n_atoms):  # files before the (dim, action, atom) layout
+            W = W.reshape(q.n_actions, q.dim, q.n_atoms).transpose(1, 0, 2)
+        if W.shape != tuple(q.W.shape):
             raise ValueError(f"{path}: weights of shape {z['W'].shape}, expected {tuple(q.W.shape)}")
-        q.W = torch.from_numpy(z["W"].astype(np.float32))
+        q._set_weights(torch.from_numpy(np.ascontiguousarray(W, dtype=np.float32)))
         q.updates = meta["updates"]
         return q
 
 
 class TabularQTD(LinearQTD):
-    """The tabular variant: one-hot state features, so each state-action has its own n atoms; the same update."""
+    """The tabular variant: one-hot state features (x = [s], the oracle state), so each state-action has its own n
+    atoms; the same update. Its continual_update works on the numpy view of W (one row: torch's per-call cost
+    would dominate)."""
 
     def __init__(self, n_states: int, n_actions: int, n_atoms: int, gamma: float = 0.99, alpha: float = 0.1):
         super().__init__(n_states, n_actions, n_atoms, gamma, alpha)
+        self._Wn = self.W.numpy()  # shares memory with the tensor
+
+    def _set_weights(self, W) -> None:
+        super()._set_weights(W)
+        self._Wn = W.numpy()
+
+    def all_atoms(self, x) -> np.ndarray:
+        x = np.asarray(x)
+        if x.dtype.kind in "iu" and x.shape == (1,):
+            return self._Wn[int(x[0])].astype(float)
+        return super().all_atoms(x)
+
+    def continual_update(self, x: np.ndarray, a: int, r: float, x2: np.ndarray, done: bool,
+                         choose: Callable[[np.ndarray], int]) -> int:
+        """LinearQTD.continual_update for one-hot features ([s] -> [s'])."""
+        if not np.isfinite(r):
+            raise ValueError("reward must be finite")
+        W = self._Wn
+        s, s2 = int(x[0]), int(x2[0])
+        a2 = int(choose(W[s2]))
+        z = W[s, a]
+        if done:
+            below = (np.float32(r) < z).astype(np.float32)
+        else:
+            target = np.float32(r) + np.float32(self.gamma) * W[s2, a2]  # a new array: s2 may be s (braking)
+            below = (target[None, :] < z[:, None]).mean(1, dtype=np.float32)
+        z += np.float32(self.alpha) * (self._tau32 - below)
+        self.updates += 1
+        return a2
 
     def state_atoms(self, s: int, a: int) -> np.ndarray:
         return self.atoms(np.array([s]), a)

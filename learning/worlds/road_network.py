@@ -6,15 +6,29 @@ alternating one-way streets (even rows east, odd rows west, even columns north, 
 each street turns back into its paired neighbour through a half-circle U-turn lane, so every intersection has two
 ways out and two ways in and the graph is strongly connected (continual learning has no resets). Street segments
 carry 3 straight waypoints (10 m apart), U-turns 5 or 6: 16 + 72 + 46 = 134 vertices.
-Actions at every vertex: 0 = the edge in the left-hand plane (at a straight: straight on), 1 = the right-hand edge
-or, on straights only, a braking self-loop. Reward -1 per step; +1 bonus on arriving at either goal vertex;
-on the sidewalk waypoints the step reward is N(-1, 0.2^2) clipped to [-2, 0] (mean exactly -1: the clip is
-symmetric). The start vertex lies 4 steps before the split intersection, whose two branches reach their goal in 4
-steps each (one crossing the sidewalk): equal expected return (tests compute it). gamma = 0.99 (ERRATA ch. 4).
+Actions at every vertex: 0 = a1, the edge in the body-centric left-hand plane (at a straight: straight on), 1 = a2,
+the right-hand edge or, on straights only, a braking self-loop. Reward -1 per step; +1 bonus on arriving at either
+goal vertex (the seed's 58, 59); on the crosswalk waypoints the step reward is N(-1, 0.2^2) clipped to [-2, 0]
+(mean exactly -1: the clip is symmetric).
+
+The split as printed (4.3.1-4.3.2, Fig. 4.6): the start vertex START (the seed's state 123, Fig. 4.3) lies 4 steps
+before the split intersection SPLIT (the seed's 117); there a1, the left turn the behaviour policy takes with
+Pr 0.7, is the *left path*, which crosses the crosswalk (dispersed returns), and a2 is the *forward path*, straight
+on with deterministic rewards. Each reaches its goal in 4 steps: equal expected return -2.9701 (value iteration,
+returns ending at a goal: tests compute it). gamma = 0.99 (ERRATA ch. 4).
+
+The crosswalk (the seed's 88 and 90), `crosswalk=`:
+- "base": it crosses the whole road, so it affects the left path's lane (its three straight waypoints) and the
+  opposite lane beside it, the paired one-way street of the same road (joined to it by the U-turn lanes) over
+  the same block, running the other way;
+- "reduced" (4.3.3, "the crosswalk affected only one direction of traffic"): the left path's lane only.
+The return distributions at the split are the same in both (the opposite lane is on no path from the split to
+its goals); what changes is the noise elsewhere in the stream, which a learner that shares weights across
+vertices (the linear one) feels.
 
 Observations: the static scan is cached per vertex inside the world (the scene does not move); every step drops
 each lit cell with probability DROPOUT and lights CLUTTER random cells, so the learner never sees a lookup table.
-`observe()` returns the sorted active indices, the bias index OBS_DIM last.
+`observe()` returns the active indices (each once), the bias index OBS_DIM - 1 last.
 """
 
 from __future__ import annotations
@@ -33,6 +47,9 @@ UTURN_POINTS = (6, 6, 6, 6, 6, 6, 5, 5)
 GAMMA = 0.99
 DROPOUT, CLUTTER = 0.05, 20
 OBS_DIM = lidar.OBS_DIM + 1  # 131,073 with the bias
+_BIAS = np.array([lidar.OBS_DIM], dtype=np.int64)
+CROSSWALKS = ("base", "reduced")
+CROSSWALK_MEAN, CROSSWALK_STD, CROSSWALK_CLIP = -1.0, 0.2, (-2.0, 0.0)
 
 
 @dataclass
@@ -55,7 +72,12 @@ def _col_dir(c: int) -> int:
 class RoadNetwork:
     n_actions = 2
 
-    def __init__(self, seed: int = 0):
+    def __init__(self, seed: int = 0, crosswalk: str = "base", observing: bool = True):
+        """`observing=False`: step() and reset() return no observation (None) and draw no dropout or clutter, for a
+        learner that is told the vertex (the tabular baseline); the rewards are the same process."""
+        if crosswalk not in CROSSWALKS:
+            raise ValueError(f"crosswalk must be one of {', '.join(CROSSWALKS)}")
+        self.crosswalk, self.observing = crosswalk, observing
         self.vertices: list[Vertex] = []
         self.succ: list[list[int]] = []
         self._build()
@@ -134,10 +156,16 @@ class RoadNetwork:
             o.sort(key=lambda t: -t[0])
             self.succ[i] = [o[0][1], o[1][1]]
         self.inter = inter
-        # roles: the split is intersection (1, 1); its branches reach the next intersections in 4 steps each
+        # roles: the split is intersection (1, 1) on the westbound row 1; a1 turns left (south, down column 1), a2
+        # goes straight on (west); each branch reaches the next intersection, a goal, in 4 steps
         self.split = inter[(1, 1)]
         self.goals = {self._chain_end(self.split, 0), self._chain_end(self.split, 1)}
-        for v in self._chain(self.split, 1)[:-1]:
+        self.left_path, self.forward_path = self._chain(self.split, 0), self._chain(self.split, 1)
+        self.crosswalk_lane = self.left_path[:-1]
+        # the opposite lane beside it: column 0, the northbound half of column 1's road, over the same block
+        self.opposite_lane = self._chain(inter[(0, 0)], next(a for a in (0, 1) if
+                                                             self._chain_end(inter[(0, 0)], a) == inter[(1, 0)]))[:-1]
+        for v in self.crosswalk_lane + (self.opposite_lane if self.crosswalk == "base" else []):
             self.vertices[v].sidewalk = True
         self.start = self._upstream(self.split, 4)
 
@@ -169,7 +197,10 @@ class RoadNetwork:
 
     # ------------------------------------------------------------------ dynamics
     def reward(self, v_next: int, rng: np.random.Generator) -> float:
-        r = float(np.clip(rng.normal(-1.0, 0.2), -2.0, 0.0)) if self.vertices[v_next].sidewalk else -1.0
+        if self.vertices[v_next].sidewalk:
+            r = float(np.clip(rng.normal(CROSSWALK_MEAN, CROSSWALK_STD), *CROSSWALK_CLIP))
+        else:
+            r = -1.0
         return r + (1.0 if v_next in self.goals else 0.0)
 
     def expected_reward(self, v_next: int) -> float:
@@ -179,15 +210,17 @@ class RoadNetwork:
         if seed is not None:
             self.rng = np.random.default_rng(seed)
         self.state = self.start if start is None else int(start)
-        return self.observe(), {}
+        return (self.observe() if self.observing else None), {}
 
     def step(self, action: int):
+        """The stream never ends (terminated is always False: no resets); info["goal"] says the step arrived at a
+        goal vertex, where the target policy's return ends (continual.run treats it as terminal for the update)."""
         if action not in (0, 1):
             raise ValueError("action must be 0 or 1")
         nxt = self.succ[self.state][action]
         r = self.reward(nxt, self.rng)
         self.state = nxt
-        return self.observe(), r, False, False, {"vertex": nxt, "goal": nxt in self.goals}
+        return (self.observe() if self.observing else None), r, False, False, {"vertex": nxt, "goal": nxt in self.goals}
 
     def instance(self, seed: int) -> RoadNetwork:
         """A separate world instance (its own state and noise) on the same town, sharing the static scan cache:
@@ -207,10 +240,15 @@ class RoadNetwork:
         return self._scans[v]
 
     def observe(self) -> np.ndarray:
+        """The active indices, each once: the static scan's survivors of the dropout (ascending), then the clutter
+        cells not already lit, then the bias index OBS_DIM - 1. Not sorted as a whole (the learner sums rows)."""
         base = self.static_scan(self.state)
         keep = base[self.rng.random(len(base)) >= DROPOUT]
-        clutter = self.rng.integers(0, lidar.OBS_DIM, CLUTTER)
-        return np.concatenate([np.unique(np.concatenate([keep, clutter])), [lidar.OBS_DIM]]).astype(np.int64)
+        c = np.sort(self.rng.integers(0, lidar.OBS_DIM, CLUTTER))
+        c = c[np.concatenate(([True], c[1:] != c[:-1]))]
+        if len(keep):
+            c = c[keep[np.minimum(np.searchsorted(keep, c), len(keep) - 1)] != c]
+        return np.concatenate([keep, c, _BIAS])
 
     # ------------------------------------------------------------------ the truth, for tests and evaluation
     def value_iteration(self, gamma: float = GAMMA, tol: float = 1e-10) -> np.ndarray:
@@ -227,6 +265,31 @@ class RoadNetwork:
                 return Qn
             Q = Qn
         return Q
+
+
+    def return_samples(self, v: int, a: int, n: int, rng: np.random.Generator, gamma: float = GAMMA) -> np.ndarray:
+        """n draws of the return that ends at a goal: take a at v, then the optimal policy (value iteration; the
+        paths from here on are unique) until a goal is reached, the crosswalk's rewards sampled: the distribution
+        the split's atoms should learn."""
+        greedy = self.value_iteration(gamma).argmax(1)
+        g, disc, u, act = np.zeros(n), 1.0, v, a
+        for _ in range(10 * len(self.vertices)):
+            u = self.succ[u][act]
+            if self.vertices[u].sidewalk:
+                r = np.clip(rng.normal(CROSSWALK_MEAN, CROSSWALK_STD, n), *CROSSWALK_CLIP)
+            else:
+                r = np.full(n, -1.0)
+            g += disc * (r + (1.0 if u in self.goals else 0.0))
+            if u in self.goals:
+                return g
+            disc *= gamma
+            act = int(greedy[u])
+        raise RuntimeError("the optimal policy reaches no goal")
+
+    def true_quantiles(self, v: int, a: int, n_atoms: int, samples: int = 400_000, seed: int = 0) -> np.ndarray:
+        """The tau_i = (2i - 1) / 2n quantiles of the goal-terminated return of (v, a) (Monte Carlo)."""
+        tau = (2.0 * np.arange(n_atoms) + 1.0) / (2.0 * n_atoms)
+        return np.quantile(self.return_samples(v, a, samples, np.random.default_rng(seed)), tau)
 
 
 def _town_scene(net: RoadNetwork, rng: np.random.Generator) -> lidar.Scene:

@@ -7,9 +7,9 @@ off-policy towards the target policy (greedy, SSD or tolerance-SSD), whose retur
 behaviour step into a goal is a terminal transition for the update; the stream itself goes on); the step size
 halves every `halve_every` steps; at the steps `evaluate_every` names, a counterfactual evaluation; with
 `taxi_every`, now and then a request for a goal arrives and the robot follows the target policy without learning
-until it reaches a goal (the taxi protocol, section 4.1). What happens is told to a `sink` (`record(topic, schema, t, data)`; murk drive passes its
-MCAP recorder, experiments the do-nothing NULL_SINK), and at the split vertex, before each action, to
-`at_split(q, x)`.
+until it reaches a goal (the taxi protocol, section 4.1). What happens is told to a `sink` (`record(topic,
+schema, t, data)`; murk drive passes its MCAP recorder, experiments the do-nothing NULL_SINK), and at the split
+vertex, before each action, to `at_split(q, x, step)`.
 """
 
 from __future__ import annotations

@@ -7,9 +7,10 @@ vertex (the target's return ends there, section 4.1; the stream goes on), and th
 tolerance-SSD) only chooses a'. The loop is learning/distributional/continual.run, shared with the chapter-4
 experiments; this module adds the log, the progress bar, loading and saving. Step size, start value and halving
 interval: the ones fig4_4 picked (continual.LINEAR_ALPHA, ATOM_INIT, HALVE_EVERY); every EVAL_EVERY steps a
-counterfactual evaluation runs the target policy in a separate world instance from the evaluation start (at most 1,000 steps, discounted return, ending at a goal vertex). Taxi protocol (4.1): now
-and then a request for a goal arrives; the robot stops learning, follows the target policy until it reaches a goal
-(or 1,000 steps pass), then goes back to the behaviour policy and learning. The learner sees only the 131,073-dim
+counterfactual evaluation runs the target policy in a separate world instance from the evaluation start (at most
+1,000 steps, discounted return, ending at a goal vertex). Taxi protocol (4.1): now and then a request for a goal
+arrives; the robot stops learning, follows the target policy until it reaches a goal (or 1,000 steps pass), then
+goes back to the behaviour policy and learning. The learner sees only the 131,073-dim
 observation.
 
 One step is one second of notional vehicle time in the MCAP: `/drive/split` (the atoms of both actions and the SSD

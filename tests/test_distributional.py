@@ -135,15 +135,40 @@ def test_linear_qtd_sparse_equals_dense_and_plain():
         a.update(x, 0, float("nan"), x2, 0)
 
 
-def test_fused_greedy_update_equals_update_with_a_greedy_target():
+@pytest.mark.parametrize("policy", ["greedy", "ssd", "tolerance"])
+def test_continual_update_equals_update_with_the_target_policy(policy):
+    """The loop's hot path (atoms at x carried from the previous step, one gather, one scatter-add) makes the same
+    choices (the same draws) and the same weights as update() with a' from the policies module, terminal steps
+    included, when consecutive observations share features (a third of the steps repeat x: braking)."""
+    from learning.distributional.continual import chooser
+
     dim, rng = 40, np.random.default_rng(8)
     a, b = LinearQTD(dim, 2, 4, gamma=0.9, alpha=0.05), LinearQTD(dim, 2, 4, gamma=0.9, alpha=0.05)
     r1, r2 = np.random.default_rng(1), np.random.default_rng(1)
-    for _ in range(300):
-        x = np.sort(rng.choice(dim, 5, replace=False)).astype(np.int64)
-        x2 = np.sort(rng.choice(dim, 5, replace=False)).astype(np.int64)
-        act, r = int(rng.integers(2)), float(rng.normal())
-        a2 = a.update_greedy(x, act, r, x2, r1)
-        assert a2 == P.greedy(b.all_atoms(x2), r2)
-        b.update(x, act, r, x2, a2)
+    choose = chooser(policy, 0.05, r1)
+    x = np.sort(rng.choice(dim, 5, replace=False)).astype(np.int64)
+    for t in range(300):
+        x2 = np.sort(rng.choice(dim, 5, replace=False)).astype(np.int64) if t % 3 else x.copy()
+        act, r, done = int(rng.integers(2)), float(rng.normal()), t % 7 == 0
+        a2 = a.continual_update(x, act, r, x2, done, choose)
+        Z = b.all_atoms(x2)
+        assert a2 == (P.greedy(Z, r2) if policy == "greedy" else P.ssd(Z, r2, 0.05 if policy == "tolerance" else 0))
+        b.update(x, act, r, x2, a2, done=done)
+        x = x2
+    assert np.allclose(a.W.numpy(), b.W.numpy(), atol=1e-5)
+
+
+def test_tabular_continual_update_equals_update():
+    from learning.distributional.continual import chooser
+
+    rng = np.random.default_rng(3)
+    a, b = TabularQTD(6, 2, 8, gamma=0.9, alpha=0.1), TabularQTD(6, 2, 8, gamma=0.9, alpha=0.1)
+    r1, r2 = np.random.default_rng(4), np.random.default_rng(4)
+    choose, s = chooser("ssd", 0.0, r1), 0
+    for t in range(500):
+        s2, act, r, done = int(rng.integers(6)), int(rng.integers(2)), float(rng.normal()), t % 5 == 0
+        a2 = a.continual_update(np.array([s]), act, r, np.array([s2]), done, choose)
+        assert a2 == P.ssd(b.all_atoms(np.array([s2])), r2)
+        b.step(s, act, r, s2, a2, done)
+        s = s2
     assert np.allclose(a.W.numpy(), b.W.numpy(), atol=1e-5)

@@ -64,10 +64,16 @@ def chooser(policy: str, margin: float, rng: np.random.Generator) -> Callable[[n
 
     def greedy(Z: np.ndarray) -> int:
         means = Z.mean(1, dtype=float)
+        if len(means) == 2:
+            return int(means[1] > means[0]) if means[0] != means[1] else int(rng.integers(2))
         best = np.flatnonzero(means == means.max())
         return int(best[0]) if len(best) == 1 else int(best[rng.integers(len(best))])
 
     def ssd(Z: np.ndarray) -> int:
+        if len(Z) == 2:  # (3.5) both ways at once: the one action that dominates, else greedy (policies.ssd)
+            S = np.cumsum(np.sort(Z.astype(float), 1), 1) / Z.shape[1]
+            ok = (S >= S[::-1] - m - 1e-12 * (1.0 + np.abs(S[::-1]))).all(1)
+            return (0 if ok[0] else 1) if ok[0] != ok[1] else greedy(Z)
         dom = policies.dominant_set(Z, m)
         if len(dom) == 1:
             return int(dom[0])

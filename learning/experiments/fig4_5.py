@@ -1,82 +1,126 @@
-"""Fig. 4.5: greedy vs SSD target policies on the road network (Algorithm 4 as `murk drive` runs it: behaviour
-0.7 / 0.3, 32 atoms, the step size halving every 10k steps): the counterfactual evaluation return ten times per
-run (once in quick mode) against the optimal return from value iteration on the true graph. Also tolerance-SSD
-(margin MARGIN, the seed's future work 7.2.2) against plain SSD: after learning, how often each target policy sends
-the robot down the deterministic branch at the split (the two branches have equal value; the sidewalk one is
-noisier), over 200 fresh observations of the split vertex."""
+"""Fig. 4.5: greedy vs SSD target policies (and murk's tolerance-SSD, margin ch4_trials.MARGIN, the seed's future
+work 7.2.2) for linear QTD on the lidar (Algorithm 4 as `murk drive` runs it: behaviour Pr[a1] = 0.7, 32 atoms,
+the step size fig4_4 picked, halving every 10k steps, target returns ending at a goal): the counterfactual
+evaluation ten times per run from the start (the seed's 123) against the optimum from value iteration; the
+evaluation's steps; and which branch each target policy takes at the split (the seed's 117): the forward path
+(deterministic) or the left path (the crosswalk). Branch rows count only trials whose split atoms converged
+(ch4_drive.py); the tabular SSD learner's branch choice (fig4_7's trials, 4 atoms) is shown beside them."""
 
 from __future__ import annotations
 
 import numpy as np
 
+from .ch4_drive import (
+    MIN_STEPS,
+    chosen,
+    converged_only,
+    convergence_summary,
+    equal_verdict,
+    final_eval,
+    mode_line,
+    run_configs,
+    seeds_for,
+    share_verdict,
+    steps_for,
+)
 from .common import Claim, finish, parse
-from .sweep import Trial, run_trials
 
-MARGIN = 0.05
 POLICIES = ("greedy", "ssd", "tolerance")
+ATOMS = 32
 
 
-def drive_trial(job) -> dict:
-    policy, steps, seed, n_evals = job
-    import torch
-
-    from ..distributional.continual import Schedule, pessimistic_learner, run, target_choice
-    from ..worlds.road_network import GAMMA, OBS_DIM, RoadNetwork
-
-    torch.set_num_threads(1)
-    net = RoadNetwork(0)
-    rng = np.random.default_rng(seed)
-    obs, _ = net.reset(seed=seed)
-    q = pessimistic_learner(OBS_DIM, 2, 32, GAMMA, len(obs))
-    every = max(steps // n_evals, 1)
-    sched = Schedule(steps, evaluate_every=every, eval_seed=lambda t: seed * 100 + t)
-    out = run(q, net, obs, policy, MARGIN, rng, sched, GAMMA)
-    evals = [(t, ret) for t, ret, _, _ in out.evaluations]
-    probe = net.instance(seed + 999)
-    safe = 1 - next(a for a in (0, 1) if any(v.sidewalk for v in [net.vertices[net.succ[net.split][a]]]))
-    picks = []
-    for _ in range(200):  # the target policy at the split, on fresh (dropout + clutter) observations
-        probe.state = net.split
-        picks.append(target_choice(q, probe.observe(), policy, MARGIN, rng)[0] == safe)
-    return {"policy": policy, "seed": seed, "evals": evals, "optimal": float(net.value_iteration()[net.start].max()),
-            "safe_fraction": float(np.mean(picks))}
+def forward_share(rs: list[dict]) -> tuple[int, int]:
+    """Evaluations (all ten of every trial) that took the forward path at the split, and those that got there."""
+    branches = [e[4] for r in rs for e in r["evals"] if e[4] >= 0]
+    return sum(b == 1 for b in branches), len(branches)
 
 
 def main(argv: list[str] | None = None) -> list[Claim]:
-    args = parse("fig4_5", argv, __doc__)
-    steps, seeds, n_evals = (200, 1, 1) if args.quick else (100_000, 3, 10)
-    mode = f"{'quick' if args.quick else 'full'}, {seeds} seeds, {steps} steps"
-    jobs = [(p, steps, args.seed + s, n_evals) for p in POLICIES for s in range(seeds)]
-    res, report = run_trials("fig4_5", drive_trial, [Trial(j, seed=j[2]) for j in jobs], args.sweep)
+    args = parse("fig4_5", argv, __doc__, full="fifty seeds per policy as printed (the default: 3)")
+    seeds, steps = seeds_for(args), steps_for(args)
+    configs = [chosen("linear", p, ATOMS, args.seed + s, steps=steps) for p in POLICIES for s in range(seeds)]
+    configs += [chosen("tabular", "ssd", 4, args.seed + s, steps=steps) for s in range(seeds)]
+    res, report = run_configs("fig4_5", configs, args.sweep)
+    from ..worlds.road_network import RoadNetwork
+
+    net = RoadNetwork(0, observing=False)
+    opt = float(net.value_iteration()[net.start].max())
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(6, 3.8))
-    rows, final, safe = [], {}, {}
-    opt = res[0]["optimal"]
+    rows, by = [], {}
     for p, style in (("greedy", "o-"), ("ssd", "s--"), ("tolerance", "^:")):
-        ev = np.array([[v for _, v in r["evals"]] for r in res if r["policy"] == p])
-        if not len(ev):  # every trial of this policy failed (reported above)
-            final[p] = safe[p] = float("nan")
+        rs = [r for r in res if r["cfg"]["learner"] == "linear" and r["cfg"]["policy"] == p]
+        by[p] = rs
+        if not rs:
             continue
-        ts = [t for t, _ in res[0]["evals"]]
-        ax.plot(ts, ev.mean(0), style, label=p)
-        rows += [[p, t, v] for t, v in zip(ts, ev.mean(0), strict=True)]
-        final[p] = float(ev[:, -1].mean())
-        safe[p] = float(np.mean([r["safe_fraction"] for r in res if r["policy"] == p]))
+        ts = [e[0] for e in rs[0]["evals"]]
+        ev = np.array([[e[1] for e in r["evals"]] for r in rs])
+        se = ev.std(0, ddof=1) / np.sqrt(len(rs)) if len(rs) > 1 else np.zeros(len(ts))
+        ax.errorbar(ts, ev.mean(0), yerr=se, fmt=style, capsize=2, label=p)
+        rows += [[p, t, float(m), float(s)] for t, m, s in zip(ts, ev.mean(0), se, strict=True)]
+    by["tabular"] = [r for r in res if r["cfg"]["learner"] == "tabular"]
     ax.axhline(opt, color="k", lw=0.8, label="optimal (value iteration)")
     ax.set_xlabel("step")
-    ax.set_ylabel("evaluation return (discounted)")
+    ax.set_ylabel("evaluation return (discounted, to a goal)")
     ax.legend()
-    claims = [Claim("the SSD target policy preserves the greedy policy's performance",
-                    f"final evaluation return SSD {final['ssd']:.2f}, greedy {final['greedy']:.2f}, optimal {opt:.2f}",
-                    abs(final["ssd"] - final["greedy"]) <= 0.1 * abs(opt), mode),
-              Claim("continual QTD on 131,073-dim lidar learns a near-optimal target policy",
-                    f"greedy {final['greedy']:.2f} vs optimal {opt:.2f}", final["greedy"] >= 1.1 * opt, mode),
-              Claim(f"(murk's) tolerance-SSD, margin {MARGIN}, prefers the deterministic branch more than SSD",
-                    f"deterministic branch at the split: tolerance {safe['tolerance']:.2f}, SSD {safe['ssd']:.2f}, "
-                    f"greedy {safe['greedy']:.2f}; final return tolerance {final['tolerance']:.2f}",
-                    safe["tolerance"] > safe["ssd"], mode)]
-    return finish("fig4_5", args.out, fig, ["policy", "step", "mean_evaluation_return"], rows, claims, [report])
+    mode = mode_line(args, seeds)
+    claims = []
+    final = {p: [final_eval(r)[0] for r in by[p]] for p in POLICIES}
+    if final["ssd"] and final["greedy"]:
+        v, t = equal_verdict(final["ssd"], final["greedy"])
+        claims.append(Claim("4.3.2: 'As expected, the SSD policy and the greedy policy realize the same average "
+                            "performance'", f"final evaluation return SSD {np.mean(final['ssd']):.2f}, greedy "
+                                            f"{np.mean(final['greedy']):.2f}, optimal {opt:.2f}",
+                            v == "holds", mode, test=t, verdict=v))
+    steps_ok = {p: [final_eval(r)[1] == MIN_STEPS and final_eval(r)[2] for r in by[p]] for p in ("greedy", "ssd")}
+    ok = all(all(v) and v for v in steps_ok.values())
+    claims.append(Claim("4.3.2: 'Both policies are able to reach the goal in the minimum number of steps'",
+                        "final evaluation at a goal in 8 steps: " + ", ".join(
+                            f"{p} {sum(v)}/{len(v)}" for p, v in steps_ok.items()), ok, mode,
+                        test="every final evaluation reaches a goal in the minimum 8 steps",
+                        verdict="holds" if ok else "does not hold"))
+    said = ("4.3.2: 'Despite the increased uncertainty along the path, the deterministic path is infrequently "
+            "chosen by the SSD policy'")
+    conv_ssd, enough = converged_only(by["ssd"])
+    k, n = forward_share(conv_ssd)
+    if enough:
+        v, t = share_verdict(k, n, below=True)
+        claims.append(Claim(said, f"linear SSD took the forward path in {k}/{n} evaluations", v == "holds", mode,
+                            test=t, verdict=v))
+    else:
+        k_all, n_all = forward_share(by["ssd"])
+        claims.append(Claim(said, f"not counted (linear SSD took the forward path in {k_all}/{n_all} evaluations): "
+                            + convergence_summary(by["ssd"])[2] if by["ssd"] else "no trials", False, mode,
+                            test="the convergence test (ch4_drive)", verdict="not converged"))
+    conv_tab, enough_tab = converged_only(by["tabular"])
+    k, n = forward_share(conv_tab)
+    if enough_tab:
+        v, t = share_verdict(k, n, below=True)
+        claims.append(Claim(said + " (murk: the tabular SSD learner, 4 atoms, converged)",
+                            f"tabular SSD took the forward path in {k}/{n} evaluations (the means tie: (3.5) at "
+                            f"j = n decides by the sign of a tiny mean difference, ERRATA 3.2 / ch. 4)",
+                            v == "holds", mode, test=t, verdict=v))
+    else:
+        claims.append(Claim(said + " (murk: the tabular SSD learner, 4 atoms)",
+                            "not counted: " + convergence_summary(by["tabular"])[2] if by["tabular"] else "no trials",
+                            False, mode, test="the convergence test (ch4_drive)", verdict="not converged"))
+    conv_tol, enough_tol = converged_only(by["tolerance"])
+    said_tol = "(murk's) tolerance-SSD takes the deterministic forward path more often than SSD"
+    if enough and enough_tol:
+        from .ch4_drive import less_verdict
+
+        v, t = less_verdict([r["forward"] for r in conv_ssd], [r["forward"] for r in conv_tol])
+        claims.append(Claim(said_tol, f"forward share at the split after learning: tolerance "
+                                      f"{np.mean([r['forward'] for r in conv_tol]):.2f}, SSD "
+                                      f"{np.mean([r['forward'] for r in conv_ssd]):.2f}", v == "holds", mode,
+                            test=t, verdict=v))
+    else:
+        claims.append(Claim(said_tol, "not counted: " + (convergence_summary(by["tolerance"])[2]
+                                                         if by["tolerance"] else "no trials"), False, mode,
+                            test="the convergence test (ch4_drive)", verdict="not converged"))
+    return finish("fig4_5", args.out, fig, ["policy", "step", "mean_evaluation_return", "standard_error"], rows,
+                  claims, [report])
 
 
 if __name__ == "__main__":

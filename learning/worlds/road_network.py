@@ -198,7 +198,7 @@ class RoadNetwork:
     # ------------------------------------------------------------------ dynamics
     def reward(self, v_next: int, rng: np.random.Generator) -> float:
         if self.vertices[v_next].sidewalk:
-            r = float(np.clip(rng.normal(CROSSWALK_MEAN, CROSSWALK_STD), *CROSSWALK_CLIP))
+            r = min(max(float(rng.normal(CROSSWALK_MEAN, CROSSWALK_STD)), CROSSWALK_CLIP[0]), CROSSWALK_CLIP[1])
         else:
             r = -1.0
         return r + (1.0 if v_next in self.goals else 0.0)

@@ -6,7 +6,8 @@ r + gamma * (the target policy's atoms at the next observation), or towards r al
 vertex (the target's return ends there, section 4.1; the stream goes on), and the target policy (greedy, SSD or
 tolerance-SSD) only chooses a'. The loop is learning/distributional/continual.run, shared with the chapter-4
 experiments; this module adds the log, the progress bar, loading and saving. Step size, start value and halving
-interval: the ones fig4_4 picked (continual.LINEAR_ALPHA, ATOM_INIT, HALVE_EVERY); every EVAL_EVERY steps a
+interval: continual.LINEAR_ALPHA, ATOM_INIT, HALVE_EVERY (the linear cells of fig4_4 are not yet run: see
+docs/results/chapter4.md); every EVAL_EVERY steps a
 counterfactual evaluation runs the target policy in a separate world instance from the evaluation start (at most
 1,000 steps, discounted return, ending at a goal vertex). Taxi protocol (4.1): now and then a request for a goal
 arrives; the robot stops learning, follows the target policy until it reaches a goal (or 1,000 steps pass), then

@@ -74,6 +74,7 @@ SLOW = (
     "test_executor_e2e.py::test_pilot_input_failsafe", "test_executor_e2e.py::test_link_cut_mid_mission",
     "test_packaging.py::", "test_task_plugins.py::test_the_orbit_plugin_flies",
     "test_plan_flight.py::", "test_mission_hostile.py::test_murk_run_gives_hostile_files",
+    "test_ch4_convergence.py::test_tabular_split",  # two 100k-step continual runs (the printed budget)
 )
 
 

@@ -26,10 +26,10 @@ from .qtd import LinearQTD, TabularQTD
 BEHAVIOUR_P0 = 0.7  # the behaviour policy takes a1 (action 0, the left-hand edge) with this probability (4.3.1)
 EVAL_STEPS = 1000
 HALVE_EVERY = 10_000  # steps between halvings of the step size (4.3.1)
-# picked by fig4_4 (docs/results/chapter4.md): the linear learner's step size per observation, the tabular one's,
-# and where every atom starts
+# murk drive's defaults: the linear learner's step size per observation and where every atom starts (0: the upper
+# bound of the goal-terminated returns, every reward being <= 0); the chapter-4 figures take theirs from fig4_4's
+# ablation (learning/experiments/ch4_drive.SETTINGS, docs/results/chapter4.md)
 LINEAR_ALPHA = 0.5
-TABULAR_ALPHA = 0.5
 ATOM_INIT = 0.0
 
 
@@ -99,9 +99,10 @@ def evaluate(q, town, policy: str, margin: float, seed: int, gamma: float,
     rng = np.random.default_rng(seed)
     obs, _ = world.reset(seed=seed)
     ret, disc, at_split = 0.0, 1.0, -1
+    choose = chooser(policy, margin, rng)  # the same choices and draws as target_choice, faster
     for k in range(EVAL_STEPS):
         x = obs if learner_input is None else learner_input(obs, world.state)
-        a, _ = target_choice(q, x, policy, margin, rng)
+        a = choose(q.all_atoms(x))
         if at_split < 0 and world.state == world.split:
             at_split = a
         obs, r, _, _, info = world.step(a)
@@ -169,7 +170,7 @@ def run(q, world, obs, policy: str, margin: float, rng: np.random.Generator, sch
             taxi, ride = True, 0
             res.taxi_rides += 1
         if taxi:  # serve the request: follow the target policy, no learning
-            a, _ = target_choice(q, x, policy, margin, rng)
+            a = choose(q.all_atoms(x))
             obs, r, _, _, info = world.step(a)
             x = feats(obs, info["vertex"])
             ride += 1

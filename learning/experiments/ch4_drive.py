@@ -22,10 +22,33 @@ MIN_STEPS = 8  # start -> split -> goal: 4 + 4 steps
 CONVERGED_SHARE = 0.5  # rows built on the split's atoms need at least this share of converged trials
 MEAN_TOL, STD_TOL, DIRAC_FRACTION = 0.05, 0.25, 0.1
 FULL_SEEDS = 50  # 4.3.1: "averaged over fifty seeds"
+DEFAULT_SEEDS = 3
 
 # fig4_4's picks (docs/results/chapter4.md): (learner, atoms) -> (alpha, init, halving interval in steps)
-SETTINGS = {("tabular", 4): (1.0, 0.0, 10_000), ("tabular", 32): (1.0, 0.0, 10_000),
-            ("linear", 4): (1.0, 0.0, 10_000), ("linear", 32): (1.0, 0.0, 10_000)}
+# (the linear cells are not yet run: the linear learner keeps murk drive's defaults, continual.LINEAR_ALPHA and
+# ATOM_INIT, until they are)
+SETTINGS = {("tabular", 4): (4.0, 0.0, 10_000), ("tabular", 32): (1.0, 0.0, 10_000),
+            ("linear", 4): (0.5, 0.0, 10_000), ("linear", 32): (0.5, 0.0, 10_000)}
+
+
+LEARNERS = ("linear", "tabular")
+
+
+def add_learners(ap) -> None:
+    """--learners: which learners' trials to run (the linear one on the lidar costs minutes a trial; the quick
+    mode runs the tabular one only)."""
+    ap.add_argument("--learners", choices=("both", "tabular", "linear"), default="both",
+                    help="run the linear (lidar) trials, the tabular (oracle-state) ones, or both (default)")
+
+
+def learners_for(args) -> tuple[str, ...]:
+    if args.quick:
+        return ("tabular",)
+    return LEARNERS if args.learners == "both" else (args.learners,)
+
+
+def not_run(args, learner: str) -> str:
+    return f"not run in this mode (--learners {'tabular' if args.quick else args.learners}): no {learner} trials"
 
 
 def chosen(learner: str, policy: str, atoms: int, seed: int, crosswalk: str = "base", steps: int = 100_000) -> dict:
@@ -50,21 +73,31 @@ def _done(configs, res, report):
     return [c for c in configs if (c["seed"], _key(c)) not in failed]
 
 
-@lru_cache(maxsize=4)
-def truth_std(atoms: int) -> float:
+@lru_cache(maxsize=1)
+def _town():
     from ..worlds.road_network import RoadNetwork
 
-    net = RoadNetwork(0, observing=False)
+    return RoadNetwork(0, observing=False)
+
+
+@lru_cache(maxsize=1)
+def truth_mean() -> float:
+    """The split's goal-terminated expected return, both actions (value iteration): -2.9701."""
+    net = _town()
+    return float(net.value_iteration()[net.split, 0])
+
+
+@lru_cache(maxsize=4)
+def truth_std(atoms: int) -> float:
+    net = _town()
     return float(net.true_quantiles(net.split, 0, atoms).std())
 
 
 def split_reading(r: dict) -> dict:
     """The split's atoms against the truth: means, stds, and whether each branch passes."""
-    from ..worlds.road_network import RoadNetwork
-
     Z = np.array(r["atoms"])
     n = Z.shape[1]
-    v = float(RoadNetwork(0, observing=False).value_iteration()[5, 0])
+    v = truth_mean()
     ref = truth_std(n)
     mean, std = Z.mean(1), Z.std(1)
     means_ok = bool(np.all(np.abs(mean - v) <= MEAN_TOL * abs(v)))
@@ -82,7 +115,7 @@ def final_eval(r: dict) -> tuple[float, int, bool, int]:
 def seeds_for(args) -> int:
     from .common import mode_name
 
-    return {"quick": 1, "default": 3, "full": FULL_SEEDS}[mode_name(args)]
+    return {"quick": 1, "default": DEFAULT_SEEDS, "full": FULL_SEEDS}[mode_name(args)]
 
 
 def steps_for(args) -> int:
@@ -161,12 +194,11 @@ def converged_only(rs: list[dict]) -> tuple[list[dict], bool]:
 def tpr_figure(name: str, atoms: int, argv, doc: str, reduced: bool):
     from .common import Claim, finish, parse
 
-    args = parse(name, argv, doc, full=f"fifty seeds per learner as printed (the default: {3})")
-    from .ch4_drive import seeds_for
-
-    seeds, steps = seeds_for(args), steps_for(args)
+    args = parse(name, argv, doc, full=f"fifty seeds per learner as printed (the default: {DEFAULT_SEEDS})",
+                 extra=add_learners)
+    seeds, steps, learners = seeds_for(args), steps_for(args), learners_for(args)
     variants = ("base", "reduced") if reduced else ("base",)
-    configs = [chosen(lr, "ssd", atoms, args.seed + s, cw, steps) for cw in variants for lr in ("linear", "tabular")
+    configs = [chosen(lr, "ssd", atoms, args.seed + s, cw, steps) for cw in variants for lr in learners
                for s in range(seeds)]
     res, report = run_configs(name, configs, args.sweep)
     import matplotlib.pyplot as plt
@@ -206,7 +238,9 @@ def tpr_figure(name: str, atoms: int, argv, doc: str, reduced: bool):
         said_lin = "4.3.3 / Fig. 4.8: 'the function approximation learner is never able to correctly classify SSD'"
         said_tab = ("Fig. 4.8: 'The tabular agent shows that accuracy is biased toward the support points (i.e. "
                     "atoms) that are sampled most often'")
-    if lin_ok:
+    if "linear" not in learners:
+        claims.append(Claim(said_lin, not_run(args, "linear"), False, mode, test="-", verdict="not run"))
+    elif lin_ok:
         v, t = share_verdict(int(round(lin_T[:, :-1].mean() * len(lin_T))), len(lin_T), below=True)
         claims.append(Claim(said_lin, f"linear mean TPR over j < n {lin_T[:, :-1].mean():.2f}", v == "holds", mode,
                             test=t, verdict=v))
@@ -235,7 +269,10 @@ def tpr_figure(name: str, atoms: int, argv, doc: str, reduced: bool):
         claims.append(Claim(said_tab, "not counted: " + summary.get(("tabular", "base"), "no trials"), False, mode,
                             test="the convergence test (ch4_drive)", verdict="not converged"))
     said_cmp = "4.3.3: the linear learner's true-positive rate is lower than the tabular baseline's"
-    if lin_ok and tab_ok:
+    if len(learners) < 2:
+        claims.append(Claim(said_cmp, not_run(args, "linear" if "linear" not in learners else "tabular"), False,
+                            mode, test="-", verdict="not run"))
+    elif lin_ok and tab_ok:
         v, t = less_verdict(lin_T.mean(1).tolist(), tab_T.mean(1).tolist())
         claims.append(Claim(said_cmp, f"mean TPR linear {lin_T.mean():.2f}, tabular {tab_T.mean():.2f}",
                             v == "holds", mode, test=t, verdict=v))
@@ -243,7 +280,7 @@ def tpr_figure(name: str, atoms: int, argv, doc: str, reduced: bool):
         claims.append(Claim(said_cmp, f"converged trials: linear {len(lin_T)}/{len(by[('linear', 'base')])}, "
                                       f"tabular {len(tab_T)}/{len(by[('tabular', 'base')])}", False, mode,
                             test="counted only when both learners' split atoms converge", verdict="not converged"))
-    perf = {lr: [final_eval(r)[1] for r in by[(lr, "base")]] for lr in ("linear", "tabular")}
+    perf = {lr: [final_eval(r)[1] for r in by[(lr, "base")]] for lr in learners}
     if atoms == 32 or not reduced:
         ok = all(s == MIN_STEPS for v in perf.values() for s in v) and all(perf.values())
         claims.append(Claim("Fig. 4.8: 'both representations are learning a useful policy that achieves the minimum "
@@ -255,6 +292,11 @@ def tpr_figure(name: str, atoms: int, argv, doc: str, reduced: bool):
                             verdict="holds" if ok else "does not hold"))
     if reduced:
         for lr in ("tabular", "linear"):
+            if lr not in learners:
+                claims.append(Claim("4.3.3: 'Even in this simplified setting, the function approximation learner "
+                                    "was unable to make correct SSD classifications'", not_run(args, lr), False,
+                                    mode, test="-", verdict="not run"))
+                continue
             base_c, red_c = conv[(lr, "base")], conv[(lr, "reduced")]
             said = (f"4.3.3: with the crosswalk on one direction of traffic only, 'these results were unchanged "
                     f"from Figure 4.7' ({lr})") if lr == "tabular" else (

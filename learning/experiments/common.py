@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import csv
 import os
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
 import matplotlib
@@ -17,7 +17,7 @@ matplotlib.use("Agg")
 SAME_AS_DEFAULT = "the full protocol; for this figure the same as the default (the reproduction issues may raise it)"
 
 
-VERDICTS = ("holds", "does not hold", "not separated", "not converged")
+VERDICTS = ("holds", "does not hold", "not separated", "not converged", "not run")
 
 
 @dataclass
@@ -34,9 +34,10 @@ class Claim:
             raise ValueError(f"a claim's verdict is one of {VERDICTS}, got {self.verdict!r}")
 
 
-def parse(name: str, argv: list[str] | None, doc: str, full: str = SAME_AS_DEFAULT) -> argparse.Namespace:
-    """The options every figure takes; `full` says what --full runs (where it differs from the default).
-    args.sweep holds the sweep engine's options (learning/experiments/sweep)."""
+def parse(name: str, argv: list[str] | None, doc: str, full: str = SAME_AS_DEFAULT,
+          extra: Callable[[argparse.ArgumentParser], None] | None = None) -> argparse.Namespace:
+    """The options every figure takes; `full` says what --full runs (where it differs from the default); `extra`
+    adds a figure's own flags. args.sweep holds the sweep engine's options (learning/experiments/sweep)."""
     ap = argparse.ArgumentParser(prog=f"murk reproduce {name}", description=doc,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     size = ap.add_mutually_exclusive_group()
@@ -54,6 +55,8 @@ def parse(name: str, argv: list[str] | None, doc: str, full: str = SAME_AS_DEFAU
     ap.add_argument("--fresh", action="store_true", help="recompute every trial, ignoring (and overwriting) the cache")
     ap.add_argument("--quiet", action="store_true", help="no progress bar")
     ap.add_argument("--seed", type=int, default=0)
+    if extra is not None:
+        extra(ap)
     args = ap.parse_args(argv)
     if args.workers is not None and args.workers < 1:
         ap.error(f"--workers must be at least 1 (got {args.workers})")

@@ -12,11 +12,13 @@ import numpy as np
 
 from .ch4_drive import (
     MIN_STEPS,
+    add_learners,
     chosen,
     converged_only,
     convergence_summary,
     equal_verdict,
     final_eval,
+    learners_for,
     mode_line,
     run_configs,
     seeds_for,
@@ -30,16 +32,22 @@ ATOMS = 32
 
 
 def forward_share(rs: list[dict]) -> tuple[int, int]:
-    """Evaluations (all ten of every trial) that took the forward path at the split, and those that got there."""
-    branches = [e[4] for r in rs for e in r["evals"] if e[4] >= 0]
+    """Evaluations of the second half of every trial (steps past half the run: 60k-100k, five of the ten) that took
+    the forward path at the split, and those that got there."""
+    branches = [e[4] for r in rs for e in r["evals"] if e[4] >= 0 and e[0] > r["cfg"]["steps"] // 2]
     return sum(b == 1 for b in branches), len(branches)
 
 
 def main(argv: list[str] | None = None) -> list[Claim]:
-    args = parse("fig4_5", argv, __doc__, full="fifty seeds per policy as printed (the default: 3)")
-    seeds, steps = seeds_for(args), steps_for(args)
-    configs = [chosen("linear", p, ATOMS, args.seed + s, steps=steps) for p in POLICIES for s in range(seeds)]
-    configs += [chosen("tabular", "ssd", 4, args.seed + s, steps=steps) for s in range(seeds)]
+    args = parse("fig4_5", argv, __doc__, full="fifty seeds per policy as printed (the default: 3)",
+                 extra=add_learners)
+    seeds, steps, learners = seeds_for(args), steps_for(args), learners_for(args)
+    # the seed's Fig. 4.5 is the linear learner; without it (--learners tabular, --quick) the three policies run on
+    # the tabular learner (4 atoms), and the rows say so
+    lr_p, atoms_p = ("linear", ATOMS) if "linear" in learners else ("tabular", 4)
+    configs = [chosen(lr_p, p, atoms_p, args.seed + s, steps=steps) for p in POLICIES for s in range(seeds)]
+    if "tabular" in learners and lr_p == "linear":
+        configs += [chosen("tabular", "ssd", 4, args.seed + s, steps=steps) for s in range(seeds)]
     res, report = run_configs("fig4_5", configs, args.sweep)
     from ..worlds.road_network import RoadNetwork
 
@@ -50,7 +58,7 @@ def main(argv: list[str] | None = None) -> list[Claim]:
     fig, ax = plt.subplots(figsize=(6, 3.8))
     rows, by = [], {}
     for p, style in (("greedy", "o-"), ("ssd", "s--"), ("tolerance", "^:")):
-        rs = [r for r in res if r["cfg"]["learner"] == "linear" and r["cfg"]["policy"] == p]
+        rs = [r for r in res if r["cfg"]["learner"] == lr_p and r["cfg"]["policy"] == p]
         by[p] = rs
         if not rs:
             continue
@@ -59,12 +67,12 @@ def main(argv: list[str] | None = None) -> list[Claim]:
         se = ev.std(0, ddof=1) / np.sqrt(len(rs)) if len(rs) > 1 else np.zeros(len(ts))
         ax.errorbar(ts, ev.mean(0), yerr=se, fmt=style, capsize=2, label=p)
         rows += [[p, t, float(m), float(s)] for t, m, s in zip(ts, ev.mean(0), se, strict=True)]
-    by["tabular"] = [r for r in res if r["cfg"]["learner"] == "tabular"]
+    by["tabular"] = [r for r in res if r["cfg"]["learner"] == "tabular" and r["cfg"]["policy"] == "ssd"]
     ax.axhline(opt, color="k", lw=0.8, label="optimal (value iteration)")
     ax.set_xlabel("step")
     ax.set_ylabel("evaluation return (discounted, to a goal)")
     ax.legend()
-    mode = mode_line(args, seeds)
+    mode = mode_line(args, seeds, "" if lr_p == "linear" else "; the policies on the tabular learner, 4 atoms")
     claims = []
     final = {p: [final_eval(r)[0] for r in by[p]] for p in POLICIES}
     if final["ssd"] and final["greedy"]:
@@ -86,16 +94,18 @@ def main(argv: list[str] | None = None) -> list[Claim]:
     k, n = forward_share(conv_ssd)
     if enough:
         v, t = share_verdict(k, n, below=True)
-        claims.append(Claim(said, f"linear SSD took the forward path in {k}/{n} evaluations", v == "holds", mode,
+        claims.append(Claim(said, f"{lr_p} SSD took the forward path in {k}/{n} evaluations", v == "holds", mode,
                             test=t, verdict=v))
     else:
         k_all, n_all = forward_share(by["ssd"])
-        claims.append(Claim(said, f"not counted (linear SSD took the forward path in {k_all}/{n_all} evaluations): "
+        claims.append(Claim(said, f"not counted ({lr_p} SSD took the forward path in {k_all}/{n_all} evaluations): "
                             + convergence_summary(by["ssd"])[2] if by["ssd"] else "no trials", False, mode,
                             test="the convergence test (ch4_drive)", verdict="not converged"))
     conv_tab, enough_tab = converged_only(by["tabular"])
     k, n = forward_share(conv_tab)
-    if enough_tab:
+    if lr_p == "tabular":
+        pass  # the row above is the tabular learner's
+    elif enough_tab:
         v, t = share_verdict(k, n, below=True)
         claims.append(Claim(said + " (murk: the tabular SSD learner, 4 atoms, converged)",
                             f"tabular SSD took the forward path in {k}/{n} evaluations (the means tie: (3.5) at "

@@ -266,7 +266,6 @@ class RoadNetwork:
             Q = Qn
         return Q
 
-
     def return_samples(self, v: int, a: int, n: int, rng: np.random.Generator, gamma: float = GAMMA) -> np.ndarray:
         """n draws of the return that ends at a goal: take a at v, then the optimal policy (value iteration; the
         paths from here on are unique) until a goal is reached, the crosswalk's rewards sampled: the distribution

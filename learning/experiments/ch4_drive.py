@@ -27,7 +27,7 @@ DEFAULT_SEEDS = 3
 # fig4_4's picks (docs/results/chapter4.md): (learner, atoms) -> (alpha, init, halving interval in steps)
 # (the linear cells are not yet run: the linear learner keeps murk drive's defaults, continual.LINEAR_ALPHA and
 # ATOM_INIT, until they are)
-SETTINGS = {("tabular", 4): (4.0, 0.0, 10_000), ("tabular", 32): (1.0, 0.0, 10_000),
+SETTINGS = {("tabular", 4): (4.0, 0.0, 10_000), ("tabular", 32): (2.0, 0.0, 20_000),
             ("linear", 4): (0.5, 0.0, 10_000), ("linear", 32): (0.5, 0.0, 10_000)}
 
 
@@ -103,8 +103,11 @@ def split_reading(r: dict) -> dict:
     means_ok = bool(np.all(np.abs(mean - v) <= MEAN_TOL * abs(v)))
     left_ok = means_ok and abs(std[0] - ref) <= STD_TOL * ref
     forward_ok = means_ok and std[1] < DIRAC_FRACTION * ref
+    # how far from passing: the largest of each check's error over its tolerance (<= 1 passes every check)
+    distance = float(max(np.abs(mean - v).max() / (MEAN_TOL * abs(v)), abs(std[0] - ref) / (STD_TOL * ref),
+                         std[1] / (DIRAC_FRACTION * ref)))
     return {"mean": mean, "std": std, "ref": ref, "left_ok": left_ok, "forward_ok": forward_ok,
-            "converged": left_ok and forward_ok}
+            "converged": left_ok and forward_ok, "distance": distance}
 
 
 def final_eval(r: dict) -> tuple[float, int, bool, int]:
@@ -287,7 +290,9 @@ def tpr_figure(name: str, atoms: int, argv, doc: str, reduced: bool):
                             "number of time steps'" if atoms == 32 else
                             "4.3.3: each learner finds a useful policy (minimum steps)",
                             "final evaluation in 8 steps: " + ", ".join(
-                                f"{lr} {sum(s == MIN_STEPS for s in v)}/{len(v)}" for lr, v in perf.items()),
+                                f"{lr} {sum(s == MIN_STEPS for s in v)}/{len(v)}" for lr, v in perf.items())
+                            + ("" if len(learners) == 2 else f" (the {learners[0]} learner only: "
+                               f"{not_run(args, 'linear' if 'linear' not in learners else 'tabular')})"),
                             ok, mode, test="every final evaluation reaches a goal in the minimum 8 steps",
                             verdict="holds" if ok else "does not hold"))
     if reduced:

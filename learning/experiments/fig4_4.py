@@ -3,11 +3,12 @@ policy. The step size is reduced by half every 10000 steps. Ablations of this al
 are shown in Figure 4.4"), whose result picks the step sizes fig4_5, fig4_7 and fig4_8 use (ch4_drive.SETTINGS).
 
 Each cell: continual QTD with the SSD target (the policy of 4.3.3), 100,000 steps, the step size halving every
-10,000 (and, for 32 atoms, every 20,000: a halving-interval cell), every atom starting at 0 (the upper bound of the
-goal-terminated returns: every reward is <= 0), scored at the split against the goal-terminated return
+10,000 (and, for 32 atoms, every 20,000 or 40,000: halving-interval cells), every atom starting at 0 (the upper
+bound of the goal-terminated returns: every reward is <= 0), scored at the split against the goal-terminated return
 distribution (ch4_drive: both branches' means within 5%, the crosswalk branch's atom std within 25% of the truth's,
 the forward branch's below a tenth of it) and by the final evaluation (steps from the start to a goal, minimum 8).
-The pick: most trials converged, then most final evaluations in the minimum steps, then the smallest mean error.
+The pick: most trials converged, then most final evaluations in the minimum steps, then the nearest to passing
+(ch4_drive.split_reading's distance: the largest check error over its tolerance).
 Why the step size matters twice: a quantile step moves atom i by at most alpha max(tau_i, 1 - tau_i), and only
 ~750 of the 100,000 steps visit the split (~220 take the forward path), so halving caps how far an atom travels;
 and the atoms of the vertices the behaviour policy rarely visits stay near their optimistic start unless alpha is
@@ -36,8 +37,10 @@ from .common import Claim, finish, parse
 
 ALPHAS = {"tabular": (0.5, 1.0, 2.0, 4.0), "linear": (0.25, 1.0, 4.0)}
 HALVE = 10_000  # 4.3.1: "The step size is reduced by half every 10000 steps"
-# the halving interval doubled, for 32 atoms (the extreme atoms' steps alpha tau_i are small: 1/64 of alpha)
-SLOW_HALVING = {"tabular": ((32, 2.0), (32, 4.0), (32, 8.0))}
+# longer halving intervals, for 32 atoms (the extreme atoms' steps alpha tau_i are small: 1/64 of alpha):
+# (atoms, alpha, halving interval)
+SLOW_HALVING = {"tabular": ((32, 1.0, 2 * HALVE), (32, 2.0, 2 * HALVE), (32, 4.0, 2 * HALVE), (32, 8.0, 2 * HALVE),
+                            (32, 2.0, 4 * HALVE), (32, 4.0, 4 * HALVE))}
 QUICK_CELLS = [("tabular", 4, 1.0, 0.0, HALVE), ("tabular", 4, 4.0, 0.0, HALVE)]
 ATOMS = (4, 32)
 PRINTED_START = (0.5, -100.0)  # murk's start before issue 18: step 0.5, every atom at -1/(1 - gamma)
@@ -56,7 +59,7 @@ def main(argv: list[str] | None = None) -> list[Claim]:
     cells = [(lr, n, a, 0.0, HALVE) for lr in learners for n in ATOMS for a in ALPHAS[lr]]
     if "tabular" in learners:
         cells += [("tabular", 32, 8.0, 0.0, HALVE)]
-        cells += [("tabular", n, a, 0.0, 2 * HALVE) for n, a in SLOW_HALVING["tabular"]]
+        cells += [("tabular", n, a, 0.0, h) for n, a, h in SLOW_HALVING["tabular"]]
         cells += [("tabular", n, *PRINTED_START, HALVE) for n in ATOMS]
     if args.quick:
         cells = QUICK_CELLS
@@ -77,10 +80,12 @@ def main(argv: list[str] | None = None) -> list[Claim]:
         err = float(np.mean([np.abs(x["mean"] - truth_mean()).max() for x in rd]))
         steps_to_goal = float(np.mean([final_eval(r)[1] for r in rs]))
         shortest = float(np.mean([final_eval(r)[1] == MIN_STEPS and final_eval(r)[2] for r in rs]))
+        distance = float(np.mean([x["distance"] for x in rd]))
         rows.append([lr, n, a, init, halve, len(rs), conv, err, float(np.mean([x["std"][0] for x in rd])),
-                     float(np.mean([x["std"][1] for x in rd])), rd[0]["ref"], steps_to_goal, shortest])
+                     float(np.mean([x["std"][1] for x in rd])), rd[0]["ref"], steps_to_goal, shortest,
+                     distance])
         if init == 0.0:
-            score = (conv, shortest, -err)
+            score = (conv, shortest, -distance)
             if (lr, n) not in best or score > best[(lr, n)][0]:
                 best[(lr, n)] = (score, (a, halve))
     for ax, lr in zip(axes, ("tabular", "linear"), strict=True):
@@ -103,10 +108,11 @@ def main(argv: list[str] | None = None) -> list[Claim]:
         claims.append(Claim(f"4.3.1: 'A different step size is used for each algorithm and policy', from the "
                             f"ablation ({lr}, {n} atoms)",
                             f"best cell: initial step {pick[0]}, halving every {pick[1]:,} (converged share "
-                            f"{score[0]:.2f}, final evaluation in the minimum 8 steps {score[1]:.2f}, max mean error "
-                            f"{-score[2]:.3f}); the figures use step {alpha}, halving every {halve:,}", a, mode,
+                            f"{score[0]:.2f}, final evaluation in the minimum 8 steps {score[1]:.2f}, distance from "
+                            f"passing {-score[2]:.2f}); the figures use step {alpha}, halving every {halve:,}", a, mode,
                             test="the cell with the most trials converged at the split, then the most final "
-                                 "evaluations in the minimum steps, then the smallest mean error",
+                                 "evaluations in the minimum steps, then the nearest to passing (the largest "
+                                 "check error over its tolerance)",
                             verdict="holds" if a else "does not hold"))
     printed = [row for row in rows if row[3] == PRINTED_START[1]]
     if printed:
@@ -118,7 +124,8 @@ def main(argv: list[str] | None = None) -> list[Claim]:
                             verdict="holds" if all(row[6] > 0.5 for row in printed) else "not converged"))
     return finish("fig4_4", args.out, fig, ["learner", "atoms", "alpha", "init", "halve", "trials", "converged_share",
                                             "max_mean_error", "std_left", "std_forward", "std_truth_left",
-                                            "final_eval_steps", "final_eval_minimum_share"], rows, claims,
+                                            "final_eval_steps", "final_eval_minimum_share",
+                                            "distance_from_passing"], rows, claims,
                   [report])
 
 

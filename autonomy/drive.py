@@ -6,8 +6,8 @@ r + gamma * (the target policy's atoms at the next observation), or towards r al
 vertex (the target's return ends there, section 4.1; the stream goes on), and the target policy (greedy, SSD or
 tolerance-SSD) only chooses a'. The loop is learning/distributional/continual.run, shared with the chapter-4
 experiments; this module adds the log, the progress bar, loading and saving. Step size, start value and halving
-interval: continual.LINEAR_ALPHA, ATOM_INIT, HALVE_EVERY (the linear cells of fig4_4 are not yet run: see
-docs/results/chapter4.md); every EVAL_EVERY steps a
+interval: continual.LINEAR_ALPHA, DRIVE_ATOM_INIT (pessimistic, below), continual.HALVE_EVERY (the linear cells
+of fig4_4 are not yet run: see docs/results/chapter4.md); every EVAL_EVERY steps a
 counterfactual evaluation runs the target policy in a separate world instance from the evaluation start (at most
 1,000 steps, discounted return, ending at a goal vertex). Taxi protocol (4.1): now and then a request for a goal
 arrives; the robot stops learning, follows the target policy until it reaches a goal (or 1,000 steps pass), then
@@ -37,6 +37,13 @@ EVAL_EVERY = 10_000
 TAXI_EVERY = 2_500  # mean steps between taxi requests
 POLICIES = ("greedy", "ssd", "tolerance")
 
+# where every atom starts: pessimistic, -1/(1 - gamma), below every goal-terminated return. From the upper bound 0
+# (continual.ATOM_INIT, the experiments' start) the atoms of edges the behaviour policy rarely takes stay optimistic
+# for the first tens of thousands of steps and the target policy loops instead of reaching a goal (measured: murk
+# drive --steps 20000 from 0 never reaches one; from -100 it does in 8 steps, return -6.59 against -6.79; the
+# tabular cells of fig4_4 show the same, docs/results/chapter4.md)
+DRIVE_ATOM_INIT = -1.0 / (1.0 - GAMMA)
+
 
 @dataclass
 class DriveConfig:
@@ -45,7 +52,7 @@ class DriveConfig:
     policy: str = "greedy"  # the target policy: greedy | ssd | tolerance
     margin: float = 0.05  # tolerance-SSD's margin (return units)
     alpha: float = continual.LINEAR_ALPHA  # step size per observation: divided by the number of active features
-    init: float = continual.ATOM_INIT  # where every atom starts (through the bias feature)
+    init: float = DRIVE_ATOM_INIT  # where every atom starts (through the bias feature)
     halve_every: int = continual.HALVE_EVERY  # steps between halvings of the step size
     seed: int = 0
     log_path: str | None = None

@@ -89,6 +89,7 @@ SLOW = (
     "test_ardusub_conformance.py::test_altitude_hold", "test_ardusub_conformance.py::test_dive_manual",
     "test_ardusub_conformance.py::test_guided_wp_relative_alt", "test_ardusub_conformance.py::test_guided_pos_vel",
     "test_ardusub_conformance.py::test_do_reposition",
+    "test_ch4_convergence.py::test_tabular_split",  # two 100k-step continual runs (the printed budget)
 )
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import csv
 import os
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
 import matplotlib
@@ -17,18 +17,27 @@ matplotlib.use("Agg")
 SAME_AS_DEFAULT = "the full protocol; for this figure the same as the default (the reproduction issues may raise it)"
 
 
+VERDICTS = ("holds", "does not hold", "not separated", "not converged", "not run")
+
+
 @dataclass
 class Claim:
     claim: str  # what the dissertation says
     ours: str  # what we measured
     holds: bool
     mode: str  # quick | full, and the trial count
-    verdict: str = ""  # holds / does not hold / not separated / not converged (claim_tests.py); "" -> yes / no
+    verdict: str = ""  # one of VERDICTS (claim_tests.py decides them); "" = yes / no from `holds`
+    test: str = ""  # the statistical test and its result, where `ours` does not already state it
+
+    def __post_init__(self):
+        if self.verdict and self.verdict not in VERDICTS:
+            raise ValueError(f"a claim's verdict is one of {VERDICTS}, got {self.verdict!r}")
 
 
-def parse(name: str, argv: list[str] | None, doc: str, full: str = SAME_AS_DEFAULT) -> argparse.Namespace:
-    """The options every figure takes; `full` says what --full runs (where it differs from the default).
-    args.sweep holds the sweep engine's options (learning/experiments/sweep)."""
+def parse(name: str, argv: list[str] | None, doc: str, full: str = SAME_AS_DEFAULT,
+          extra: Callable[[argparse.ArgumentParser], None] | None = None) -> argparse.Namespace:
+    """The options every figure takes; `full` says what --full runs (where it differs from the default); `extra`
+    adds a figure's own flags. args.sweep holds the sweep engine's options (learning/experiments/sweep)."""
     ap = argparse.ArgumentParser(prog=f"murk reproduce {name}", description=doc,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     size = ap.add_mutually_exclusive_group()
@@ -46,6 +55,8 @@ def parse(name: str, argv: list[str] | None, doc: str, full: str = SAME_AS_DEFAU
     ap.add_argument("--fresh", action="store_true", help="recompute every trial, ignoring (and overwriting) the cache")
     ap.add_argument("--quiet", action="store_true", help="no progress bar")
     ap.add_argument("--seed", type=int, default=0)
+    if extra is not None:
+        extra(ap)
     args = ap.parse_args(argv)
     if args.workers is not None and args.workers < 1:
         ap.error(f"--workers must be at least 1 (got {args.workers})")
@@ -89,6 +100,11 @@ def finish(name: str, out: str, fig, header: list[str], rows: list, claims: list
 
 
 def claim_table(claims: list[Claim]) -> str:
+    if any(c.verdict for c in claims):  # rows with a statistical test: holds / does not hold / not separated
+        lines = ["| dissertation's claim | ours | test | verdict | mode |", "|---|---|---|---|---|"]
+        lines += [f"| {c.claim} | {c.ours} | {c.test} | {c.verdict or ('holds' if c.holds else 'does not hold')} "
+                  f"| {c.mode} |" for c in claims]
+        return "\n".join(lines)
     lines = ["| dissertation's claim | ours | holds? | mode |", "|---|---|---|---|"]
     lines += [f"| {c.claim} | {c.ours} | {c.verdict or ('yes' if c.holds else 'no')} | {c.mode} |" for c in claims]
     return "\n".join(lines)

@@ -1,6 +1,11 @@
 """Cost of one transition update + one prediction (microseconds) for SPGP-Sarsa, exact GP-Sarsa and low-rank
 GP-Sarsa at history sizes t, m = 50 pseudo inputs, and the time of one SPGP fit at t = 1000. Prints one JSON line.
 
+The prediction is the posterior mean (`predict_mean`, what a greedy action needs). The reference for exact
+GP-Sarsa, measured in the same run: `solve_us_t10000`, one scipy `solve_triangular` with a contiguous
+Fortran-ordered 10^4 x 10^4 factor (one O(t^2) solve). An exact update + mean is two such solves (the new row of
+the factor and the backward solve for alpha), so `exact_over_solve_t10000` should be near 2.
+
     python benchmarks/gp_sarsa_step.py
 """
 
@@ -12,10 +17,11 @@ import sys
 import time
 
 import numpy as np
+from scipy.linalg import solve_triangular
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from learning.gp_sarsa import GPSarsa  # noqa: E402
+from learning.gp_sarsa import GPSarsa, bytes_for  # noqa: E402
 from learning.kernels import SEKernel  # noqa: E402
 from learning.lowrank_gp_sarsa import LowRankGPSarsa  # noqa: E402
 from learning.spgp_sarsa import SPGPSarsa  # noqa: E402
@@ -37,8 +43,24 @@ def per_step_us(learner, trs: list[Transition], q: np.ndarray) -> float:
     t0 = time.perf_counter()
     for tr in trs:
         learner.update(tr)
-        learner.predict(q)
+        learner.predict_mean(q)
     return (time.perf_counter() - t0) / len(trs) * 1e6
+
+
+def exact_and_solve_us(exact: GPSarsa, trs: list[Transition], q: np.ndarray, rng) -> tuple[float, float]:
+    """Exact GP-Sarsa's update + mean and, after each, one solve_triangular with a contiguous Fortran-ordered
+    copy of its factor (the reference), interleaved so both see the same load on a shared machine: the means."""
+    F = np.asfortranarray(exact.factor())
+    step, solve = 0.0, 0.0
+    for tr in trs:
+        t0 = time.perf_counter()
+        exact.update(tr)
+        exact.predict_mean(q)
+        t1 = time.perf_counter()
+        solve_triangular(F, rng.normal(size=len(F)), lower=True, check_finite=False)
+        t2 = time.perf_counter()
+        step, solve = step + t1 - t0, solve + t2 - t1
+    return step / len(trs) * 1e6, solve / len(trs) * 1e6
 
 
 def main() -> None:
@@ -59,9 +81,13 @@ def main() -> None:
             low.update(tr)
         out["lowrank_us"][str(t)] = round(per_step_us(low, probe[:50], q), 1)
         if t <= 10000:
-            exact = GPSarsa(kern(), DIM, 0.95, 0.3, capacity=t + REPS)
+            exact = GPSarsa(kern(), DIM, 0.95, 0.3, capacity=t + REPS, memory_cap=bytes_for(t + REPS, DIM))
             exact.extend(history)
-            out["exact_us"][str(t)] = round(per_step_us(exact, probe[:20 if t == 10000 else REPS], q), 1)
+            if t == 10000:
+                step, solve = exact_and_solve_us(exact, probe[:20], q, rng)
+                out["exact_us"][str(t)], out["solve_us_t10000"] = round(step, 1), round(solve, 1)
+            else:
+                out["exact_us"][str(t)] = round(per_step_us(exact, probe, q), 1)
             del exact
     spgp = SPGPSarsa(kern(), Z, 0.95, 0.3)
     for tr in stream(1000, rng):
@@ -74,6 +100,7 @@ def main() -> None:
     out["fit_iterations"] = res.iterations
     out["lowrank_dictionary"] = len(low.D)
     out["exact_over_spgp_t10000"] = round(out["exact_us"]["10000"] / out["spgp_us"]["10000"], 1)
+    out["exact_over_solve_t10000"] = round(out["exact_us"]["10000"] / out["solve_us_t10000"], 2)
     print(json.dumps(out))
 
 

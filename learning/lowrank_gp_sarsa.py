@@ -9,6 +9,12 @@ approximation). With h_i = a(x_i) - g_i a(x'_i), r = H q_D + eps, so the posteri
 and a query's moments are mean = a*' mu, var = k(x, x) - k*' K^-1 k* + a*' Sigma a*. As nu -> 0 every new point
 joins D and this is exact GP-Sarsa. Variances are computed as they come out and negative ones are counted in
 `negative_variances`, never clipped. `retained` / `tested` is the retention statistic of Fig. 5.3.
+
+O(m^2) per transition: with K = L L' and A = I + L'SL, Sigma = L A^-1 L', so for v = L^-1 k*
+    mean = v' A^-1 L'b,   var = k(x, x) - v'v + v' A^-1 v.
+A transition adds u u' to A (u = L'h / sigma), kept by Sherman-Morrison on A^-1 (recomputed from S by a Cholesky
+every REFRESH transitions, so round-off does not accumulate), and a new dictionary point leaves A block-diagonal,
+A <- [[A, 0], [0, 1]] (S gains a zero row and column), so A^-1 gains a unit row and column.
 """
 
 from __future__ import annotations
@@ -21,6 +27,7 @@ from .persistence import load_npz, save_npz
 from .transition import Transition
 
 JITTER = 1e-9
+REFRESH = 500
 KIND = "lowrank_gp_sarsa"  # the learner file's kind
 
 
@@ -32,12 +39,14 @@ class LowRankGPSarsa:
         self.L = np.zeros((0, 0))  # Cholesky of K_DD + jitter
         self.S = np.zeros((0, 0))
         self.b = np.zeros(0)
+        self.Ainv = np.zeros((0, 0))  # (I + L'SL)^-1
+        self._since_refresh = 0
         self.tested = 0
         self.retained = 0
         self.negative_variances = 0
         self.t = 0
         self._last_next: tuple[np.ndarray, np.ndarray] | None = None  # (x', a(x')) of the previous transition
-        self._post: tuple[np.ndarray, np.ndarray] | None = None
+        self._beta: np.ndarray | None = np.zeros(0)  # A^-1 L'b, computed when a mean is next asked for
 
     @property
     def retention(self) -> float:
@@ -64,6 +73,8 @@ class LowRankGPSarsa:
             self.D = np.vstack([self.D, x[None]])
             self.S = np.pad(self.S, ((0, 1), (0, 1)))
             self.b = np.pad(self.b, (0, 1))
+            self.Ainv = np.pad(self.Ainv, ((0, 1), (0, 1)))
+            self.Ainv[m, m] = 1.0
             if self._last_next is not None:
                 self._last_next = (self._last_next[0], np.pad(self._last_next[1], (0, 1)))
             a = np.zeros(m + 1)
@@ -83,32 +94,46 @@ class LowRankGPSarsa:
         h = a - gam * an
         self.S += np.outer(h, h) / self.noise_var
         self.b += h * tr.r / self.noise_var
+        u = self.L.T @ h / np.sqrt(self.noise_var)
+        Au = self.Ainv @ u
+        self.Ainv -= np.outer(Au, Au) / (1.0 + float(u @ Au))
+        self._since_refresh += 1
+        if self._since_refresh >= REFRESH:
+            self._refresh()
         self._last_next = None if tr.terminal else (tr.x_next.copy(), an)
         self.t += 1
-        self._post = None
+        self._beta = None
 
-    def _posterior(self) -> tuple[np.ndarray, np.ndarray]:
-        """(mu, Sigma) of q_D: Sigma = K - K (I + S K)^-1 S K computed through L: Sigma = L (I + L'SL)^-1 L'."""
-        if self._post is None:
-            m = len(self.D)
-            A = np.eye(m) + self.L.T @ self.S @ self.L
-            cf = cho_factor(A, lower=True)
-            Sigma = np.ascontiguousarray(self.L @ cho_solve(cf, self.L.T))
-            self._post = (Sigma @ self.b, Sigma)
-        return self._post
+    def _refresh(self) -> None:
+        """A^-1 = (I + L'SL)^-1 from S by a Cholesky, so Sherman-Morrison round-off does not accumulate."""
+        m = len(self.D)
+        self.Ainv = np.ascontiguousarray(cho_solve(cho_factor(np.eye(m) + self.L.T @ self.S @ self.L, lower=True),
+                                                   np.eye(m)))
+        self._since_refresh = 0
+
+    def _weights(self) -> np.ndarray:
+        """beta = A^-1 L'b: mean = v' beta for v = L^-1 k*."""
+        if self._beta is None:
+            self._beta = self.Ainv @ (self.L.T @ self.b)
+        return self._beta
+
+    def predict_mean(self, Xq: np.ndarray) -> np.ndarray:
+        """Posterior mean a*' mu at query features Xq (n, d), without the variance."""
+        Xq = np.atleast_2d(np.asarray(Xq, dtype=float))
+        if len(self.D) == 0:
+            return np.zeros(len(Xq))
+        V = solve_triangular(self.L, self.kernel(self.D, Xq), lower=True, check_finite=False)
+        return V.T @ self._weights()
 
     def predict(self, Xq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         Xq = np.atleast_2d(np.asarray(Xq, dtype=float))
         prior = self.kernel.diag(Xq)
         if len(self.D) == 0:
             return np.zeros(len(Xq)), prior
-        mu, Sigma = self._posterior()
-        Kd = self.kernel(self.D, Xq)
-        V = solve_triangular(self.L, Kd, lower=True, check_finite=False)
-        A = solve_triangular(self.L, V, lower=True, trans="T", check_finite=False)  # K^-1 k*
-        var = prior - (V * V).sum(0) + (A * (Sigma @ A)).sum(0)
+        V = solve_triangular(self.L, self.kernel(self.D, Xq), lower=True, check_finite=False)  # L^-1 k*
+        var = prior - (V * V).sum(0) + (V * (self.Ainv @ V)).sum(0)
         self.negative_variances += int((var < 0).sum())
-        return A.T @ mu, var
+        return V.T @ self._weights(), var
 
     # ------------------------------------------------------------------ the learner interface
     def hyperparameters(self) -> dict[str, np.ndarray | float]:
@@ -129,8 +154,9 @@ class LowRankGPSarsa:
         last = self._last_next
         meta = {"dim": self.dim, "nu": self.nu, "gamma": self.gamma, "noise_var": self.noise_var,
                 "groups": list(self.kernel.groups), "tested": self.tested, "retained": self.retained, "t": self.t,
-                "negative_variances": self.negative_variances, "has_last": last is not None}
-        return meta, dict(log_params=self.kernel.log_params, D=self.D, L=self.L, S=self.S, b=self.b,
+                "negative_variances": self.negative_variances, "has_last": last is not None,
+                "since_refresh": self._since_refresh}
+        return meta, dict(log_params=self.kernel.log_params, D=self.D, L=self.L, S=self.S, b=self.b, Ainv=self.Ainv,
                           last_x=last[0] if last else np.zeros(0), last_a=last[1] if last else np.zeros(0))
 
     @classmethod
@@ -141,6 +167,11 @@ class LowRankGPSarsa:
         self.tested, self.retained, self.t = meta["tested"], meta["retained"], meta["t"]
         self.negative_variances = meta["negative_variances"]
         self._last_next = (z["last_x"], z["last_a"]) if meta["has_last"] else None
+        if "Ainv" in z:
+            self.Ainv, self._since_refresh = z["Ainv"], meta["since_refresh"]
+        else:  # a file of the first version, which kept no A^-1
+            self._refresh()
+        self._beta = None
         return self
 
     def save(self, path: str) -> None:

@@ -163,6 +163,11 @@ class SPGPSarsa:
         self._refresh()
 
     # ------------------------------------------------------------------ prediction
+    def predict_mean(self, Xq: np.ndarray) -> np.ndarray:
+        """Posterior mean of Q at query features Xq (n, d), eq. 5.10 (O(m) each): the same numbers as predict's."""
+        Xq = np.atleast_2d(np.asarray(Xq, dtype=float))
+        return self._kz(Xq * self._inv_len).T @ self.beta
+
     def predict(self, Xq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Posterior mean and variance of Q at query features Xq (n, d), eq. 5.10-5.11 (O(m^2) each)."""
         Xq = np.atleast_2d(np.asarray(Xq, dtype=float))

@@ -4,7 +4,7 @@ bad input. Mechanisms only; the dissertation's claims live in `murk reproduce fi
 import numpy as np
 import pytest
 
-from learning.gp_sarsa import GPSarsa
+from learning.gp_sarsa import FactorFull, GPSarsa, bytes_for, capacity_for
 from learning.kernels import Featurizer, SEKernel
 from learning.lowrank_gp_sarsa import LowRankGPSarsa
 from learning.spgp_sarsa import FIT_GTOL, SPGPSarsa
@@ -59,6 +59,87 @@ def test_spgp_with_every_chain_input_as_pseudo_input_equals_exact(data):
     assert np.allclose(ms2, me, rtol=1e-6, atol=1e-9) and np.allclose(vs2, ve, rtol=1e-6, atol=1e-9)
 
 
+def dense_reference(trs, kern, gamma, noise_var):
+    """K_rr + sigma^2 I built whole from (5.3) and its fresh Cholesky factor, y = L^-1 r, alpha = C^-1 r."""
+    X = np.stack([tr.x for tr in trs])
+    Xn = np.stack([tr.x_next for tr in trs])
+    g = np.array([0.0 if tr.terminal else gamma for tr in trs])
+    r = np.array([tr.r for tr in trs])
+    C = kern(X, X) - g[None, :] * kern(X, Xn) - g[:, None] * kern(Xn, X) + np.outer(g, g) * kern(Xn, Xn)
+    C += (noise_var + 1e-9 * kern.signal_var) * np.eye(len(trs))
+    L = np.linalg.cholesky(C)
+    return X, Xn, g, L, np.linalg.solve(L, r), np.linalg.solve(C, r)
+
+
+def test_exact_incremental_update_equals_a_fresh_cholesky_solve(data):
+    """Row appends on the packed factor, the incremental forward solve and the lazy backward solve give the
+    factor, L^-1 r, C^-1 r and the posterior moments of one Cholesky of the whole matrix (three chains, two of
+    them ended by a terminal transition)."""
+    trs, Xq = data
+    exact = GPSarsa(kernel(), 2, gamma=0.9, noise_std=0.3, capacity=len(trs))
+    for i, tr in enumerate(trs):
+        exact.update(tr)
+        if i in (0, 11, 20):  # asking for a mean half-way must not change what follows
+            exact.predict_mean(Xq)
+    X, Xn, g, L, y, alpha = dense_reference(trs, kernel(), 0.9, 0.09)
+    assert np.allclose(exact.factor(), L, rtol=1e-10, atol=1e-12)
+    assert np.allclose(exact.y[: exact.t], y, rtol=1e-9, atol=1e-11)
+    assert np.allclose(exact.alpha, alpha, rtol=1e-8, atol=1e-10)
+    k = kernel()
+    Kr = k(X, Xq) - g[:, None] * k(Xn, Xq)
+    mean, var = exact.predict(Xq)
+    V = np.linalg.solve(L, Kr)
+    assert np.allclose(mean, Kr.T @ alpha, rtol=1e-8, atol=1e-10)
+    assert np.allclose(var, k.diag(Xq) - (V * V).sum(0), rtol=1e-8, atol=1e-10)
+    assert np.array_equal(exact.predict_mean(Xq), mean)
+    batch = GPSarsa(kernel(), 2, gamma=0.9, noise_std=0.3, capacity=len(trs))
+    batch.extend(trs)  # one dense Cholesky
+    assert np.allclose(batch.factor(), L, rtol=1e-10, atol=1e-12)
+    assert np.allclose(batch.predict(Xq)[0], mean, rtol=1e-8, atol=1e-10)
+
+
+def test_exact_buffers_are_allocated_once_up_to_the_memory_cap(data):
+    trs, Xq = data
+    cap = bytes_for(20, 2)
+    exact = GPSarsa(kernel(), 2, gamma=0.9, noise_std=0.3, memory_cap=cap)
+    assert exact.capacity == capacity_for(cap, 2) == 20
+    assert bytes_for(capacity_for(1e9, 6), 6) <= 1e9 < bytes_for(capacity_for(1e9, 6) + 1, 6)
+    buffers = [exact.P, exact.X, exact.y]
+    for tr in trs[:20]:
+        exact.update(tr)
+    assert exact.full and all(a is b for a, b in zip(buffers, [exact.P, exact.X, exact.y], strict=True))
+    before = exact.predict(Xq)
+    with pytest.raises(FactorFull, match="capacity of 20"):
+        exact.update(trs[20])
+    after = exact.predict(Xq)
+    assert exact.t == 20 and np.array_equal(before[0], after[0]) and np.array_equal(before[1], after[1])
+    with pytest.raises(ValueError, match="over memory_cap"):
+        GPSarsa(kernel(), 2, capacity=21, memory_cap=cap)
+
+
+def test_every_learner_predicts_the_same_mean_alone(data):
+    trs, Xq = data
+    learners = (GPSarsa(kernel(), 2, 0.9, 0.3), SPGPSarsa(kernel(), np.random.default_rng(1).normal(size=(6, 2)), 0.9,
+                                                          0.3), LowRankGPSarsa(kernel(), 2, 0.1, 0.9, 0.3))
+    for learner in learners:
+        assert np.array_equal(learner.predict_mean(Xq), learner.predict(Xq)[0])  # before any data: the prior
+        for tr in trs:
+            learner.update(tr)
+        assert np.array_equal(learner.predict_mean(Xq), learner.predict(Xq)[0])
+
+
+def test_exact_reads_the_dense_factor_files_of_its_first_version(data, tmp_path):
+    trs, Xq = data
+    a = GPSarsa(kernel(), 2, 0.9, 0.3)
+    for tr in trs:
+        a.update(tr)
+    meta, z = a.to_arrays()
+    old = {"dim": meta["dim"], "gamma": meta["gamma"], "noise_var": meta["noise_var"], "groups": meta["groups"]}
+    old_z = dict(X=z["X"], Xn=z["Xn"], g=z["g"], r=z["r"], L=a.factor(), alpha=a.alpha, log_params=z["log_params"])
+    b = GPSarsa.from_arrays(old, old_z)
+    assert np.allclose(b.predict(Xq)[0], a.predict(Xq)[0], rtol=1e-10) and b.capacity >= a.t
+
+
 def test_lowrank_with_nu_to_zero_equals_exact(data):
     trs, Xq = data
     exact = GPSarsa(kernel(), 2, gamma=0.9, noise_std=0.3)
@@ -74,6 +155,24 @@ def test_lowrank_with_nu_to_zero_equals_exact(data):
     for tr in trs:
         coarse.update(tr)
     assert 0 < coarse.retention < 1.0
+
+
+def test_lowrank_running_inverse_equals_a_fresh_one():
+    """Sherman-Morrison on (I + L'SL)^-1 across dictionary growth and a refresh agrees with the inverse built from
+    S and L afresh, and with the dense posterior Sigma = L (I + L'SL)^-1 L'."""
+    low = LowRankGPSarsa(kernel(), 2, 0.05, 0.9, 0.3)
+    for tr in chains(np.random.default_rng(4), n_chains=4, length=160):  # 640 transitions: one refresh at 500
+        low.update(tr)
+    assert 10 < len(low.D) < 640 and low._since_refresh == 140
+    A = np.eye(len(low.D)) + low.L.T @ low.S @ low.L
+    assert np.allclose(low.Ainv @ A, np.eye(len(low.D)), atol=1e-8)
+    Xq = np.random.default_rng(5).normal(size=(7, 2))
+    Sigma = low.L @ np.linalg.solve(A, low.L.T)
+    Kinv_k = np.linalg.solve(low.L @ low.L.T, kernel()(low.D, Xq))
+    mean, var = low.predict(Xq)
+    assert np.allclose(mean, Kinv_k.T @ (Sigma @ low.b), rtol=1e-7, atol=1e-9)
+    kq = kernel()(low.D, Xq)
+    assert np.allclose(var, 1.0 - (kq * Kinv_k).sum(0) + (Kinv_k * (Sigma @ Kinv_k)).sum(0), rtol=1e-6, atol=1e-8)
 
 
 def test_terminal_transitions_do_not_bootstrap():

@@ -26,9 +26,9 @@ def quick_all(tmp_path_factory):
     return out, dict(zip(parts[1::2], parts[2::2], strict=True))
 
 
-@pytest.mark.parametrize("figure", ["fig5_2", "fig5_3", "fig5_5", "fig5_6", "fig6_3", "fig6_4", "fig6_5",
-                                    "fig6_6", "fig3_3", "fig3_4", "fig3_5", "fig3_6", "fig3_7", "fig4_5", "fig4_7",
-                                    "fig4_8"])
+@pytest.mark.parametrize("figure", ["fig5_2", "fig5_3", "fig5_5", "fig5_6", "fig5_6_optimism", "fig6_3", "fig6_4",
+                                    "fig6_5", "fig6_6", "fig3_3", "fig3_4", "fig3_5", "fig3_6", "fig3_7", "fig4_5",
+                                    "fig4_7", "fig4_8"])
 def test_quick_reproduction_writes_png_csv_and_claims(quick_all, figure):
     out, stdout = quick_all
     assert os.path.getsize(out / f"{figure}.png") > 2000

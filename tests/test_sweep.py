@@ -116,7 +116,7 @@ def test_a_killed_sweep_resumes_with_only_the_missing_trials(tmp_path):
     assert 3 <= done < 9
     resumed = reproduce(*argv)
     assert resumed.returncode == 0, resumed.stderr
-    c = counts(resumed.stdout, "fig5_6")
+    c = counts(resumed.stdout, "ch5_control")  # fig5_6 and fig5_6_optimism share one sweep
     assert (c.total, c.cached, c.computed, c.failed) == (9, done, 9 - done, 0)
     resumed_csv = _csv(tmp_path, "fig5_6")
     # the whole sweep again, never killed: --fresh, in two processes, and a check that the local backend never
@@ -127,11 +127,11 @@ def test_a_killed_sweep_resumes_with_only_the_missing_trials(tmp_path):
                            capture_output=True, text=True, timeout=120)
     assert whole.returncode == 0, whole.stderr
     assert "ray imported: False" in whole.stdout
-    c = counts(whole.stdout, "fig5_6")
+    c = counts(whole.stdout, "ch5_control")
     assert (c.computed, c.cached) == (9, 0)
     assert _csv(tmp_path, "fig5_6") == resumed_csv
     one_more = reproduce(*[a if a != "3" else "4" for a in argv])  # one more seed: one trial per learner
-    c = counts(one_more.stdout, "fig5_6")
+    c = counts(one_more.stdout, "ch5_control")
     assert (c.total, c.cached, c.computed) == (12, 9, 3)
     assert len(_cached_files(cache)) == 12
 

@@ -23,6 +23,7 @@ class Claim:
     ours: str  # what we measured
     holds: bool
     mode: str  # quick | full, and the trial count
+    verdict: str = ""  # holds / does not hold / not separated / not converged, where a test gives one (else yes/no)
 
 
 def parse(name: str, argv: list[str] | None, doc: str, full: str = SAME_AS_DEFAULT) -> argparse.Namespace:
@@ -89,5 +90,5 @@ def finish(name: str, out: str, fig, header: list[str], rows: list, claims: list
 
 def claim_table(claims: list[Claim]) -> str:
     lines = ["| dissertation's claim | ours | holds? | mode |", "|---|---|---|---|"]
-    lines += [f"| {c.claim} | {c.ours} | {'yes' if c.holds else 'no'} | {c.mode} |" for c in claims]
+    lines += [f"| {c.claim} | {c.ours} | {c.verdict or ('yes' if c.holds else 'no')} | {c.mode} |" for c in claims]
     return "\n".join(lines)

@@ -1,102 +1,39 @@
-"""Fig. 5.6: learning curves of GP-Sarsa, SPGP-Sarsa and low-rank GP-Sarsa on Mountain Car, the ASV and the AUV,
-epsilon-greedy with epsilon = 0.1, the per-world m and nu of ERRATA (MC m=5 nu=0.1; ASV m=50 nu=0.1; AUV m=50
-nu=5). Mountain Car picks among its 3 actions; the ASV's action is its gain K (a line search over GAINS_ASV), the
-AUV's its gains (K_r, K_theta) on a grid (10 x 10 here, not the printed 100 x 100: say so). SPGP-Sarsa refits
-(5.12) after every episode (Algorithm 7 with T_fit = one episode, FIT_ITERS L-BFGS iterations). Exact GP-Sarsa
-stops learning at EXACT_CAP transitions (memory and O(t^2) per step); the table says where it stopped.
+"""Fig. 5.6: learning curves (mean +- one std over trials of the total reward per episode) of GP-Sarsa, SPGP-Sarsa
+and low-rank GP-Sarsa on Mountain Car, the ASV and the AUV, as 5.5.3 prints the experiment: 100 episodes,
+epsilon-greedy with epsilon = 0.1, the per-world m and nu of ERRATA, pseudo inputs drawn uniformly within each
+world's declared state bounds. The trials, learners and set-up are ch5_control.py's; the tests and verdicts
+ch5_stats.py's (Welch's t at 95% on per-trial means of the last tenth of the episodes).
+
+Exact GP-Sarsa learns until its factor fills EXACT_MEMORY_CAP (8 GB: 44,700 Mountain Car transitions), or the
+`--exact-cap` transitions a run names (its cost per step grows as t^2: see the row), and acts on its last posterior
+from then on; the table says where it stopped. `--ablations N` adds N trials of three SPGP-Sarsa variants: the
+first version's pseudo inputs (a reset state plus N(0, 10^2) noise, outside the data), refits of every
+hyperparameter (Algorithm 7's Theta: kernel, noise and Z) instead of Z alone, and no refits.
 """
 
 from __future__ import annotations
 
-import itertools
-
 import numpy as np
 
-from ..gp_policies import best_gains, epsilon_greedy
-from ..gp_sarsa import GPSarsa
-from ..kernels import Featurizer, SEKernel
-from ..lowrank_gp_sarsa import LowRankGPSarsa
-from ..spgp_sarsa import SPGPSarsa
-from ..transition import Transition
-from ..worlds.asv import ASV
-from ..worlds.auv import AUV
-from ..worlds.mountain_car import MountainCar
+from . import ch5_stats as S
+from .ch5_control import ALGOS, EXACT_MEMORY_CAP, WORLDS, arm, run
 from .common import Claim, finish, parse
-from .sweep import Trial, run_trials
 
-EPSILON = 0.1
-DEFAULT_TRIALS, FULL_TRIALS = 5, 10  # the dissertation's protocol is 100 episodes x 10 trials (--full)
-EXACT_CAP = 3000
-FIT_ITERS = 30  # SPGP-Sarsa refits its hyperparameters and pseudo inputs after every episode (Alg. 7, T_fit)
-GAINS_ASV = np.linspace(0.0, 2.0, 21)[:, None]
-GAINS_AUV = np.array(list(itertools.product(np.linspace(0.0, 0.05, 10), np.linspace(0.0, 2.0, 10))))
-WORLDS = {
-    "mountain_car": dict(make=lambda: MountainCar(), feat=Featurizer(2, n_actions=3), lengths=[0.3, 0.02, 1.0],
-                         m=5, nu=0.1),
-    "asv": dict(make=lambda: ASV(), feat=Featurizer(4, action_dim=1, angle_dims=(2,)),
-                lengths=[20.0, 20.0, 1.0, 0.2, 0.5], m=50, nu=0.1),
-    "auv": dict(make=lambda: AUV(), feat=Featurizer(5, action_dim=2, angle_dims=(2,)),
-                lengths=[20.0, 20.0, 1.0, 0.2, 1.0, 0.02, 0.5], m=50, nu=5.0),
+DEFAULT_TRIALS, FULL_TRIALS = 5, 10
+LABELS = {"gp_sarsa": "GP-Sarsa (exact)", "spgp_sarsa": "SPGP-Sarsa", "lowrank": "low-rank GP-Sarsa"}
+ABLATIONS = {  # arm name: (what it changes, arm() keywords)
+    "spgp_wide": ("pseudo inputs outside the data (the first version's draw)", {"pseudo": "wide"}),
+    "spgp_refit_all": ("refits kernel, noise and Z (Alg. 7's Theta)", {"refit": "all"}),
+    "spgp_no_refit": ("no refits (Z and kernel as drawn)", {"refit": "none"}),
 }
 
 
-def make_learner(algo: str, world: str, rng):
-    w = WORLDS[world]
-    feat = w["feat"]
-    kern = SEKernel.for_features(feat, length_scales=w["lengths"], signal_std=5.0)
-    if algo == "gp_sarsa":
-        return GPSarsa(kern, feat.dim, gamma=0.95, noise_std=0.5)
-    if algo == "lowrank":
-        return LowRankGPSarsa(kern, feat.dim, nu=w["nu"], gamma=0.95, noise_std=0.5)
-    env = w["make"]()
-    Z = []
-    for _ in range(w["m"]):
-        s, _ = env.reset(seed=int(rng.integers(1 << 30)))
-        s = s + rng.normal(0, 1, len(s)) * (np.array([0.3, 0.02]) if world == "mountain_car" else 10.0)
-        if world == "mountain_car":
-            a = int(rng.integers(3))
-        else:
-            grid = GAINS_ASV if world == "asv" else GAINS_AUV
-            a = grid[int(rng.integers(len(grid)))]
-        Z.append(feat(s, a))
-    return SPGPSarsa(kern, np.stack(Z), gamma=0.95, noise_std=0.5)
-
-
-def choose(world: str, learner, state, rng):
-    feat = WORLDS[world]["feat"]
-    if world == "mountain_car":
-        return epsilon_greedy(learner, feat, state, 3, EPSILON, rng)
-    grid = GAINS_ASV if world == "asv" else GAINS_AUV
-    if rng.random() < EPSILON:
-        return grid[int(rng.integers(len(grid)))]
-    return best_gains(learner, feat, state, grid)
-
-
-def trial(job) -> dict:
-    world, algo, seed, episodes, max_steps = job
-    rng = np.random.default_rng(seed)
-    env, feat = WORLDS[world]["make"](), WORLDS[world]["feat"]
-    learner = make_learner(algo, world, rng)
-    returns, stopped_at = [], None
-    for ep in range(episodes):
-        s, _ = env.reset(seed=seed * 1000 + ep)
-        a = choose(world, learner, s, rng)
-        total = 0.0
-        for _ in range(max_steps):
-            s2, r, done, trunc, _ = env.step(a)
-            a2 = choose(world, learner, s2, rng)
-            total += r
-            if algo != "gp_sarsa" or learner.t < EXACT_CAP:
-                learner.update(Transition(feat(s, a), r, feat(s2, a2), terminal=done))
-            elif stopped_at is None:
-                stopped_at = learner.t
-            s, a = s2, a2
-            if done or trunc:
-                break
-        if algo == "spgp_sarsa" and learner.t >= 2:
-            learner.fit(max_iter=FIT_ITERS)
-        returns.append(total)
-    return {"world": world, "algo": algo, "seed": seed, "returns": returns, "stopped_at": stopped_at}
+def arm_name(r: dict) -> str:
+    if r["algo"] != "spgp_sarsa":
+        return r["algo"]
+    if r["pseudo"] == "wide":
+        return "spgp_wide"
+    return {"z": "spgp_sarsa", "all": "spgp_refit_all", "none": "spgp_no_refit"}[r.get("refit", "z")]
 
 
 def main(argv: list[str] | None = None) -> list[Claim]:
@@ -105,54 +42,129 @@ def main(argv: list[str] | None = None) -> list[Claim]:
     pre = argparse.ArgumentParser(add_help=False)
     pre.add_argument("--episodes", type=int, default=None)
     pre.add_argument("--trials", type=int, default=None)
+    pre.add_argument("--exact-cap", type=int, default=None)
+    pre.add_argument("--ablations", type=int, default=0)
     extra, rest = pre.parse_known_args(argv)
-    args = parse("fig5_6", rest, __doc__ + "\nAlso: --episodes N, --trials N (in any mode).",
+    args = parse("fig5_6", rest, __doc__ + "\nAlso: --episodes N, --trials N (in any mode), --exact-cap T (exact "
+                                           "GP-Sarsa stops learning at T transitions; default: its 8 GB), "
+                                           "--ablations N (N trials of each SPGP-Sarsa ablation; default 0).",
                  full=f"the dissertation's protocol: 100 episodes x {FULL_TRIALS} trials (the default runs "
                       f"{DEFAULT_TRIALS} trials)")
     if args.quick:
-        worlds, episodes, trials, steps = ["mountain_car"], extra.episodes or 3, extra.trials or 1, {"mountain_car": 60}
+        worlds, episodes, trials, steps = ["mountain_car"], extra.episodes or 3, extra.trials or 1, 60
     else:
-        worlds, episodes = list(WORLDS), extra.episodes or 100
+        worlds, episodes, steps = list(WORLDS), extra.episodes or 100, None
         trials = extra.trials or (FULL_TRIALS if args.full else DEFAULT_TRIALS)
-        steps = {"mountain_car": 500, "asv": 100, "auv": 200}
-    algos = ["gp_sarsa", "spgp_sarsa", "lowrank"]
-    jobs = [(w, a, args.seed + k, episodes, steps[w]) for w in worlds for a in algos for k in range(trials)]
-    res, report = run_trials("fig5_6", trial, [Trial(j, seed=j[2]) for j in jobs], args.sweep)
-    mode = f"{'quick' if args.quick else 'full' if args.full else 'default'}, {episodes} episodes x {trials} trials"
+    seeds = [args.seed + k for k in range(trials)]
+    jobs = [arm(w, a, s, episodes, exact_cap=extra.exact_cap, max_steps=steps) for w in worlds for a in ALGOS
+            for s in seeds]
+    n_abl = 0 if args.quick else extra.ablations
+    jobs += [arm(w, "spgp_sarsa", args.seed + k, episodes, max_steps=steps, **kw) for w in worlds
+             for _, kw in ABLATIONS.values() for k in range(n_abl)]
+    res, report = run(args, jobs)
+    cap = f"exact cap {extra.exact_cap} transitions" if extra.exact_cap else f"exact cap {EXACT_MEMORY_CAP / 1e9:g} GB"
+    mode = (f"{'quick' if args.quick else 'full' if args.full else 'default'}, {episodes} episodes x {trials} "
+            f"trials, {cap}")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, len(worlds), figsize=(5 * len(worlds), 3.6), squeeze=False)
+    fig, axes = plt.subplots(1, len(worlds), figsize=(5 * len(worlds), 3.8), squeeze=False)
     rows, claims = [], []
+    width = max(1, episodes // 10)
     for ax, w in zip(axes[0], worlds, strict=True):
-        final = {}
-        for a in algos:
-            R = np.array([r["returns"] for r in res if r["world"] == w and r["algo"] == a])
-            if not len(R):  # every trial of this pair failed (reported above)
-                final[a] = float("nan")
-                continue
-            mean, std = R.mean(0), R.std(0)
-            ax.plot(mean, label=a)
-            ax.fill_between(np.arange(len(mean)), mean - std, mean + std, alpha=0.2)
-            tail = max(1, episodes // 5)
-            final[a] = float(R[:, -tail:].mean())
-            rows += [[w, a, ep, float(mean[ep]), float(std[ep])] for ep in range(len(mean))]
-        stops = [r["stopped_at"] for r in res if r["world"] == w and r["algo"] == "gp_sarsa" and r["stopped_at"]]
+        R, trials_of = {}, {}
+        for name in (*ALGOS, *ABLATIONS):
+            mine = [r for r in res if r["world"] == w and arm_name(r) == name]
+            if mine:
+                trials_of[name] = mine
+                R[name] = np.array([r["returns"] for r in mine])
+        for name, ret in R.items():
+            mean, std = ret.mean(0), ret.std(0)
+            ablation = name in ABLATIONS
+            ax.plot(mean, ls="--" if ablation else "-", lw=0.8 if ablation else 1.5,
+                    label=LABELS.get(name, name.replace("spgp_", "SPGP: ")))
+            if not ablation:
+                ax.fill_between(np.arange(len(mean)), mean - std, mean + std, alpha=0.2)
+            rows += [[w, name, ep, float(mean[ep]), float(std[ep]), len(ret)] for ep in range(len(mean))]
         ax.set_title(w)
         ax.set_xlabel("episode")
-        ax.legend(fontsize=8)
-        spread = abs(final["gp_sarsa"]) + 1e-9
-        on_par = abs(final["spgp_sarsa"] - final["gp_sarsa"]) <= 0.1 * spread
-        stop_txt = f"; exact stopped learning at t={stops[0]}" if stops else ""
-        claims.append(Claim(f"{w}: SPGP-Sarsa learns on par with GP-Sarsa",
-                            f"final mean return SPGP {final['spgp_sarsa']:.1f} vs exact {final['gp_sarsa']:.1f}"
-                            f"{stop_txt}", on_par, mode))
-        claims.append(Claim(f"{w}: low-rank GP-Sarsa is the least optimal",
-                            f"final mean return low-rank {final['lowrank']:.1f} vs SPGP {final['spgp_sarsa']:.1f}, "
-                            f"exact {final['gp_sarsa']:.1f}", final["lowrank"] <= min(final["spgp_sarsa"],
-                                                                                       final["gp_sarsa"]), mode))
+        ax.legend(fontsize=7)
+        if not all(a in R for a in ALGOS):  # every trial of an arm failed (reported by the sweep)
+            continue
+        curves = np.array([R[a].mean(0) for a in ALGOS])
+        margin = S.EQUIVALENCE_FRACTION * float(curves.max() - curves.min())
+        last = {a: S.window_means(R[a], episodes - width, episodes) for a in R}
+        claims += world_claims(w, R, last, trials_of, margin, width, episodes, mode)
+        claims += [ablation_claim(w, name, last, trials_of, margin) for name in ABLATIONS if name in R]
     axes[0][0].set_ylabel("total reward per episode")
-    return finish("fig5_6", args.out, fig, ["world", "algo", "episode", "mean_return", "std_return"], rows, claims,
-                  [report])
+    return finish("fig5_6", args.out, fig, ["world", "arm", "episode", "mean_return", "std_return", "trials"], rows,
+                  claims, [report])
+
+
+def exact_stop_text(trials: list[dict]) -> str:
+    stops = [r for r in trials if r["stopped_at"] is not None]
+    if not stops:
+        return f"exact learned throughout (at most {max(r['transitions'] for r in trials)} transitions)"
+    eps = sorted(r["stopped_episode"] for r in stops)
+    return (f"exact stopped learning at t={stops[0]['stopped_at']} in {len(stops)} of {len(trials)} trials (episode "
+            f"{eps[0]}-{eps[-1]})")
+
+
+def effective_m_text(trials: list[dict], m: int) -> str:
+    med = {k: int(np.median([r[k] for r in trials])) for k in ("effective_m_start", "effective_m_end",
+                                                              "effective_m_wide")}
+    return (f"pseudo inputs within reach of the data (median, of {m}): {med['effective_m_start']} at the start, "
+            f"{med['effective_m_end']} at the end; the first version's draw: {med['effective_m_wide']}")
+
+
+def world_claims(w: str, R: dict, last: dict, trials_of: dict, margin: float, width: int, episodes: int,
+                 mode: str) -> list[Claim]:
+    """The three claims of Fig. 5.6 and its text for one world."""
+    window = f"per-trial mean of the last {width} episodes"
+    sp_ex = S.welch(last["spgp_sarsa"], last["gp_sarsa"])
+    verdict = S.as_well_as(sp_ex, margin)
+    lagging = [a for a in ("spgp_sarsa", "gp_sarsa") if S.higher(S.still_improving(R[a], width)) == S.HOLDS]
+    if verdict != S.DOES_NOT_HOLD and lagging:
+        verdict = S.NOT_CONVERGED
+    means = ", ".join(f"{a} {last[a].mean():.1f} +- {last[a].std():.1f}" for a in ALGOS)
+    out = [Claim(f"{w}: \"In each case, SPGP-Sarsa performs as well as GP-Sarsa\" (Fig. 5.6; 5.5.3: \"the same "
+                 f"asymptotic performance\")",
+                 f"{window}: {means}; SPGP - exact {sp_ex.text()}; equivalence margin +-{margin:.1f} (TOST 5%); "
+                 f"{exact_stop_text(trials_of['gp_sarsa'])}; {effective_m_text(trials_of['spgp_sarsa'], WORLDS[w].m)}"
+                 + (f"; still improving over the last {width} episodes: {', '.join(lagging)}" if lagging else ""),
+                 verdict == S.HOLDS, mode, verdict)]
+    lr_sp, lr_ex = S.welch(last["lowrank"], last["spgp_sarsa"]), S.welch(last["lowrank"], last["gp_sarsa"])
+    below = [S.higher(S.welch(last[a], last["lowrank"])) for a in ("spgp_sarsa", "gp_sarsa")]
+    verdict = (S.HOLDS if below == [S.HOLDS, S.HOLDS] else S.DOES_NOT_HOLD if S.DOES_NOT_HOLD in below
+               else S.NOT_SEPARATED)
+    dictionary = int(np.median([r["dictionary"] for r in trials_of["lowrank"]]))
+    out.append(Claim(f"{w}: \"Low Rank Sarsa is the least optimal\" (Fig. 5.6; 5.5.3: SPGP-Sarsa \"outperforms the "
+                     f"alternative sparse approximation\")",
+                     f"{window}: low-rank - SPGP {lr_sp.text()}; low-rank - exact {lr_ex.text()}; low-rank "
+                     f"dictionary (median) {dictionary}", verdict == S.HOLDS, mode, verdict))
+    half = episodes // 2
+    late = {a: S.welch(S.window_means(R[a], episodes - width, episodes), S.window_means(R[a], half - width, half))
+            for a in ALGOS}
+    improving = [a for a in ALGOS if S.higher(late[a]) == S.HOLDS]
+    equivalent = all(S.as_well_as(late[a], margin) == S.HOLDS or late[a].separated for a in ALGOS)
+    verdict = S.DOES_NOT_HOLD if improving else S.HOLDS if equivalent else S.NOT_SEPARATED
+    out.append(Claim(f"{w}: \"All the algorithms converge ... in around fifty episodes\" (5.5.3, Fig. 5.6)",
+                     f"episodes {episodes - width + 1}-{episodes} minus {half - width + 1}-{half}, per trial: "
+                     + "; ".join(f"{a} {late[a].text()}" for a in ALGOS)
+                     + f"; margin +-{margin:.1f}" + (f"; still improving: {', '.join(improving)}" if improving else ""),
+                     verdict == S.HOLDS, mode, verdict))
+    return out
+
+
+def ablation_claim(w: str, name: str, last: dict, trials_of: dict, margin: float) -> Claim:
+    what, _ = ABLATIONS[name]
+    c = S.welch(last[name], last["gp_sarsa"])
+    verdict = S.as_well_as(c, margin)
+    n = len(trials_of[name])
+    extra = f"; {effective_m_text(trials_of[name], WORLDS[w].m)}"
+    return Claim(f"{w}, ablation: SPGP-Sarsa with {what} performs as well as GP-Sarsa",
+                 f"last episodes: {last[name].mean():.1f} +- {last[name].std():.1f} vs exact "
+                 f"{last['gp_sarsa'].mean():.1f}; {c.text()}{extra}", verdict == S.HOLDS,
+                 f"ablation, {n} trials", verdict)
 
 
 if __name__ == "__main__":

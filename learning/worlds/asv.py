@@ -23,6 +23,13 @@ GOAL_RADIUS = 10.0
 R_MIN, R_GOAL, REWARD_SCALE = -1.0, 10.0, 10.0
 NOISE_VAR = 0.001
 MAX_STEPS = 100
+# (low, high) of each state component: the region the states occupy (ERRATA, 5.5.3 pseudo inputs). 5.5.3 gives no
+# position range; we declare the square spanned by the start (0, 0) and the goal (50, 50) widened by the goal
+# radius (10 m) on every side, which holds the 1st-99th percentiles of y and the 1st-95th of x under random gains
+# (x runs on to 250 m only on gains that never turn); the heading is an angle; the heading rate follows the
+# commanded rate through a first-order lag, so it never leaves the command's +-15 deg/s.
+STATE_BOUNDS = np.array([[-GOAL_RADIUS, GOAL[0] + GOAL_RADIUS], [-GOAL_RADIUS, GOAL[1] + GOAL_RADIUS],
+                         [-math.pi, math.pi], [-OMEGA_MAX, OMEGA_MAX]])
 
 
 def wrap(a: float) -> float:

@@ -14,10 +14,13 @@ import math
 import numpy as np
 
 from .asv import DELTA, GOAL, GOAL_RADIUS, NOISE_VAR, OMEGA_MAX, T_LAG, heading_error, shaped_reward, wrap
+from .asv import STATE_BOUNDS as ASV_BOUNDS
 
 MAX_STEPS = 200
 V_MAX = 3.0
 ACCEL_MAX = 0.5  # m/s^2
+# (low, high) of each state component: the ASV's region (asv.STATE_BOUNDS) and the speed's clip [0, V_MAX]
+STATE_BOUNDS = np.vstack([ASV_BOUNDS, [[0.0, V_MAX]]])
 
 
 class AUV:

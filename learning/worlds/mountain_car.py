@@ -16,6 +16,8 @@ import numpy as np
 NOISE_VAR = 0.001
 MAX_STEPS = 500
 GOAL_X = 0.5
+# (low, high) of each state component, as 5.5.3 prints them: x in [-1.2, 0.6], x_dot in [-0.07, 0.07]
+STATE_BOUNDS = np.array([[-1.2, 0.6], [-0.07, 0.07]])
 
 
 class MountainCar:

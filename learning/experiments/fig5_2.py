@@ -5,6 +5,9 @@ A fixed synthetic set: 100 transitions along a 1-D random-walk chain, values dra
 rewards r = Gamma q + eps (gamma 0.9, sigma 0.1). For each m and each of S random subsets of the inputs used as
 pseudo inputs, the ratio L_sparse / L_exact of the log marginal likelihoods (5.12 vs the exact one); both are
 negative, so a ratio near 1 is a close approximation. Z is optimised alone (the covariance parameters fixed).
+Tests (95%): more pseudo inputs bring the ratio closer to 1, Spearman's rank correlation of m with |ratio - 1|
+over every subset after optimisation (one-sided, negative); optimising helps, Wilcoxon's signed-rank test of
+|ratio - 1| before against after, paired by subset, at each m.
 """
 
 from __future__ import annotations
@@ -74,17 +77,36 @@ def main(argv: list[str] | None = None) -> list[Claim]:
     ax.axhline(1.0, color="k", lw=0.8)
     ax.set_xlabel("pseudo inputs m (left: before, right: after optimising Z)")
     ax.set_ylabel("L_sparse / L_exact")
-    med_b, med_a = [float(np.median(v)) for v in before], [float(np.median(v)) for v in after]
-    improves = all(abs(a - 1) <= abs(b - 1) + 1e-9 for a, b in zip(med_a, med_b, strict=True))
-    approaches = abs(med_a[-1] - 1) < abs(med_a[0] - 1)
+    from scipy import stats
+
+    med_a = [float(np.median(v)) for v in after]
+    dist_a = np.concatenate([np.abs(np.asarray(v) - 1) for v in after])
+    m_of = np.concatenate([[m] * len(v) for m, v in zip(ms, after, strict=True)])
+    rho = stats.spearmanr(m_of, dist_a)
+    p_more = float(rho.pvalue / 2) if rho.statistic < 0 else 1.0 - float(rho.pvalue / 2)
+    more = "holds" if p_more < 0.05 else "does not hold" if rho.statistic > 0 and rho.pvalue < 0.05 else \
+        "not separated"
+    per_m = []
+    for m, b_, a_ in zip(ms, before, after, strict=True):
+        d = np.abs(np.asarray(b_) - 1) - np.abs(np.asarray(a_) - 1)  # > 0: optimising brought it closer
+        p = float(stats.wilcoxon(d).pvalue) if np.any(d != 0) and len(d) > 1 else float("nan")
+        direction = np.median(d) if np.median(d) != 0 else d.mean()
+        word = "not separated" if not p < 0.05 else "holds" if direction > 0 else "does not hold"
+        per_m.append((m, float(np.median(np.abs(np.asarray(b_) - 1))), float(np.median(np.abs(np.asarray(a_) - 1))),
+                      p, word))
+    words = [w for *_, w in per_m]
+    helps = "holds" if all(w == "holds" for w in words) else "does not hold" if "does not hold" in words else \
+        "not separated"
     claims = [
-        Claim("more pseudo inputs bring the sparse likelihood to the exact one",
-              f"median ratio after optimisation {med_a[0]:.3f} at m={ms[0]} -> {med_a[-1]:.3f} at m={ms[-1]}",
-              approaches, mode),
-        Claim("optimising the pseudo-input locations improves the approximation",
-              "median abs(ratio - 1) before -> after: " + ", ".join(
-                  f"m={m}: {abs(b - 1):.3f} -> {abs(a - 1):.3f}" for m, b, a in zip(ms, med_b, med_a, strict=True)),
-              improves, mode)]
+        Claim("\"Although more pseudo inputs improve the approximation and eventually match the exact predictive "
+              "posterior\" (5.5.1, Fig. 5.2)",
+              f"median ratio after optimisation {med_a[0]:.3f} at m={ms[0]} -> {med_a[-1]:.3f} at m={ms[-1]}; "
+              f"Spearman rho(m, |ratio - 1|) {rho.statistic:+.2f}, one-sided p={p_more:.2g}, {len(dist_a)} subsets",
+              more == "holds", mode, more),
+        Claim("\"how optimizing their locations is additionally beneficial\" (Fig. 5.4 caption on Fig. 5.2)",
+              "median |ratio - 1| before -> after, Wilcoxon p: " + ", ".join(
+                  f"m={m}: {b_:.3f} -> {a_:.3f} (p={p:.2g}, {w})" for m, b_, a_, p, w in per_m)
+              + "; below 1 the sparse likelihood exceeds the exact one", helps == "holds", mode, helps)]
     rows = [[m, b, a] for m, b, a in res]
     return finish("fig5_2", args.out, fig, ["m", "ratio_before", "ratio_after"], rows, claims, [report])
 

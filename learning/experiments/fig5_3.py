@@ -2,8 +2,11 @@
 
 Trajectories from Mountain Car under a random policy (features x, x_dot and the one-hot action) and from a 1-D
 random walk whose rewards are prior draws; for each nu on a log grid, the percentage of tested inputs that joined
-the dictionary. The seed claims the adjustable range is limited to extreme retention or rejection: we report the
-fraction of the grid (nu from 1e-6 to 1, signal variance 1) where retention is strictly between 10% and 90%.
+the dictionary. The seed claims the adjustable range is limited to extreme retention or rejection. Test: at each
+nu of the grid (1e-6 to 1, signal variance 1), the 95% t interval of the mean retention over the trajectories;
+a grid point is intermediate if its interval lies within (10%, 90%), extreme if outside [10%, 90%], else open.
+The claim holds if fewer than a third of the grid points could be intermediate (intermediate + open < 1/3), does
+not hold if a third or more are intermediate, else not separated.
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ from .common import Claim, finish, parse
 from .sweep import Trial, run_trials
 
 NUS = np.logspace(-6, 0, 13)
+LOW, HIGH = 10.0, 90.0  # percent retained: between them, retention is adjustable
 
 
 def mc_trajectory(seed: int, steps: int) -> list[Transition]:
@@ -69,21 +73,31 @@ def main(argv: list[str] | None = None) -> list[Claim]:
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(2, 1, figsize=(6, 6), sharex=True)
-    rows = []
-    middle = []
+    from scipy import stats
+
+    rows, claims = [], []
     for ax, name, kind in zip(axes, ("Mountain Car", "prior"), ("mountain_car", "prior"), strict=True):
         data = np.array([r["retained"] for r in res if r["kind"] == kind]).reshape(-1, len(NUS))
         ax.boxplot(data, positions=np.log10(NUS), widths=0.3)
         ax.set_title(f"{name}: retained experience vs nu")
         ax.set_ylabel("% retained")
         med = np.median(data, axis=0)
-        middle.append(float(np.mean((med > 10) & (med < 90))))
+        mean, sem = data.mean(0), stats.sem(data, axis=0)
+        half = np.where(sem > 0, stats.t.ppf(0.975, len(data) - 1) * sem, 0.0)
+        lo, hi = mean - half, mean + half
+        middle = int(((lo > LOW) & (hi < HIGH)).sum())
+        extreme = int(((hi < LOW) | (lo > HIGH)).sum())
+        open_ = len(NUS) - middle - extreme
+        verdict = ("holds" if middle + open_ < len(NUS) / 3 else "does not hold" if middle >= len(NUS) / 3
+                   else "not separated")
+        claims.append(Claim(f"{name}: \"the adjustable range can be limited to only extreme amounts of data "
+                            f"retention or rejection\" (5.5.2, Fig. 5.3)",
+                            f"of {len(NUS)} nu (1e-6..1): {middle} intermediate (95% interval of the mean retention "
+                            f"within {LOW:.0f}-{HIGH:.0f}%), {extreme} extreme, {open_} open; median retention "
+                            f"{med[0]:.0f}% at nu=1e-6 -> {med[-1]:.0f}% at nu=1", verdict == "holds", mode, verdict))
         rows += [[name, float(nu), float(m), float(np.percentile(data[:, j], 25)), float(np.percentile(data[:, j], 75))]
                  for j, (nu, m) in enumerate(zip(NUS, med, strict=True))]
     axes[-1].set_xlabel("log10 nu")
-    claims = [Claim("the retention adjustable by nu is limited to extreme retention or rejection (Fig. 5.3)",
-                    f"median retention strictly between 10% and 90% on {middle[0]:.0%} (Mountain Car) and "
-                    f"{middle[1]:.0%} (prior) of the nu grid 1e-6..1", max(middle) < 1 / 3, mode)]
     return finish("fig5_3", args.out, fig, ["data", "nu", "median_retained_pct", "p25", "p75"], rows, claims, [report])
 
 

@@ -94,10 +94,16 @@ def main(argv: list[str] | None = None) -> list[Claim]:
         margin = S.EQUIVALENCE_FRACTION * float(curves.max() - curves.min())
         last = {a: S.window_means(R[a], episodes - width, episodes) for a in R}
         claims += world_claims(w, R, last, trials_of, margin, width, episodes, mode)
-        claims += [ablation_claim(w, name, last, trials_of, margin) for name in ABLATIONS if name in R]
+        capped = stopped_early(trials_of["gp_sarsa"], episodes - width)
+        claims += [ablation_claim(w, name, last, trials_of, margin, capped) for name in ABLATIONS if name in R]
     axes[0][0].set_ylabel("total reward per episode")
     return finish("fig5_6", args.out, fig, ["world", "arm", "episode", "mean_return", "std_return", "trials"], rows,
                   claims, [report])
+
+
+def stopped_early(trials: list[dict], episode: int) -> bool:
+    """Did exact GP-Sarsa stop learning before `episode` in some trial?"""
+    return any(r["stopped_episode"] is not None and r["stopped_episode"] < episode for r in trials)
 
 
 def exact_stop_text(trials: list[dict]) -> str:
@@ -123,8 +129,9 @@ def world_claims(w: str, R: dict, last: dict, trials_of: dict, margin: float, wi
     sp_ex = S.welch(last["spgp_sarsa"], last["gp_sarsa"])
     verdict = S.as_well_as(sp_ex, margin)
     lagging = [a for a in ("spgp_sarsa", "gp_sarsa") if S.higher(S.still_improving(R[a], width)) == S.HOLDS]
-    if verdict != S.DOES_NOT_HOLD and lagging:
-        verdict = S.NOT_CONVERGED
+    capped = stopped_early(trials_of["gp_sarsa"], episodes - width)
+    if verdict != S.DOES_NOT_HOLD and (lagging or capped):
+        verdict = S.NOT_CONVERGED  # a learner short of its asymptote: still improving, or exact out of room
     means = ", ".join(f"{a} {last[a].mean():.1f} +- {last[a].std():.1f}" for a in ALGOS)
     out = [Claim(f"{w}: \"In each case, SPGP-Sarsa performs as well as GP-Sarsa\" (Fig. 5.6; 5.5.3: \"the same "
                  f"asymptotic performance\")",
@@ -136,6 +143,8 @@ def world_claims(w: str, R: dict, last: dict, trials_of: dict, margin: float, wi
     below = [S.higher(S.welch(last[a], last["lowrank"])) for a in ("spgp_sarsa", "gp_sarsa")]
     verdict = (S.HOLDS if below == [S.HOLDS, S.HOLDS] else S.DOES_NOT_HOLD if S.DOES_NOT_HOLD in below
                else S.NOT_SEPARATED)
+    if capped and below[0] != S.DOES_NOT_HOLD and below[1] != S.HOLDS:
+        verdict = S.NOT_CONVERGED  # what keeps it from holding is an exact learner that ran out of room
     dictionary = int(np.median([r["dictionary"] for r in trials_of["lowrank"]]))
     out.append(Claim(f"{w}: \"Low Rank Sarsa is the least optimal\" (Fig. 5.6; 5.5.3: SPGP-Sarsa \"outperforms the "
                      f"alternative sparse approximation\")",
@@ -155,16 +164,17 @@ def world_claims(w: str, R: dict, last: dict, trials_of: dict, margin: float, wi
     return out
 
 
-def ablation_claim(w: str, name: str, last: dict, trials_of: dict, margin: float) -> Claim:
+def ablation_claim(w: str, name: str, last: dict, trials_of: dict, margin: float, capped: bool) -> Claim:
     what, _ = ABLATIONS[name]
-    c = S.welch(last[name], last["gp_sarsa"])
+    c, vs_protocol = S.welch(last[name], last["gp_sarsa"]), S.welch(last[name], last["spgp_sarsa"])
     verdict = S.as_well_as(c, margin)
+    if capped and verdict != S.DOES_NOT_HOLD:
+        verdict = S.NOT_CONVERGED
     n = len(trials_of[name])
-    extra = f"; {effective_m_text(trials_of[name], WORLDS[w].m)}"
     return Claim(f"{w}, ablation: SPGP-Sarsa with {what} performs as well as GP-Sarsa",
-                 f"last episodes: {last[name].mean():.1f} +- {last[name].std():.1f} vs exact "
-                 f"{last['gp_sarsa'].mean():.1f}; {c.text()}{extra}", verdict == S.HOLDS,
-                 f"ablation, {n} trials", verdict)
+                 f"last episodes {last[name].mean():.1f} +- {last[name].std():.1f}; - exact {c.text()}; - SPGP-Sarsa "
+                 f"as protocol {vs_protocol.text()}; {effective_m_text(trials_of[name], WORLDS[w].m)}",
+                 verdict == S.HOLDS, f"ablation, {n} trials", verdict)
 
 
 if __name__ == "__main__":

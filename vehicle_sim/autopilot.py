@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from .ap_estimate import ApEstimate, wrap
@@ -17,9 +18,8 @@ from .controllers import DepthController, HeadingController, HorizontalControlle
 from .geodesy import Origin
 from .params import Params
 
-MODES = {"STABILIZE": 0, "ACRO": 1, "ALT_HOLD": 2, "AUTO": 3, "GUIDED": 4, "CIRCLE": 7, "SURFACE": 9,
-         "POSHOLD": 16, "MANUAL": 19}
-MODE_NAMES = {v: k for k, v in MODES.items()}
+MODE_NAMES = dict(mavutil.mode_mapping_sub)  # ArduSub's custom_mode numbers, as pymavlink knows them
+MODES = {name: number for number, name in MODE_NAMES.items()}
 NEEDS_POSITION = {"AUTO", "GUIDED", "POSHOLD", "CIRCLE"}
 SUPPORTED = {"STABILIZE", "ACRO", "ALT_HOLD", "AUTO", "GUIDED", "SURFACE", "POSHOLD", "MANUAL"}
 GUIDED_VEL_TIMEOUT = 3.0  # s, ArduSub's guided velocity-target timeout
@@ -448,6 +448,8 @@ class Autopilot:
             return self._goto(*self._last_hold(), dt)
         item = self.mission[self.mission_seq]
         if item.command not in NAV_COMMANDS:
+            if item.command == mavlink.MAV_CMD_DO_CHANGE_SPEED and math.isfinite(item.param2) and item.param2 > 0:
+                self.wp_speed = item.param2  # as ArduSub: the horizontal speed of the legs after it
             self._advance()
             return self._goto(est.n, est.e, est.d, dt)
         n, e, d = self.item_target(item, self.origin)

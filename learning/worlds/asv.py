@@ -16,6 +16,8 @@ import math
 
 import numpy as np
 
+from ..angles import wrap
+
 V, DELTA, T_LAG = 3.0, 1.0, 3.0
 OMEGA_MAX = math.radians(15.0)
 GOAL = np.array([50.0, 50.0])
@@ -30,11 +32,6 @@ MAX_STEPS = 100
 # commanded rate through a first-order lag, so it never leaves the command's +-15 deg/s.
 STATE_BOUNDS = np.array([[-GOAL_RADIUS, GOAL[0] + GOAL_RADIUS], [-GOAL_RADIUS, GOAL[1] + GOAL_RADIUS],
                          [-math.pi, math.pi], [-OMEGA_MAX, OMEGA_MAX]])
-
-
-def wrap(a: float) -> float:
-    a = math.atan2(math.sin(a), math.cos(a))
-    return math.pi if a == -math.pi else a
 
 
 def heading_error(x: float, y: float, theta: float) -> float:

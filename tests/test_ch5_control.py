@@ -114,3 +114,13 @@ def test_verdict_rules():
     curves = np.vstack([np.r_[np.zeros(10), np.full(10, 3.0)] + rng.normal(0, 0.1, 20) for _ in range(5)])
     assert S.higher(S.still_improving(curves, 10)) == S.HOLDS
     assert S.window_means(curves, 10, 20) == pytest.approx(np.full(5, 3.0), abs=0.1)
+
+
+def test_worlds_option_picks_a_subset_in_order_and_refuses_an_unknown_world(capsys):
+    from learning.experiments.fig5_6 import pick_worlds
+
+    assert pick_worlds(None) == list(C.WORLDS)
+    assert pick_worlds("auv, mountain_car") == ["mountain_car", "auv"]
+    with pytest.raises(SystemExit) as exc:
+        pick_worlds("mountain_car,cartpole")
+    assert exc.value.code == 2 and "cartpole" in capsys.readouterr().err

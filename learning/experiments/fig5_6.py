@@ -13,6 +13,8 @@ hyperparameter (Algorithm 7's Theta: kernel, noise and Z) instead of Z alone, an
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 
 from . import ch5_stats as S
@@ -42,10 +44,12 @@ def main(argv: list[str] | None = None) -> list[Claim]:
     pre = argparse.ArgumentParser(add_help=False)
     pre.add_argument("--episodes", type=int, default=None)
     pre.add_argument("--trials", type=int, default=None)
+    pre.add_argument("--worlds", default=None, help="comma-separated subset of the worlds")
     pre.add_argument("--exact-cap", type=int, default=None)
     pre.add_argument("--ablations", type=int, default=0)
     extra, rest = pre.parse_known_args(argv)
-    args = parse("fig5_6", rest, __doc__ + "\nAlso: --episodes N, --trials N (in any mode), --exact-cap T (exact "
+    args = parse("fig5_6", rest, __doc__ + "\nAlso: --episodes N, --trials N (in any mode), --worlds W,W (a subset "
+                                           "of mountain_car,asv,auv; default all), --exact-cap T (exact "
                                            "GP-Sarsa stops learning at T transitions; default: its 8 GB), "
                                            "--ablations N (N trials of each SPGP-Sarsa ablation; default 0).",
                  full=f"the dissertation's protocol: 100 episodes x {FULL_TRIALS} trials (the default runs "
@@ -53,7 +57,7 @@ def main(argv: list[str] | None = None) -> list[Claim]:
     if args.quick:
         worlds, episodes, trials, steps = ["mountain_car"], extra.episodes or 3, extra.trials or 1, 60
     else:
-        worlds, episodes, steps = list(WORLDS), extra.episodes or 100, None
+        worlds, episodes, steps = pick_worlds(extra.worlds), extra.episodes or 100, None
         trials = extra.trials or (FULL_TRIALS if args.full else DEFAULT_TRIALS)
     seeds = [args.seed + k for k in range(trials)]
     jobs = [arm(w, a, s, episodes, exact_cap=extra.exact_cap, max_steps=steps) for w in worlds for a in ALGOS
@@ -99,6 +103,18 @@ def main(argv: list[str] | None = None) -> list[Claim]:
     axes[0][0].set_ylabel("total reward per episode")
     return finish("fig5_6", args.out, fig, ["world", "arm", "episode", "mean_return", "std_return", "trials"], rows,
                   claims, [report])
+
+
+def pick_worlds(text: str | None) -> list[str]:
+    """The worlds a --worlds W,W option names (all of WORLDS without it), in WORLDS' order."""
+    if text is None:
+        return list(WORLDS)
+    names = [w.strip() for w in text.split(",") if w.strip()]
+    unknown = [w for w in names if w not in WORLDS]
+    if unknown or not names:
+        print(f"--worlds: {', '.join(unknown) or 'none given'}; choose from {', '.join(WORLDS)}", file=sys.stderr)
+        raise SystemExit(2)  # a bad option, as argparse exits
+    return [w for w in WORLDS if w in names]
 
 
 def stopped_early(trials: list[dict], episode: int) -> bool:

@@ -12,8 +12,9 @@ from __future__ import annotations
 import numpy as np
 
 from . import ch5_stats as S
-from .ch5_control import KAPPA, WORLDS, arm, run
+from .ch5_control import KAPPA, arm, run
 from .common import Claim, finish, parse
+from .fig5_6 import pick_worlds
 
 DEFAULT_TRIALS, FULL_TRIALS = 5, 10
 POLICIES = {"egreedy": "epsilon-greedy (0.1)", "optimistic": f"mean + {KAPPA:g} std"}
@@ -25,13 +26,15 @@ def main(argv: list[str] | None = None) -> list[Claim]:
     pre = argparse.ArgumentParser(add_help=False)
     pre.add_argument("--episodes", type=int, default=None)
     pre.add_argument("--trials", type=int, default=None)
+    pre.add_argument("--worlds", default=None, help="comma-separated subset of the worlds")
     extra, rest = pre.parse_known_args(argv)
-    args = parse("fig5_6_optimism", rest, __doc__ + "\nAlso: --episodes N, --trials N (in any mode).",
+    args = parse("fig5_6_optimism", rest, __doc__ + "\nAlso: --episodes N, --trials N (in any mode), --worlds W,W "
+                                                    "(a subset of mountain_car,asv,auv; default all).",
                  full=f"100 episodes x {FULL_TRIALS} trials (the default runs {DEFAULT_TRIALS} trials)")
     if args.quick:
         worlds, episodes, trials, steps = ["mountain_car"], extra.episodes or 3, extra.trials or 1, 60
     else:
-        worlds, episodes, steps = list(WORLDS), extra.episodes or 100, None
+        worlds, episodes, steps = pick_worlds(extra.worlds), extra.episodes or 100, None
         trials = extra.trials or (FULL_TRIALS if args.full else DEFAULT_TRIALS)
     jobs = [arm(w, "spgp_sarsa", args.seed + k, episodes, policy=p, max_steps=steps) for w in worlds
             for p in POLICIES for k in range(trials)]

@@ -117,10 +117,10 @@ def test_verdict_rules():
 
 
 def test_worlds_option_picks_a_subset_in_order_and_refuses_an_unknown_world(capsys):
-    from learning.experiments.fig5_6 import pick_worlds
+    from learning.experiments.fig5_6 import pick
 
-    assert pick_worlds(None) == list(C.WORLDS)
-    assert pick_worlds("auv, mountain_car") == ["mountain_car", "auv"]
+    assert pick(None, list(C.WORLDS), "--worlds") == list(C.WORLDS)
+    assert pick("auv, mountain_car", list(C.WORLDS), "--worlds") == ["mountain_car", "auv"]
     with pytest.raises(SystemExit) as exc:
-        pick_worlds("mountain_car,cartpole")
+        pick("mountain_car,cartpole", list(C.WORLDS), "--worlds")
     assert exc.value.code == 2 and "cartpole" in capsys.readouterr().err

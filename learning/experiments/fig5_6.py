@@ -45,11 +45,13 @@ def main(argv: list[str] | None = None) -> list[Claim]:
     pre.add_argument("--episodes", type=int, default=None)
     pre.add_argument("--trials", type=int, default=None)
     pre.add_argument("--worlds", default=None, help="comma-separated subset of the worlds")
+    pre.add_argument("--arms", default=None, help="comma-separated subset of the learners")
     pre.add_argument("--exact-cap", type=int, default=None)
     pre.add_argument("--ablations", type=int, default=0)
     extra, rest = pre.parse_known_args(argv)
     args = parse("fig5_6", rest, __doc__ + "\nAlso: --episodes N, --trials N (in any mode), --worlds W,W (a subset "
-                                           "of mountain_car,asv,auv; default all), --exact-cap T (exact "
+                                           "of mountain_car,asv,auv; default all), --arms A,A (a subset of "
+                                           "gp_sarsa,spgp_sarsa,lowrank: only the rows of those), --exact-cap T (exact "
                                            "GP-Sarsa stops learning at T transitions; default: its 8 GB), "
                                            "--ablations N (N trials of each SPGP-Sarsa ablation; default 0).",
                  full=f"the dissertation's protocol: 100 episodes x {FULL_TRIALS} trials (the default runs "
@@ -57,10 +59,11 @@ def main(argv: list[str] | None = None) -> list[Claim]:
     if args.quick:
         worlds, episodes, trials, steps = ["mountain_car"], extra.episodes or 3, extra.trials or 1, 60
     else:
-        worlds, episodes, steps = pick_worlds(extra.worlds), extra.episodes or 100, None
+        worlds, episodes, steps = pick(extra.worlds, list(WORLDS), "--worlds"), extra.episodes or 100, None
         trials = extra.trials or (FULL_TRIALS if args.full else DEFAULT_TRIALS)
     seeds = [args.seed + k for k in range(trials)]
-    jobs = [arm(w, a, s, episodes, exact_cap=extra.exact_cap, max_steps=steps) for w in worlds for a in ALGOS
+    algos = pick(extra.arms, ALGOS, "--arms")
+    jobs = [arm(w, a, s, episodes, exact_cap=extra.exact_cap, max_steps=steps) for w in worlds for a in algos
             for s in seeds]
     n_abl = 0 if args.quick else extra.ablations
     jobs += [arm(w, "spgp_sarsa", args.seed + k, episodes, max_steps=steps, **kw) for w in worlds
@@ -68,7 +71,7 @@ def main(argv: list[str] | None = None) -> list[Claim]:
     res, report = run(args, jobs)
     cap = f"exact cap {extra.exact_cap} transitions" if extra.exact_cap else f"exact cap {EXACT_MEMORY_CAP / 1e9:g} GB"
     mode = (f"{'quick' if args.quick else 'full' if args.full else 'default'}, {episodes} episodes x {trials} "
-            f"trials, {cap}")
+            f"trials, {cap}" + (f", arms {', '.join(algos)} only" if extra.arms else ""))
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, len(worlds), figsize=(5 * len(worlds), 3.8), squeeze=False)
@@ -92,29 +95,30 @@ def main(argv: list[str] | None = None) -> list[Claim]:
         ax.set_title(w)
         ax.set_xlabel("episode")
         ax.legend(fontsize=7)
-        if not all(a in R for a in ALGOS):  # every trial of an arm failed (reported by the sweep)
+        if not all(a in R for a in algos):  # every trial of an arm failed (reported by the sweep)
             continue
-        curves = np.array([R[a].mean(0) for a in ALGOS])
+        curves = np.array([R[a].mean(0) for a in algos])
         margin = S.EQUIVALENCE_FRACTION * float(curves.max() - curves.min())
         last = {a: S.window_means(R[a], episodes - width, episodes) for a in R}
         claims += world_claims(w, R, last, trials_of, margin, width, episodes, mode)
-        capped = stopped_early(trials_of["gp_sarsa"], episodes - width)
-        claims += [ablation_claim(w, name, last, trials_of, margin, capped) for name in ABLATIONS if name in R]
+        if {"gp_sarsa", "spgp_sarsa"} <= set(R):
+            capped = stopped_early(trials_of["gp_sarsa"], episodes - width)
+            claims += [ablation_claim(w, name, last, trials_of, margin, capped) for name in ABLATIONS if name in R]
     axes[0][0].set_ylabel("total reward per episode")
     return finish("fig5_6", args.out, fig, ["world", "arm", "episode", "mean_return", "std_return", "trials"], rows,
                   claims, [report])
 
 
-def pick_worlds(text: str | None) -> list[str]:
-    """The worlds a --worlds W,W option names (all of WORLDS without it), in WORLDS' order."""
+def pick(text: str | None, choices, option: str) -> list[str]:
+    """The names an option such as --worlds W,W gives (all of `choices` without it), in the order of `choices`."""
     if text is None:
-        return list(WORLDS)
+        return list(choices)
     names = [w.strip() for w in text.split(",") if w.strip()]
-    unknown = [w for w in names if w not in WORLDS]
+    unknown = [w for w in names if w not in choices]
     if unknown or not names:
-        print(f"--worlds: {', '.join(unknown) or 'none given'}; choose from {', '.join(WORLDS)}", file=sys.stderr)
+        print(f"{option}: {', '.join(unknown) or 'none given'}; choose from {', '.join(choices)}", file=sys.stderr)
         raise SystemExit(2)  # a bad option, as argparse exits
-    return [w for w in WORLDS if w in names]
+    return [w for w in choices if w in names]
 
 
 def stopped_early(trials: list[dict], episode: int) -> bool:
@@ -140,21 +144,27 @@ def effective_m_text(trials: list[dict], m: int) -> str:
 
 def world_claims(w: str, R: dict, last: dict, trials_of: dict, margin: float, width: int, episodes: int,
                  mode: str) -> list[Claim]:
-    """The three claims of Fig. 5.6 and its text for one world."""
+    """The three claims of Fig. 5.6 and its text for one world: those whose learners are among the arms run (the
+    first needs exact and SPGP-Sarsa, the other two all three)."""
     window = f"per-trial mean of the last {width} episodes"
+    out: list[Claim] = []
+    if not {"gp_sarsa", "spgp_sarsa"} <= set(R):
+        return out
     sp_ex = S.welch(last["spgp_sarsa"], last["gp_sarsa"])
     verdict = S.as_well_as(sp_ex, margin)
     lagging = [a for a in ("spgp_sarsa", "gp_sarsa") if S.higher(S.still_improving(R[a], width)) == S.HOLDS]
     capped = stopped_early(trials_of["gp_sarsa"], episodes - width)
     if verdict != S.DOES_NOT_HOLD and (lagging or capped):
         verdict = S.NOT_CONVERGED  # a learner short of its asymptote: still improving, or exact out of room
-    means = ", ".join(f"{a} {last[a].mean():.1f} +- {last[a].std():.1f}" for a in ALGOS)
-    out = [Claim(f"{w}: \"In each case, SPGP-Sarsa performs as well as GP-Sarsa\" (Fig. 5.6; 5.5.3: \"the same "
+    means = ", ".join(f"{a} {last[a].mean():.1f} +- {last[a].std():.1f}" for a in ALGOS if a in R)
+    out.append(Claim(f"{w}: \"In each case, SPGP-Sarsa performs as well as GP-Sarsa\" (Fig. 5.6; 5.5.3: \"the same "
                  f"asymptotic performance\")",
                  f"{window}: {means}; SPGP - exact {sp_ex.text()}; equivalence margin +-{margin:.1f} (TOST 5%); "
                  f"{exact_stop_text(trials_of['gp_sarsa'])}; {effective_m_text(trials_of['spgp_sarsa'], WORLDS[w].m)}"
                  + (f"; still improving over the last {width} episodes: {', '.join(lagging)}" if lagging else ""),
-                 verdict == S.HOLDS, mode, verdict)]
+                 verdict == S.HOLDS, mode, verdict))
+    if "lowrank" not in R:
+        return out
     lr_sp, lr_ex = S.welch(last["lowrank"], last["spgp_sarsa"]), S.welch(last["lowrank"], last["gp_sarsa"])
     below = [S.higher(S.welch(last[a], last["lowrank"])) for a in ("spgp_sarsa", "gp_sarsa")]
     verdict = (S.HOLDS if below == [S.HOLDS, S.HOLDS] else S.DOES_NOT_HOLD if S.DOES_NOT_HOLD in below

@@ -12,9 +12,9 @@ from __future__ import annotations
 import numpy as np
 
 from . import ch5_stats as S
-from .ch5_control import KAPPA, arm, run
+from .ch5_control import KAPPA, WORLDS, arm, run
 from .common import Claim, finish, parse
-from .fig5_6 import pick_worlds
+from .fig5_6 import pick
 
 DEFAULT_TRIALS, FULL_TRIALS = 5, 10
 POLICIES = {"egreedy": "epsilon-greedy (0.1)", "optimistic": f"mean + {KAPPA:g} std"}
@@ -34,7 +34,7 @@ def main(argv: list[str] | None = None) -> list[Claim]:
     if args.quick:
         worlds, episodes, trials, steps = ["mountain_car"], extra.episodes or 3, extra.trials or 1, 60
     else:
-        worlds, episodes, steps = pick_worlds(extra.worlds), extra.episodes or 100, None
+        worlds, episodes, steps = pick(extra.worlds, list(WORLDS), "--worlds"), extra.episodes or 100, None
         trials = extra.trials or (FULL_TRIALS if args.full else DEFAULT_TRIALS)
     jobs = [arm(w, "spgp_sarsa", args.seed + k, episodes, policy=p, max_steps=steps) for w in worlds
             for p in POLICIES for k in range(trials)]

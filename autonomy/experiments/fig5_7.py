@@ -198,15 +198,17 @@ def main(argv: list[str] | None = None) -> list[Claim]:
     if learned:
         first = learned[0]
         _draw(axes, first, ref)
-        for r in learned:
-            ev = [e for e in r["episodes"] if e["phase"] == "evaluation"]
-            rows += [["learner", r["seed"], k, int(e["reached"]), e["return"], e["steps"]] for k, e in enumerate(ev)]
+        for r in learned:  # every episode, demonstration included (quick mode flies only those)
+            for phase in ("demonstration", "evaluation"):
+                ep = [e for e in r["episodes"] if e["phase"] == phase]
+                rows += [["learner", r["seed"], phase, k, int(e["reached"]), e["return"], e["steps"]]
+                         for k, e in enumerate(ep)]
         if ref:
-            rows += [["demonstrator", ref["seed"], k, int(e["reached"]), e["return"], e["steps"]]
+            rows += [["demonstrator", ref["seed"], "evaluation", k, int(e["reached"]), e["return"], e["steps"]]
                      for k, e in enumerate(ref["episodes"])]
         claims += _claims(learned, ref, mode, args.quick)
-    return finish("fig5_7", args.out, fig, ["policy", "seed", "start", "reached_on_truth", "discounted_return",
-                                            "steps"], rows, claims, [report])
+    return finish("fig5_7", args.out, fig, ["policy", "seed", "phase", "start", "reached_on_truth",
+                                            "discounted_return", "steps"], rows, claims, [report])
 
 
 def _claims(learned: list[dict], ref: dict | None, mode: str, quick: bool) -> list[Claim]:

@@ -38,7 +38,8 @@ from .persistence import load_npz, save_npz
 
 JITTER = 1e-8
 LOG_VAR_MIN, LOG_VAR_MAX = math.log(1e-6), math.log(1e6)
-EM_TOL, EM_MAX_ITER = 1e-2, 20
+EM_TOL, EM_MAX_ITER = 1e-2, 20  # murk's fast rule (max-norm)
+SEED_EM_TOL, SEED_EM_MAX_ITER = 1e-4, 1000  # the seed's (section 6.4, Euclidean)
 # The noise GP's own observation noise on the log-variance targets. log of a squared residual scatters by ~2.2
 # (the std of log chi^2_1); at 0.5 the noise GP followed its targets so closely that EM drifted into interpolating
 # (ship data: held-out NLPD of the positions 3.4 after 5 iterations, 7.0 after 20; warm refits as bad); at 1.0 EM
@@ -119,38 +120,80 @@ def _bounds(n_groups: int, min_length, n_extra: int) -> list[tuple[float, float]
 
 def _fit_batch(params: list[np.ndarray], X, Y, noise, groups, extra_log_noise=False, max_iter=100, D=None,
                min_length=None):
-    """One L-BFGS-B over every output's log-parameters at once (warm start); keeps the start if no better."""
-    flat0 = np.concatenate(params)
+    """Each output's log-parameters by its own L-BFGS-B (warm start), keeping its start if no better.
+
+    The outputs' parameters are independent, so the problems are separate, and each gets its own line search,
+    stopping test and fallback. One L-BFGS-B over all outputs at once (murk before issue 17) coupled them: on the
+    AUV's 12 outputs at N = 20 (400 points) the steps sized for the noise-free outputs threw the x output into the
+    white-noise mode (length scales of 9 mm, K_f = sigma_f^2 I), MSE 2,020 m^2 against 0.011 m^2 fitted alone or
+    on its own line search (docs/results/chapter6.md)."""
     n_groups = max(groups) + 1
-    bounds = _bounds(n_groups, min_length, len(params[0]) - n_groups) * len(params)
-    flat0 = np.clip(flat0, [b[0] for b in bounds], [b[1] for b in bounds])
+    bounds = _bounds(n_groups, min_length, len(params[0]) - n_groups)
+    lo, hi = [b[0] for b in bounds], [b[1] for b in bounds]
     D = _sq_dists(X, groups) if D is None else D
+    out = []
+    for k, p0 in enumerate(params):
+        y, nk = Y[:, k:k + 1], None if noise is None else [noise[k]]
 
-    def f(flat):
-        try:
-            return _nll_batch(flat, D, Y, noise, extra_log_noise)
-        except (np.linalg.LinAlgError, ValueError, FloatingPointError):
-            return 1e10, np.zeros_like(flat)
+        def f(flat, y=y, nk=nk):
+            try:
+                return _nll_batch(flat, D, y, nk, extra_log_noise)
+            except (np.linalg.LinAlgError, ValueError, FloatingPointError):
+                return 1e10, np.zeros_like(flat)
 
-    res = minimize(f, flat0, jac=True, method="L-BFGS-B", bounds=bounds, options={"maxiter": max_iter})
-    best = res.x if res.fun <= f(flat0)[0] else flat0
-    return [p.copy() for p in best.reshape(len(params), -1)]
+        x0 = np.clip(p0, lo, hi)
+        res = minimize(f, x0, jac=True, method="L-BFGS-B", bounds=bounds, options={"maxiter": max_iter})
+        out.append((res.x if res.fun <= f(x0)[0] else x0).copy())
+    return out
 
 
 @dataclass(frozen=True)
 class EMRule:
-    """When Algorithm 8 stops: the log-parameters and the log-variance targets move less than `tol` (max-norm),
-    or `max_iter` iterations; `start_iter` L-BFGS iterations for the homoscedastic start."""
+    """When Algorithm 8 stops, and how hard each M-step climbs.
+
+    norm="max" (murk's fast rule): the log-parameters and the log-variance targets z each move less than `tol`
+    in max-norm. norm="euclid" (the seed's rule, section 6.4: "terminated either when subsequent parameters differ
+    less than 10^-4 in terms of the Euclidean norm, or after 1000 iterations"; `EMRule.seed()`): the Euclidean norm
+    of the change in all hyperparameters Theta (the f and noise kernels' log-parameters, every output, one vector,
+    so each Theta_i of Algorithm 8 line 8 moves less than tol too) is below `tol`; z is not part of Theta.
+    Either way at most `max_iter` iterations. `start_iter`: L-BFGS iterations of the homoscedastic start;
+    `m_iter` (first, later, warm): L-BFGS iterations of each M-step (a generalised EM: each M-step improves (6.9),
+    the seed's line 7 "maximize" is reached over the iterations)."""
 
     tol: float = EM_TOL
     max_iter: int = EM_MAX_ITER
     start_iter: int = 100
+    norm: str = "max"
+    m_iter: tuple[int, int, int] = (60, 15, 5)
+    e_sweeps: int = 20  # E-step sweeps of z <- (6.8) with Theta held, to its fixed point (1: the seed's one E-step)
+
+    def __post_init__(self):
+        if self.norm not in ("max", "euclid"):
+            raise ValueError(f"EMRule.norm must be 'max' or 'euclid', got {self.norm!r}")
+        if not (self.tol > 0 and self.max_iter >= 1):
+            raise ValueError("EMRule needs tol > 0 and max_iter >= 1")
+
+    @classmethod
+    def seed(cls, **kw) -> EMRule:
+        """The dissertation's rule (section 6.4): 1e-4 in the Euclidean norm of Theta, or 1,000 iterations."""
+        return cls(**{"tol": SEED_EM_TOL, "max_iter": SEED_EM_MAX_ITER, "norm": "euclid", **kw})
+
+    def step(self, theta_before: np.ndarray, theta_after: np.ndarray) -> float:
+        """How far Theta moved in this rule's norm."""
+        d = np.asarray(theta_after, float) - np.asarray(theta_before, float)
+        return float(np.linalg.norm(d) if self.norm == "euclid" else np.max(np.abs(d)))
+
+    def converged(self, theta_step: float, z_step: float) -> bool:
+        """Stop here? theta_step from `step`; z_step the max-norm move of z (only the max rule reads it)."""
+        return theta_step < self.tol and (self.norm == "euclid" or z_step < self.tol)
 
 
 @dataclass(frozen=True)
 class FitDiagnostics:
     em_iterations: int  # 0 for a noise model without EM
     clamps: int  # log variances clamped to the noise floor, all fits so far
+    em_trace: tuple[float, ...] = ()  # per EM iteration, how far Theta moved in the rule's norm
+    converged: bool = True  # EM stopped by its tolerance, not by max_iter
 
 
 class NoiseModel(ABC):
@@ -165,9 +208,9 @@ class NoiseModel(ABC):
         """Initial noise parameters for each output."""
 
     @abstractmethod
-    def fit(self, model: GPTransitionModel, X: np.ndarray, Y: np.ndarray) -> int:
+    def fit(self, model: GPTransitionModel, X: np.ndarray, Y: np.ndarray) -> FitDiagnostics:
         """Take X, Y as the model's training data and fit the f kernels (model.f_params) and the noise on them;
-        returns the EM iterations used."""
+        returns what the fit did (EM iterations, clamps so far, the EM trace)."""
 
     @abstractmethod
     def train_cov(self, model: GPTransitionModel, i: int, Kf: np.ndarray, signal_var: float) -> np.ndarray:
@@ -226,9 +269,8 @@ class GPTransitionModel:
         if Y.shape[1] != self.n_out:
             raise ValueError(f"Y must have {self.n_out} columns, got {Y.shape[1]}")
         with threadpool_limits(1, user_api="blas"):
-            iterations = self.noise.fit(self, X, Y)
+            self.diagnostics = self.noise.fit(self, X, Y)
             self._posterior()
-        self.diagnostics = FitDiagnostics(iterations, self.noise.clamps)
         return self.diagnostics
 
     def _posterior(self) -> None:
@@ -338,31 +380,36 @@ class LearnedNoise(NoiseModel):
             self._start_homoscedastic(model, D)
         for d in self.dims:
             self._noise_gp(model, d)
-        it = 0
+        it, trace, converged = 0, [], False
+        first, later, polish = self.em.m_iter
         while it < self.em.max_iter:
             it += 1
-            before = np.concatenate([np.concatenate([f, d.h_params]) for f, d in zip(model.f_params, self.dims,
-                                                                                      strict=True)])
-            budget = (60 if it == 1 else 15) if not warm else 5  # warm starts: later M-steps only polish
+            before = self._theta(model)
+            budget = (first if it == 1 else later) if not warm else polish  # warm starts: M-steps only polish
             noise = [np.exp(self.log_var(model, i, X)) for i in range(n_out)]
             fs = _fit_batch(model.f_params, X, Y, noise, model.groups, max_iter=budget, D=D,
                             min_length=model.min_length)  # (6.9)
             z_moved = 0.0
             for i, d in enumerate(self.dims):
                 model.f_params[i] = fs[i]
-                z_moved = max(z_moved, self._e_step(model, d, i))
+                z_moved = max(z_moved, self._e_step(model, d, i, sweeps=self.em.e_sweeps))
             Z = np.stack([d.z - d.z.mean() for d in self.dims], 1)
             hs = _fit_batch([d.h_params for d in self.dims], X, Z, [np.full(len(X), NOISE_GP_STD ** 2)] * n_out,
                             model.groups, max_iter=budget, D=D, min_length=model.min_length)
             for d, h in zip(self.dims, hs, strict=True):
                 d.h_params = h
                 self._noise_gp(model, d)
-            after = np.concatenate([np.concatenate([f, d.h_params]) for f, d in zip(model.f_params, self.dims,
-                                                                                     strict=True)])
-            if np.max(np.abs(after - before)) < self.em.tol and z_moved < self.em.tol:
+            trace.append(self.em.step(before, self._theta(model)))
+            if self.em.converged(trace[-1], z_moved):
+                converged = True
                 break
         self.fitted = True
-        return it
+        return FitDiagnostics(it, self.clamps, tuple(trace), converged)
+
+    def _theta(self, model) -> np.ndarray:
+        """Theta: every output's f and noise kernel log-parameters, one vector."""
+        return np.concatenate([np.concatenate([f, d.h_params]) for f, d in zip(model.f_params, self.dims,
+                                                                                 strict=True)])
 
     def _start_homoscedastic(self, model, D: np.ndarray) -> None:
         """Kersting et al.'s start: a homoscedastic GP fixes f and one noise level first; a flexible f fitted
@@ -374,7 +421,7 @@ class LearnedNoise(NoiseModel):
             model.f_params[i] = theta[:-1]
             d.z = np.full(len(model.X), 2.0 * theta[-1])
             self._noise_gp(model, d)
-            self._e_step(model, d, i)
+            self._e_step(model, d, i, sweeps=self.em.e_sweeps)
 
     def _e_step(self, model, d: _NoiseDim, i: int, sweeps: int = 20, tol: float = 1e-3) -> float:
         """z <- log(0.5((o - f)^2 + s^2)) (6.8, analytic) iterated to its fixed point with the hyperparameters held;
@@ -462,7 +509,7 @@ class ConstantNoise(NoiseModel):
         params = _fit_batch(params, X, Y, None, model.groups, extra_log_noise=True, min_length=model.min_length)
         model.f_params = [p[:-1] for p in params]
         self.log_noise = [p[-1] for p in params]
-        return 0
+        return FitDiagnostics(0, 0)
 
     def train_cov(self, model, i, Kf, signal_var):
         return Kf + (math.exp(2 * self.log_noise[i]) + JITTER * signal_var) * np.eye(len(model.X))

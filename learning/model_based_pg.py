@@ -26,9 +26,10 @@ class PGConfig:
     samples: int = 10  # m gradient samples per perturbation
     delta: float = 0.02  # finite-difference perturbation (parameter units)
     step: float = 0.02  # fixed step along the normalised gradient (PolicyGradient(normalize=True))
-    em_iter: int = 5
     max_fit: int = 400  # at most this many of the N T transitions train each model (a random subset): GP cost
     q: float = -0.1
+    latent: bool = False  # rollouts advance a latent mean (crn_returns(latent=True); needs a DeltaModel)
+    crn: bool = False  # a finite difference's two rollouts share start and noise (common random numbers)
 
 
 @dataclass
@@ -37,6 +38,8 @@ class TrainResult:
     thetas: list[np.ndarray] = field(default_factory=list)  # the policy each update's trajectories ran
     paths: list[np.ndarray] = field(default_factory=list)  # each update's first true trajectory, (T + 1, len(pos))
     model_seconds: list[float] = field(default_factory=list)
+    em_iterations: list[int] = field(default_factory=list)  # each fit's EM iterations (0: no EM)
+    em_converged: list[bool] = field(default_factory=list)  # each fit stopped by its tolerance, not its cap
 
 
 class DeltaModel:
@@ -75,7 +78,8 @@ class DeltaModel:
 
 
 def crn_returns(model, action: Callable, thetas: np.ndarray, o0: np.ndarray, horizon: int, goal: np.ndarray,
-                pos: list[int], rng: np.random.Generator, q: float = -0.1, latent: bool = False) -> np.ndarray:
+                pos: list[int], rng: np.random.Generator, q: float = -0.1, latent: bool = False,
+                common: bool = True) -> np.ndarray:
     """batch_returns with common random numbers for finite differences: thetas come as [plus; minus] halves
     (finite_difference_gradient's order) and row i of each half shares its start and its noise, so the
     difference of a pair measures the parameter change, not two noise draws (the model needs `sample(.., z=)`).
@@ -84,7 +88,9 @@ def crn_returns(model, action: Callable, thetas: np.ndarray, o0: np.ndarray, hor
     position advances by the model's mean change and each observation draws one fix's noise (the learned
     two-fix std / sqrt 2) around it. Algorithm 10 as printed feeds each sampled observation back in, so fix noise
     accumulates as a random walk, fastest where the noise is largest; near a goal far from the beacon that alone
-    makes approaching the goal look bad."""
+    makes approaching the goal look bad.
+
+    common=False: the halves draw independent noise (latent rollouts without common random numbers)."""
     half = len(thetas) // 2
     if 2 * half != len(thetas) or len(o0) != len(thetas):
         raise ValueError("crn_returns needs [plus; minus] halves and one start per rollout")
@@ -94,7 +100,7 @@ def crn_returns(model, action: Callable, thetas: np.ndarray, o0: np.ndarray, hor
     for _ in range(horizon):
         a = np.stack([action(th, oi) for th, oi in zip(thetas, o, strict=True)])
         z = rng.standard_normal((half, o.shape[1]))
-        z = np.concatenate([z, z])
+        z = np.concatenate([z, z if common else rng.standard_normal(z.shape)])
         x = np.concatenate([o, a], 1)
         if latent:
             mean, _ = model.predict(x)
@@ -158,13 +164,23 @@ def train(make_world: Callable, action: Callable, theta0: np.ndarray, model, sta
             keep = np.sort(rng.choice(len(X), cfg.max_fit, replace=False))
             X, Y = X[keep], Y[keep]
         t0 = time.perf_counter()
-        model.fit(X, Y)  # the model carries its EM rule (ch6_setups.Setup.model)
+        diag = model.fit(X, Y)  # the model carries its EM rule (ch6_setups.Setup.model)
         out.model_seconds.append(time.perf_counter() - t0)
+        out.em_iterations.append(int(diag.em_iterations))
+        out.em_converged.append(bool(diag.converged))
         o_starts = np.array(starts)
 
         def returns(thetas, r, o_starts=o_starts):
-            o0 = o_starts[r.integers(len(o_starts), size=len(thetas))]
-            return batch_returns(model, action, thetas, o0, cfg.horizon, goal, pos, r, cfg.q)
+            if not (cfg.crn or cfg.latent):  # Algorithm 10 as printed
+                o0 = o_starts[r.integers(len(o_starts), size=len(thetas))]
+                return batch_returns(model, action, thetas, o0, cfg.horizon, goal, pos, r, cfg.q)
+            idx = r.integers(len(o_starts), size=len(thetas) // 2)
+            if not cfg.crn:
+                idx = np.concatenate([idx, r.integers(len(o_starts), size=len(thetas) - len(idx))])
+            else:
+                idx = np.concatenate([idx, idx])
+            return crn_returns(model, action, thetas, o_starts[idx], cfg.horizon, goal, pos, r, cfg.q,
+                               latent=cfg.latent, common=cfg.crn)
 
         pg.update(returns, rng)
     return out

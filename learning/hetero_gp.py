@@ -273,6 +273,16 @@ class GPTransitionModel:
             self._posterior()
         return self.diagnostics
 
+    def condition_numbers(self) -> list[float]:
+        """Per output, the 2-norm condition number of K_f + K_g (+ jitter) at the training inputs (the matrix the
+        posterior factors): the evidence for or against ill-conditioning in a fit."""
+        out = []
+        for i in range(self.n_out):
+            kf = self.kernel(self.f_params[i])
+            ev = np.linalg.eigvalsh(self.noise.train_cov(self, i, kf(self.X, self.X), kf.signal_var))
+            out.append(float(ev[-1] / ev[0]) if ev[0] > 0 else math.inf)
+        return out
+
     def _posterior(self) -> None:
         self._chol, self._alpha = [], []
         for i in range(self.n_out):

@@ -42,7 +42,8 @@ class Variant:
 
 VARIANTS = {"printed": Variant("printed", False, False, False, False),
             "fixes": Variant("fixes", True, True, True, True)}
-EM_RULES = {"seed": EMRule.seed(), "fast": EMRule(tol=0.05, max_iter=5)}
+EM_RULES = {"seed": EMRule.seed(), "fast": EMRule(tol=0.05, max_iter=5),
+            "quick": EMRule(tol=0.05, max_iter=1, start_iter=15)}  # quick: the --quick smoke tests only
 
 
 @dataclass

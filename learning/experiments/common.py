@@ -17,12 +17,21 @@ matplotlib.use("Agg")
 SAME_AS_DEFAULT = "the full protocol; for this figure the same as the default (the reproduction issues may raise it)"
 
 
+VERDICTS = ("holds", "does not hold", "not separated", "not converged")
+
+
 @dataclass
 class Claim:
     claim: str  # what the dissertation says
     ours: str  # what we measured
     holds: bool
     mode: str  # quick | full, and the trial count
+    test: str = ""  # the statistical test and its result (tables that state one print the verdict column)
+    verdict: str = ""  # one of VERDICTS; "" = yes / no from `holds`
+
+    def __post_init__(self):
+        if self.verdict and self.verdict not in VERDICTS:
+            raise ValueError(f"a claim's verdict is one of {VERDICTS}, got {self.verdict!r}")
 
 
 def parse(name: str, argv: list[str] | None, doc: str, full: str = SAME_AS_DEFAULT) -> argparse.Namespace:
@@ -88,6 +97,11 @@ def finish(name: str, out: str, fig, header: list[str], rows: list, claims: list
 
 
 def claim_table(claims: list[Claim]) -> str:
+    if any(c.verdict for c in claims):  # rows with a statistical test: holds / does not hold / not separated
+        lines = ["| dissertation's claim | ours | test | verdict | mode |", "|---|---|---|---|---|"]
+        lines += [f"| {c.claim} | {c.ours} | {c.test} | {c.verdict or ('holds' if c.holds else 'does not hold')} "
+                  f"| {c.mode} |" for c in claims]
+        return "\n".join(lines)
     lines = ["| dissertation's claim | ours | holds? | mode |", "|---|---|---|---|"]
     lines += [f"| {c.claim} | {c.ours} | {'yes' if c.holds else 'no'} | {c.mode} |" for c in claims]
     return "\n".join(lines)

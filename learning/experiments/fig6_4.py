@@ -1,62 +1,95 @@
 """Fig. 6.4: return vs policy updates with the heteroscedastic model and the homoscedastic baseline (Algorithm 9),
-N = 5, 10, 20 trajectories per update, the point robot and the ship.
+N = 5, 10, 20 trajectories per update, the point robot and the ship, in two variants (ch6_setups.VARIANTS: as
+printed, and with murk's vehicle fixes).
 
 Each update collects N trajectories with the current (clipped linear / tiled) policy from starts +-10 m about
-(40, 40), fits the model on them (warm-started, at most 400 transitions, EM capped), and takes one fixed step along
-the normalised finite-difference gradient from model rollouts (PolicyGradient(normalize=True)). The curve is the
-mean *true* return of each update's N trajectories (reward on the true position; the learner sees only the noisy
-observations).
+(40, 40), fits the model on them (warm-started, at most 400 transitions, the EM rule of --em), and takes one fixed
+step along the normalised finite-difference gradient from model rollouts (PolicyGradient(normalize=True)). The
+seed's episode budget is 200 ("achieves convergence within 200 episodes", 6.4.2): updates = 200 / N. The curve is
+the mean *true* return of each update's N trajectories (reward on the true position; the learner sees only the
+noisy observations). Claim rows: Mann-Whitney U across trials (hetero vs homo; N = 20 vs 5), Wilcoxon signed-rank
+within trials (final vs initial); see claim_tests.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from .ch6_pg import (
+    DEFAULT_TRIALS,
+    OPTIONS_DOC,
+    SWEEP,
+    better_model,
+    faster_with_n,
+    improves,
+    model_name,
+    pre_parse,
+    select,
+)
 from .ch6_setups import pg_trial
-from .common import Claim, finish, parse
+from .common import finish, mode_name, parse
 from .sweep import Trial, run_trials
 
+EPISODES = 200  # the seed's budget (6.4.2)
+SAMPLES, MAX_FIT = 10, 400
+WORLDS = ("point", "ship")
 
-def main(argv: list[str] | None = None) -> list[Claim]:
-    args = parse("fig6_4", argv, __doc__)
+
+def jobs(ns, trials, episodes, em, variants, seed, worlds=WORLDS, samples=SAMPLES, max_fit=MAX_FIT, updates=None):
+    """The Algorithm 9 trials of fig6_4 (fig6_5 draws its own from the same list)."""
+    return [(w, het, n, updates or max(1, episodes // n), seed + 1000 * k + n, em, samples, max_fit, v)
+            for v in variants for w in worlds for het in (True, False) for n in ns for k in range(trials)]
+
+
+def main(argv: list[str] | None = None):
+    extra, rest = pre_parse(argv)
+    args = parse("fig6_4", rest, __doc__ + OPTIONS_DOC)
     if args.quick:
-        ns, trials, updates, em_iter, samples = [5], 1, 2, 1, 3
+        ns, trials, episodes, samples, updates = extra.ns or [5], extra.trials or 1, 5, 3, 1
+        em = "quick" if extra.em == "seed" else extra.em  # the quick mode is a smoke test, under 10 s
     else:
-        ns, trials, updates, em_iter, samples = [5, 10, 20], 2, 10, 5, 10
-    mode = f"{'quick' if args.quick else 'full'}, {trials} trials, {updates} updates, EM cap {em_iter}"
-    jobs = [(w, het, n, updates, args.seed + 1000 * k + n, em_iter, samples, 400)
-            for w in ("point", "ship") for het in (True, False) for n in ns for k in range(trials)]
-    res, report = run_trials("fig6_4", pg_trial, [Trial(j, seed=j[4]) for j in jobs], args.sweep)
+        ns, trials, episodes, samples, updates = (extra.ns or [5, 10, 20], extra.trials or DEFAULT_TRIALS,
+                                                  extra.episodes or EPISODES, SAMPLES, None)
+        em = extra.em
+    mode = f"{mode_name(args)}, {trials} trials, {episodes} episodes, EM {em}"
+    todo = jobs(ns, trials, episodes, em, extra.variants, args.seed, samples=samples, updates=updates)
+    res, report = run_trials(SWEEP, pg_trial, [Trial(j, seed=j[4]) for j in todo], args.sweep)
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
+    fig, axes = plt.subplots(len(extra.variants), 2, figsize=(10, 3.6 * len(extra.variants)), squeeze=False)
     rows, claims = [], []
-    for ax, w in zip(axes, ("point", "ship"), strict=True):
-        for het, style in ((True, "-"), (False, "--")):
+    for vi, v in enumerate(extra.variants):
+        for ax, w in zip(axes[vi], WORLDS, strict=True):
+            for het, style in ((True, "-"), (False, "--")):
+                for n in ns:
+                    curves = [r["returns"] for r in select(res, world=w, het=het, N=n, variant=v)]
+                    if not curves:  # every trial of this setting failed (reported above)
+                        continue
+                    mean = np.array(curves).mean(0)
+                    ax.plot(np.arange(len(mean)) * n, mean, style, label=f"{model_name(het)} N={n}")
+                    rows += [[v, w, model_name(het), n, u, u * n, m, np.median(np.array(curves)[:, u])]
+                             for u, m in enumerate(mean)]
+            ax.set_title(f"{w} ({v})")
+            ax.set_xlabel("episodes (N per update)")
+            ax.set_ylabel("mean true return")
+            ax.set_yscale("symlog")
+            ax.legend(fontsize=7)
+            vm = f"{mode}, variant {v}"
             for n in ns:
-                curves = np.array([r["returns"] for r in res if r["world"] == w and r["het"] == het and r["N"] == n])
-                if not len(curves):  # every trial of this setting failed (reported above)
-                    continue
-                mean = curves.mean(0)
-                ax.plot(range(len(mean)), mean, style, label=f"{'hetero' if het else 'homo'} N={n}")
-                rows += [[w, "hetero" if het else "homo", n, u, m] for u, m in enumerate(mean)]
-        ax.set_title(w)
-        ax.set_xlabel("policy update")
-        ax.set_ylabel("mean true return")
-        ax.legend(fontsize=7)
-        for n in ns:
-            def final(het, n=n, w=w):
-                return np.mean([r["returns"][-1] for r in res if r["world"] == w and r["het"] == het and r["N"] == n])
-
-            first = np.mean([r["returns"][0] for r in res if r["world"] == w and r["N"] == n])
-            h, b = final(True), final(False)
-            claims.append(Claim(f"{w}, N={n}: the heteroscedastic model learns a better policy than the "
-                                f"homoscedastic one", f"final return {h:.0f} vs {b:.0f} (initial {first:.0f})",
-                                h > b, mode))
-            claims.append(Claim(f"{w}, N={n}: learning with the heteroscedastic model improves the return",
-                                f"{first:.0f} -> {h:.0f}", h > first, mode))
-    return finish("fig6_4", args.out, fig, ["world", "model", "N", "update", "mean_true_return"], rows, claims,
-                  [report])
+                claims.append(better_model(res, vm, f"Fig. 6.4 {w}, N={n}: \"outperforms the baseline\" (hetero "
+                                                    f"final return > homo)", world=w, N=n, variant=v))
+                claims.append(improves(res, vm, f"Fig. 6.4 {w}, N={n}: \"achieves convergence within 200 episodes"
+                                                f"\" (hetero final > initial return)", world=w, N=n, het=True,
+                                       variant=v))
+                claims.append(improves(res, vm, f"Fig. 6.4 {w}, N={n}: homo final > initial return (the seed: "
+                                                f"\"can lead to divergence\")", world=w, N=n, het=False, variant=v))
+            if min(ns) < max(ns):
+                at = min(max(1, episodes // n) for n in ns)
+                claims.append(faster_with_n(res, vm, f"6.4.2 {w}: \"as N increases so does the rate of "
+                                                     f"convergence\" (hetero, return after {at} updates)",
+                                            min(ns), max(ns), at, world=w, het=True, variant=v))
+    return finish("fig6_4", args.out, fig, ["variant", "world", "model", "N", "update", "episodes",
+                                            "mean_true_return", "median_true_return"], rows, claims, [report])
 
 
 if __name__ == "__main__":

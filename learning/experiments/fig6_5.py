@@ -1,8 +1,10 @@
 """Fig. 6.5: true trajectories of the point robot and the ship as the policy improves (heteroscedastic model,
 N = 10), drawn over the eq. 6.11 noise std so one sees where the fixes are poor.
 
-One Algorithm 9 run per world (as fig6_4); the first of each update's N trajectories is drawn for the first, the
-middle and the last update. The claim row compares the length of the last path with the first.
+The trials are fig6_4's heteroscedastic N = 10 runs (the same sweep: after fig6_4 this computes nothing), in both
+variants. Each update's first trajectory is recorded; the first trial's first, middle and last are drawn. Claim
+rows, per world and variant, over the trials (Wilcoxon signed-rank, paired within a trial): the last update's path
+ends nearer the goal than the first's, and is shorter.
 """
 
 from __future__ import annotations
@@ -10,9 +12,14 @@ from __future__ import annotations
 import numpy as np
 
 from ..worlds.usbl_observed import usbl_std
+from .ch6_pg import DEFAULT_TRIALS, OPTIONS_DOC, SWEEP, em_note, pre_parse, select
 from .ch6_setups import SETUPS, pg_trial
-from .common import Claim, finish, parse
+from .claim_tests import greater_paired
+from .common import Claim, finish, mode_name, parse
+from .fig6_4 import EPISODES, SAMPLES, WORLDS, jobs
 from .sweep import Trial, run_trials
+
+N = 10
 
 
 def path_length(p: np.ndarray) -> float:
@@ -24,43 +31,59 @@ def final_distance(p: np.ndarray, goal: np.ndarray) -> float:
 
 
 def main(argv: list[str] | None = None) -> list[Claim]:
-    args = parse("fig6_5", argv, __doc__)
-    updates, em_iter, samples = (2, 1, 3) if args.quick else (10, 5, 10)
-    n = 5 if args.quick else 10
-    mode = f"{'quick' if args.quick else 'full'}, 1 trial, {updates} updates, N={n}"
-    res, report = run_trials("fig6_5", pg_trial, [Trial((w, True, n, updates, args.seed, em_iter, samples, 400),
-                                                         seed=args.seed) for w in ("point", "ship")], args.sweep)
+    extra, rest = pre_parse(argv)
+    args = parse("fig6_5", rest, __doc__ + OPTIONS_DOC)
+    if args.quick:
+        n, trials, episodes, samples, updates = 5, extra.trials or 1, 5, 3, 1
+        em = "quick" if extra.em == "seed" else extra.em
+    else:
+        n, trials, episodes, samples, updates = (N, extra.trials or DEFAULT_TRIALS, extra.episodes or EPISODES,
+                                                 SAMPLES, None)
+        em = extra.em
+    mode = f"{mode_name(args)}, {trials} trials, {episodes} episodes, N={n}, EM {em}"
+    todo = [j for j in jobs([n], trials, episodes, em, extra.variants, args.seed, samples=samples, updates=updates)
+            if j[1]]  # the heteroscedastic runs
+    res, report = run_trials(SWEEP, pg_trial, [Trial(j, seed=j[4]) for j in todo], args.sweep)
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4.4))
+    fig, axes = plt.subplots(len(extra.variants), 2, figsize=(10, 4.4 * len(extra.variants)), squeeze=False)
     gx, gy = np.meshgrid(np.linspace(20, 120, 60), np.linspace(20, 120, 60))
     noise = np.vectorize(usbl_std)(gx, gy)
     rows, claims = [], []
-    ran = {r["world"]: r for r in res}
-    for ax, w in zip(axes, ("point", "ship"), strict=True):
-        if w not in ran:  # its trial failed (reported above)
-            ax.set_title(f"{w}: the trial failed")
-            continue
-        r = ran[w]
-        r["paths"] = [np.asarray(p) for p in r["paths"]]
-        goal = SETUPS[r["world"]].goal
-        ax.contourf(gx, gy, noise, levels=20, cmap="Greys")
-        picks = sorted({0, len(r["paths"]) // 2, len(r["paths"]) - 1})
-        for k, u in enumerate(picks):
-            p = r["paths"][u]
-            ax.plot(p[:, 0], p[:, 1], color=plt.cm.plasma(k / max(1, len(picks) - 1)), label=f"update {u}")
-            rows += [[r["world"], u, t, x, y] for t, (x, y) in enumerate(p[:, :2])]
-        ax.plot(*goal[:2], "g*", ms=12)
-        ax.set_title(f"{r['world']} (grey: eq. 6.11 std)")
-        ax.set_xlabel("x [m]")
-        ax.set_ylabel("y [m]")
-        ax.legend(fontsize=7)
-        first, last = r["paths"][0], r["paths"][-1]
-        claims.append(Claim(f"{r['world']}: paths shorten and end nearer the goal as the policy improves",
-                            f"final distance {final_distance(first, goal):.1f} -> {final_distance(last, goal):.1f} m, "
-                            f"length {path_length(first):.0f} -> {path_length(last):.0f} m",
-                            final_distance(last, goal) < final_distance(first, goal), mode))
-    return finish("fig6_5", args.out, fig, ["world", "update", "t", "x", "y"], rows, claims, [report])
+    for vi, v in enumerate(extra.variants):
+        for ax, w in zip(axes[vi], WORLDS, strict=True):
+            ran = select(res, world=w, variant=v)
+            if not ran:  # every trial failed (reported above)
+                ax.set_title(f"{w} ({v}): the trials failed")
+                continue
+            goal = SETUPS[w].goal
+            paths = [[np.asarray(p) for p in r["paths"]] for r in ran]
+            ax.contourf(gx, gy, noise, levels=20, cmap="Greys")
+            picks = sorted({0, len(paths[0]) // 2, len(paths[0]) - 1})
+            for k, u in enumerate(picks):
+                p = paths[0][u]
+                ax.plot(p[:, 0], p[:, 1], color=plt.cm.plasma(k / max(1, len(picks) - 1)), label=f"update {u}")
+            for t, ps in enumerate(paths):
+                rows += [[v, w, t, u, final_distance(p, goal), path_length(p)] for u, p in enumerate(ps)]
+            ax.plot(*goal[:2], "g*", ms=12)
+            ax.set_title(f"{w}, {v} (grey: eq. 6.11 std)")
+            ax.set_xlabel("x [m]")
+            ax.set_ylabel("y [m]")
+            ax.legend(fontsize=7)
+            d0, d1 = [final_distance(p[0], goal) for p in paths], [final_distance(p[-1], goal) for p in paths]
+            l0, l1 = [path_length(p[0]) for p in paths], [path_length(p[-1]) for p in paths]
+            vm = f"{mode}, variant {v}"
+            verdict, test = greater_paired(d0, d1, "final distance to the goal, first vs last update")
+            claims.append(Claim(f"Fig. 6.5 {w}: \"Initially, the path is suboptimal\": the last update's path ends "
+                                f"nearer the goal", f"median final distance {np.median(d0):.1f} -> "
+                                                     f"{np.median(d1):.1f} m; {em_note(ran)}",
+                                verdict == "holds", vm, test, verdict))
+            verdict, test = greater_paired(l0, l1, "path length, first vs last update")
+            claims.append(Claim(f"6.4.2 {w}: \"the shortening of sample trajectories\" (Fig. 6.5)",
+                                f"median path length {np.median(l0):.0f} -> {np.median(l1):.0f} m",
+                                verdict == "holds", vm, test, verdict))
+    return finish("fig6_5", args.out, fig, ["variant", "world", "trial", "update", "final_distance_m",
+                                            "path_length_m"], rows, claims, [report])
 
 
 if __name__ == "__main__":

@@ -15,11 +15,25 @@ Per output dimension i, the next observation o'_i = f_i(x) + eps, eps ~ N(0, exp
 EM (Algorithm 8 as corrected in ERRATA): the E-step sets each log-variance target to the *analytic* expectation
     z_t = log(0.5 ((o_t - f(x_t))^2 + s^2(x_t)))                               (6.8, M -> infinity)
 so every step is deterministic; the M-step maximises (6.9), log N(o'_i | 0, K_f + K_g) (ERRATA: o' on both
-sides), in the f kernel's log-parameters, and the noise GP's own marginal likelihood in its log-parameters, both
-with L-BFGS warm-started from the last values, until the log-parameters move less than EM_TOL (max-norm) or
-EM_MAX_ITER. As ERRATA notes, the log of a (near) single squared residual is biased low; the tests' tolerance
-states it. Log variances are clamped to [LOG_VAR_MIN, LOG_VAR_MAX] (the noise floor); every clamp is counted in
-`clamps`. Cholesky with jitter throughout.
+sides), in the f kernel's log-parameters, and the noise GP's own marginal likelihood in its log-parameters, each
+output by its own L-BFGS-B warm-started from the last values (the outputs' parameters are independent; one
+optimiser over all of them let one output's steps wreck another's fit: `_fit_batch`). EM stops by its `EMRule`:
+the seed's (section 6.4: the hyperparameters move less than 1e-4 in the Euclidean norm, or 1,000 iterations;
+`EMRule.seed()`, the chapter-6 experiments' default) or murk's faster max-norm rule (EM_TOL, EM_MAX_ITER). As
+ERRATA notes, the log of a (near) single squared residual is biased low; the tests' tolerance states it. Log
+variances are clamped to [LOG_VAR_MIN, LOG_VAR_MAX] (the noise floor); every clamp is counted in `clamps`.
+Cholesky with jitter throughout.
+
+Two choices the seed does not print (ERRATA, docs/results/chapter6.md):
+- The E-step is iterated to its fixed point with Theta held (`EMRule.e_sweeps`, default 20 sweeps or until z
+  moves < 1e-3): z depends on the noise GP's g through s^2 and f, so one sweep (the seed's single E-step,
+  e_sweeps=1) leaves z short of where Theta puts it. Measured on Williams' data: both reach the same fixed point
+  (test NLPD -0.3041 both, noise-std correlation 0.995), the sweeps in 13 EM iterations (3.2 s), one sweep in 32
+  (6.2 s): the sweeps save M-steps, the expensive part.
+- The noise GP has a constant prior mean, mean(z): g(x) = mean(z) + k_h' (K_h + s_h^2 I)^-1 (z - mean(z)),
+  where (6.6) has mean 0. z is a log variance in the output's units squared, so a zero mean pulls g towards
+  log 1 (a noise std of 1 unit, metres or radians alike) wherever the data thin out; the constant mean lets it
+  revert to the data's own typical noise.
 """
 
 from __future__ import annotations

@@ -26,7 +26,7 @@ def main(argv: list[str] | None = None) -> list[Claim]:
     extra, rest = pre_parse(argv)
     args = parse("fig6_6", rest, __doc__ + OPTIONS_DOC)
     if args.quick:
-        n, trials, updates, samples, max_fit, early = 2, extra.trials or 1, 1, 2, 60, 1
+        n, trials, updates, samples, max_fit, early = 2, extra.trials or 1, 1, 1, 40, 1
         em = "quick" if extra.em == "seed" else extra.em
     else:
         n, trials, updates, samples, max_fit = N, extra.trials or DEFAULT_TRIALS, UPDATES, SAMPLES, MAX_FIT

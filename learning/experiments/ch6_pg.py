@@ -3,7 +3,7 @@ same Algorithm 9 trials, so the second computes nothing new) and the claim rows'
 
 Options (in any mode): --trials K, --em seed|fast (EM_RULES: "seed", 1e-4 Euclidean or 1,000 iterations, is the
 default; "fast" is shown beside it), --variants printed,fixes (VARIANTS), --ns 5,10,20 (fig6_4), --episodes E
-(the episode budget: updates = E / N).
+(the episode budget: updates = E / N), --worlds point,ship (fig6_3: point,ship,auv).
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from .common import Claim
 SWEEP = "ch6_pg"
 DEFAULT_TRIALS = 10  # the seed's "averaged over 10 independent trials" (Fig. 6.4, 6.6)
 OPTIONS_DOC = ("\nAlso (any mode): --trials K, --em seed|fast (EM stopping rule; default seed: 1e-4 Euclidean or "
-               "1000 iterations), --variants printed,fixes, --ns 5,10,20, --episodes E.")
+               "1000 iterations), --variants printed,fixes, --ns 5,10,20, --episodes E, --worlds W1,W2.")
 
 
 def pre_parse(argv: list[str] | None) -> tuple[argparse.Namespace, list[str]]:
@@ -29,7 +29,9 @@ def pre_parse(argv: list[str] | None) -> tuple[argparse.Namespace, list[str]]:
     pre.add_argument("--variants", default="printed,fixes")
     pre.add_argument("--ns", default=None)
     pre.add_argument("--episodes", type=int, default=None)
+    pre.add_argument("--worlds", default=None)
     extra, rest = pre.parse_known_args(argv)
+    extra.worlds = None if extra.worlds is None else extra.worlds.split(",")
     extra.variants = extra.variants.split(",")
     bad = [v for v in extra.variants if v not in VARIANTS]
     if bad:

@@ -15,7 +15,8 @@ import numpy as np
 from scipy import stats
 
 ALPHA = 0.05
-MIN_TRIALS = 3  # below this per group no rank test can reach ALPHA: "not separated (too few trials)"
+MIN_TRIALS = 4  # Mann-Whitney's smallest two-sided p is 2 / C(2n, n): 0.1 at 3 vs 3, 0.029 at 4 vs 4
+MIN_PAIRS = 6  # Wilcoxon's smallest two-sided p with n pairs is 2 / 2^n: 0.0625 at 5 pairs, 0.031 at 6
 
 
 def _verdict(p: float, a_larger: bool) -> str:
@@ -42,7 +43,7 @@ def greater_paired(a, b, what: str = "") -> tuple[str, str]:
     a, b = np.asarray(a, float), np.asarray(b, float)
     ok = np.isfinite(a) & np.isfinite(b)
     a, b = a[ok], b[ok]
-    if len(a) < MIN_TRIALS + 3:  # Wilcoxon's smallest two-sided p with n pairs is 2 / 2^n: n >= 6 to reach 0.05
+    if len(a) < MIN_PAIRS:
         return "not separated", f"too few paired trials ({len(a)}) for Wilcoxon signed-rank"
     d = a - b
     if np.all(d == 0):

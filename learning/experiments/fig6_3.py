@@ -41,13 +41,14 @@ def main(argv: list[str] | None = None) -> list[Claim]:
     else:
         ns, trials, em = extra.ns or NS, extra.trials or DEFAULT_TRIALS, extra.em
     mode = f"{mode_name(args)}, {trials} trials per N, EM {em}"
-    jobs = [(w, n, args.seed + 100 * k + n, em) for w in WORLDS for n in ns for k in range(trials)]
+    worlds = list(extra.worlds or WORLDS)
+    jobs = [(w, n, args.seed + 100 * k + n, em) for w in worlds for n in ns for k in range(trials)]
     res, report = run_trials("fig6_3", trial, [Trial(j, seed=j[2]) for j in jobs], args.sweep)
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, len(WORLDS), figsize=(14, 3.6))
+    fig, axes = plt.subplots(1, len(worlds), figsize=(4.7 * len(worlds), 3.6), squeeze=False)
     claims, rows = [], []
-    for ax, w in zip(axes, WORLDS, strict=True):
+    for ax, w in zip(axes[0], worlds, strict=True):
         mx = [np.mean([r["mse_x"] for r in res if r["world"] == w and r["N"] == n] or [np.nan]) for n in ns]
         my = [np.mean([r["mse_y"] for r in res if r["world"] == w and r["N"] == n] or [np.nan]) for n in ns]
         ax.semilogy(ns, mx, "r-o", label="x (horizontal)")

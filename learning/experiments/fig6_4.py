@@ -52,14 +52,16 @@ def main(argv: list[str] | None = None):
                                                   extra.episodes or EPISODES, SAMPLES, None)
         em = extra.em
     mode = f"{mode_name(args)}, {trials} trials, {episodes} episodes, EM {em}"
-    todo = jobs(ns, trials, episodes, em, extra.variants, args.seed, samples=samples, updates=updates)
+    worlds = tuple(extra.worlds or WORLDS)
+    todo = jobs(ns, trials, episodes, em, extra.variants, args.seed, worlds, samples=samples, updates=updates)
     res, report = run_trials(SWEEP, pg_trial, [Trial(j, seed=j[4]) for j in todo], args.sweep)
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(len(extra.variants), 2, figsize=(10, 3.6 * len(extra.variants)), squeeze=False)
+    fig, axes = plt.subplots(len(extra.variants), len(worlds), figsize=(5 * len(worlds), 3.6 * len(extra.variants)),
+                             squeeze=False)
     rows, claims = [], []
     for vi, v in enumerate(extra.variants):
-        for ax, w in zip(axes[vi], WORLDS, strict=True):
+        for ax, w in zip(axes[vi], worlds, strict=True):
             for het, style in ((True, "-"), (False, "--")):
                 for n in ns:
                     curves = [r["returns"] for r in select(res, world=w, het=het, N=n, variant=v)]

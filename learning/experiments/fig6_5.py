@@ -41,17 +41,19 @@ def main(argv: list[str] | None = None) -> list[Claim]:
                                                  SAMPLES, None)
         em = extra.em
     mode = f"{mode_name(args)}, {trials} trials, {episodes} episodes, N={n}, EM {em}"
-    todo = [j for j in jobs([n], trials, episodes, em, extra.variants, args.seed, samples=samples, updates=updates)
-            if j[1]]  # the heteroscedastic runs
+    worlds = tuple(extra.worlds or WORLDS)
+    todo = [j for j in jobs([n], trials, episodes, em, extra.variants, args.seed, worlds, samples=samples,
+                            updates=updates) if j[1]]  # the heteroscedastic runs
     res, report = run_trials(SWEEP, pg_trial, [Trial(j, seed=j[4]) for j in todo], args.sweep)
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(len(extra.variants), 2, figsize=(10, 4.4 * len(extra.variants)), squeeze=False)
+    fig, axes = plt.subplots(len(extra.variants), len(worlds), figsize=(5 * len(worlds), 4.4 * len(extra.variants)),
+                             squeeze=False)
     gx, gy = np.meshgrid(np.linspace(20, 120, 60), np.linspace(20, 120, 60))
     noise = np.vectorize(usbl_std)(gx, gy)
     rows, claims = [], []
     for vi, v in enumerate(extra.variants):
-        for ax, w in zip(axes[vi], WORLDS, strict=True):
+        for ax, w in zip(axes[vi], worlds, strict=True):
             ran = select(res, world=w, variant=v)
             if not ran:  # every trial failed (reported above)
                 ax.set_title(f"{w} ({v}): the trials failed")

@@ -80,14 +80,18 @@ def main(argv: list[str] | None = None) -> list[Claim]:
             claims.append(Claim(f"Fig. 6.3 {w}: \"reasonable convergence after about ten trajectories\" (no "
                                 f"gain from N=10 to N={hi})", f"median MSE {m10:.3g} (N=10) vs {mhi:.3g} (N={hi})",
                                 False, mode, test, settled))
+        if 10 in ns:
             big = [r for r in res if r["world"] == w and r["N"] >= 10]
             ok = sum(r["em_converged"] for r in big)
-            capped = EM_RULES[em].max_iter < SEED_EM_MAX_ITER
-            verdict = ("holds" if big and ok == len(big) else "not converged" if capped else "does not hold")
+            rule = EM_RULES[em]
+            capped = rule.norm != "euclid" or rule.tol > 1e-4 or rule.max_iter < SEED_EM_MAX_ITER
+            verdict = "not converged" if capped and ok < len(big) else "holds" if big and ok == len(big) else \
+                "does not hold"
             claims.append(Claim(f"6.4.1 {w}: \"the target tolerance of 10^-4 was reached within about 10 "
                                 f"trajectories\"", f"EM reached its tolerance in {ok} of {len(big)} fits with N >= 10 "
-                                f"(median {np.median([r['em_iterations'] for r in big] or [np.nan]):.0f} iterations)",
-                                verdict == "holds", mode, f"count (EM rule {em})", verdict))
+                                f"(median {np.median([r['em_iterations'] for r in big] or [np.nan]):.0f}, max "
+                                f"{max((r['em_iterations'] for r in big), default=0)} iterations)",
+                                verdict == "holds", mode, f"count of fits (EM rule {em})", verdict))
     return finish("fig6_3", args.out, fig, ["world", "N", "mse_x", "mse_y", "median_position_mse", "em_iterations",
                                             "em_converged_fraction", "max_condition", "trials"], rows, claims,
                   [report])

@@ -17,6 +17,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+NEUTRAL_STICKS = (0, 0, 500, 0)  # MANUAL_CONTROL x, y, z, r with no input (z 500: neutral throttle)
+
 if TYPE_CHECKING:
     from ..geofence import Geofence
     from ..vehicle_time import VehicleTime
@@ -50,6 +52,18 @@ class Observation:
     battery_volts: float | None = None
 
 
+@dataclass(frozen=True)
+class Leg:
+    """One leg of a survey in the filter frame: fly to (n, e, depth) at `speed`, then stay `hold` s."""
+
+    n: float | None  # None: where the previous leg ended (the vehicle's position, for the first)
+    e: float | None
+    depth: float  # m below the surface
+    hold: float = 0.0  # s at the point (a plan's NAV_LOITER_TIME, or a waypoint's hold time)
+    speed: float | None = None  # m/s horizontal (a plan's DO_CHANGE_SPEED; None: the vehicle's WPNAV_SPEED)
+    source: str = ""  # file:line that planned it
+
+
 @dataclass
 class Command:
     """What a task wants this tick. Leave a field None for 'no change'."""
@@ -59,16 +73,40 @@ class Command:
     position: tuple[float, float, float] | None = None  # GUIDED target n, e, d in the filter frame
     velocity: tuple[float, float, float] | None = None  # GUIDED NED velocity, m/s
     yaw: float | None = None  # rad
-    upload_auto: list[tuple[float, float, float]] | None = None  # survey via AUTO: n, e, d waypoints
+    speed: float | None = None  # m/s horizontal for GUIDED and AUTO legs (sent as DO_CHANGE_SPEED when it changes)
+    upload_auto: list[Leg] | None = None  # survey via AUTO: its legs (n, e filled in), one mission
     info: dict[str, Any] = field(default_factory=dict)  # logged with the step
 
     @staticmethod
     def neutral() -> Command:
-        return Command(manual=(0, 0, 500, 0))
+        return Command(manual=NEUTRAL_STICKS)
+
+
+def auto_layout(legs: list[Leg]) -> list[tuple[str, int]]:
+    """The AUTO mission a survey's legs become after the home item (seq 0), as (what, leg index): a DO_CHANGE_SPEED
+    ("speed") before each leg whose speed differs from the one before, then the leg's own item ("nav"):
+    NAV_LOITER_TIME where it holds, else NAV_WAYPOINT. The executor uploads it; the task reads its progress."""
+    out, speed = [], None
+    for i, leg in enumerate(legs):
+        if leg.speed is not None and leg.speed != speed:
+            out.append(("speed", i))
+            speed = leg.speed
+        out.append(("nav", i))
+    return out
 
 
 class TaskFailed(RuntimeError):
     """A task could not do its job (a timeout): the executor records it and ends the mission safely."""
+
+
+@dataclass(frozen=True)
+class Marker:
+    """Something a task will fly to, along or around, for the log's map, 3D view and top-view plot (NED m)."""
+
+    shape: str  # "point" | "path" | "circle"
+    points: tuple[tuple[float, float, float], ...]  # n, e, d (a circle: its centre)
+    label: str
+    radius: float = 0.0  # a circle's, m
 
 
 @dataclass(frozen=True)
@@ -99,6 +137,10 @@ class Task:
 
     def summary(self) -> dict[str, Any]:
         return {"kind": self.kind, "done": self.done}
+
+    def markers(self) -> list[Marker]:
+        """What the task plans, drawn in the log before it flies (targets, legs, rings); none by default."""
+        return []
 
     def on_event(self, kind: str, data: dict[str, Any]) -> None:
         """Vehicle events the task may care about (MISSION_ITEM_REACHED)."""

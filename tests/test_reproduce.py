@@ -32,7 +32,9 @@ def test_quick_reproduction_writes_png_csv_and_claims(quick_all, figure):
     assert os.path.getsize(out / f"{figure}.png") > 2000
     lines = open(out / f"{figure}.csv").read().splitlines()
     assert len(lines) >= 2
-    assert "| dissertation's claim | ours | holds? | mode |" in stdout[figure]
+    # a table of yes/no rows, or of rows with their statistical test and verdict (claim_tests: chapter 6)
+    assert re.search(r"^\| dissertation's claim \| ours \| (holds\?|test \| verdict) \| mode \|$", stdout[figure],
+                     flags=re.M)
     assert "quick" in stdout[figure]
     assert re.search(r"trials: \d+ computed, \d+ cached, 0 failed", stdout[figure])
 

@@ -26,13 +26,14 @@ def pre_parse(argv: list[str] | None) -> tuple[argparse.Namespace, list[str]]:
     pre = argparse.ArgumentParser(add_help=False)
     pre.add_argument("--trials", type=int, default=None)
     pre.add_argument("--em", choices=sorted(EM_RULES), default="seed")
-    pre.add_argument("--variants", default="printed,fixes")
+    pre.add_argument("--variants", default=None)
     pre.add_argument("--ns", default=None)
     pre.add_argument("--episodes", type=int, default=None)
     pre.add_argument("--worlds", default=None)
     extra, rest = pre.parse_known_args(argv)
     extra.worlds = None if extra.worlds is None else extra.worlds.split(",")
-    extra.variants = extra.variants.split(",")
+    extra.variants_given = extra.variants is not None
+    extra.variants = (extra.variants or ",".join(VARIANTS)).split(",")
     bad = [v for v in extra.variants if v not in VARIANTS]
     if bad:
         raise SystemExit(f"unknown variant {bad[0]!r} (available: {', '.join(VARIANTS)})")

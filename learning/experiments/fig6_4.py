@@ -33,6 +33,7 @@ from .sweep import Trial, run_trials
 EPISODES = 200  # the seed's budget (6.4.2)
 SAMPLES, MAX_FIT = 10, 400
 WORLDS = ("point", "ship")
+QUICK_N = 3  # the quick mode's trajectories per update (8 trials, both variants: under 10 s)
 
 
 def jobs(ns, trials, episodes, em, variants, seed, worlds=WORLDS, samples=SAMPLES, max_fit=MAX_FIT, updates=None):
@@ -45,7 +46,7 @@ def main(argv: list[str] | None = None):
     extra, rest = pre_parse(argv)
     args = parse("fig6_4", rest, __doc__ + OPTIONS_DOC)
     if args.quick:
-        ns, trials, episodes, samples, updates = extra.ns or [5], extra.trials or 1, 5, 3, 1
+        ns, trials, episodes, samples, updates = extra.ns or [QUICK_N], extra.trials or 1, 5, 3, 1
         em = "quick" if extra.em == "seed" else extra.em  # the quick mode is a smoke test, under 10 s
     else:
         ns, trials, episodes, samples, updates = (extra.ns or [5, 10, 20], extra.trials or DEFAULT_TRIALS,

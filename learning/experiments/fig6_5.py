@@ -16,7 +16,7 @@ from .ch6_pg import DEFAULT_TRIALS, OPTIONS_DOC, SWEEP, em_note, pre_parse, sele
 from .ch6_setups import SETUPS, pg_trial
 from .claim_tests import greater_paired
 from .common import Claim, finish, mode_name, parse
-from .fig6_4 import EPISODES, SAMPLES, WORLDS, jobs
+from .fig6_4 import EPISODES, QUICK_N, SAMPLES, WORLDS, jobs
 from .sweep import Trial, run_trials
 
 N = 10
@@ -34,7 +34,7 @@ def main(argv: list[str] | None = None) -> list[Claim]:
     extra, rest = pre_parse(argv)
     args = parse("fig6_5", rest, __doc__ + OPTIONS_DOC)
     if args.quick:
-        n, trials, episodes, samples, updates = 5, extra.trials or 1, 5, 3, 1
+        n, trials, episodes, samples, updates = QUICK_N, extra.trials or 1, 5, 3, 1  # fig6_4's quick trials
         em = "quick" if extra.em == "seed" else extra.em
     else:
         n, trials, episodes, samples, updates = (N, extra.trials or DEFAULT_TRIALS, extra.episodes or EPISODES,

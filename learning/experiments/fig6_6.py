@@ -28,6 +28,8 @@ def main(argv: list[str] | None = None) -> list[Claim]:
     if args.quick:
         n, trials, updates, samples, max_fit, early = 2, extra.trials or 1, 1, 1, 40, 1
         em = "quick" if extra.em == "seed" else extra.em
+        if not extra.variants_given:  # the AUV's 180-step rollouts: one variant keeps the smoke test under 10 s
+            extra.variants = ["printed"]
     else:
         n, trials, updates, samples, max_fit = N, extra.trials or DEFAULT_TRIALS, UPDATES, SAMPLES, MAX_FIT
         early = EARLY

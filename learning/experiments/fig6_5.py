@@ -4,7 +4,8 @@ N = 10), drawn over the eq. 6.11 noise std so one sees where the fixes are poor.
 The trials are fig6_4's heteroscedastic N = 10 runs (the same sweep: after fig6_4 this computes nothing), in both
 variants. Each update's first trajectory is recorded; the first trial's first, middle and last are drawn. Claim
 rows, per world and variant, over the trials (Wilcoxon signed-rank, paired within a trial): the last update's path
-ends nearer the goal than the first's, and is shorter.
+ends nearer the goal than the first's, and is shorter. `--ns 20` draws fig6_4's N = 20 runs instead of the seed's
+N = 10.
 """
 
 from __future__ import annotations
@@ -39,6 +40,10 @@ def main(argv: list[str] | None = None) -> list[Claim]:
     else:
         n, trials, episodes, samples, updates = (N, extra.trials or DEFAULT_TRIALS, extra.episodes or EPISODES,
                                                  SAMPLES, None)
+        if extra.ns:  # another batch size of fig6_4's sweep (one N: the figure's paths are of one run)
+            if len(extra.ns) != 1:
+                raise SystemExit("fig6_5 draws one batch size: --ns N")
+            n = extra.ns[0]
         em = extra.em
     mode = f"{mode_name(args)}, {trials} trials, {episodes} episodes, N={n}, EM {em}"
     worlds = tuple(extra.worlds or WORLDS)

@@ -8,6 +8,13 @@
   or several policies adjusts across them).
 Verdict words (the team's rule): holds / does not hold / not separated (a tie: neither a difference nor an
 equivalence shown) / not converged.
+
+Rank tests (chapter 6), because learning curves diverge in some trials (one far-off return would dominate a
+t-test's mean and variance); each returns (verdict, the line stating the test, its statistic and the counts):
+- `greater_independent`: Mann-Whitney U between independent trials (two models, two batch sizes);
+- `greater_paired`: Wilcoxon signed-rank on per-trial pairs (the same trial's first and last update).
+A claim "A is larger than B" holds when the two-sided test rejects equality at ALPHA and A's median is the larger;
+does not hold when it rejects and B's is larger; otherwise the data do not separate them.
 """
 
 from __future__ import annotations
@@ -95,3 +102,47 @@ def greater_verdict(comparisons: list[Comparison]) -> str:
     if any(c.diff < 0 and p < ALPHA for c, p in zip(comparisons, adj, strict=True)):
         return FAILS
     return TIE
+
+
+MIN_TRIALS = 4  # Mann-Whitney's smallest two-sided p is 2 / C(2n, n): 0.1 at 3 vs 3, 0.029 at 4 vs 4
+MIN_PAIRS = 6  # Wilcoxon's smallest two-sided p with n pairs is 2 / 2^n: 0.0625 at 5 pairs, 0.031 at 6
+
+
+def _verdict(p: float, a_larger: bool) -> str:
+    if not np.isfinite(p) or p >= ALPHA:
+        return TIE
+    return HOLDS if a_larger else FAILS
+
+
+def greater_independent(a, b, what: str = "") -> tuple[str, str]:
+    """Is a (independent trials) larger than b? -> (verdict, test line)."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    a, b = a[np.isfinite(a)], b[np.isfinite(b)]
+    if min(len(a), len(b)) < MIN_TRIALS:
+        return TIE, f"too few trials ({len(a)} vs {len(b)}) for Mann-Whitney U"
+    from scipy import stats
+
+    res = stats.mannwhitneyu(a, b, alternative="two-sided")
+    larger = bool(np.median(a) > np.median(b))
+    return _verdict(res.pvalue, larger), (f"Mann-Whitney U {what}, two-sided, p = {res.pvalue:.2g} "
+                                          f"(n = {len(a)} vs {len(b)}; medians {np.median(a):.4g} vs "
+                                          f"{np.median(b):.4g})").replace("  ", " ")
+
+
+def greater_paired(a, b, what: str = "") -> tuple[str, str]:
+    """Is a larger than b, pair by pair (a[k], b[k] from one trial)? -> (verdict, test line)."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    ok = np.isfinite(a) & np.isfinite(b)
+    a, b = a[ok], b[ok]
+    if len(a) < MIN_PAIRS:
+        return TIE, f"too few paired trials ({len(a)}) for Wilcoxon signed-rank"
+    d = a - b
+    if np.all(d == 0):
+        return TIE, f"Wilcoxon signed-rank {what}: all {len(a)} differences are zero"
+    from scipy import stats
+
+    res = stats.wilcoxon(a, b, alternative="two-sided")
+    larger = bool(np.median(d) > 0)
+    return _verdict(res.pvalue, larger), (f"Wilcoxon signed-rank {what}, two-sided, p = {res.pvalue:.2g} "
+                                          f"(n = {len(a)} pairs; median difference {np.median(d):.4g})"
+                                          ).replace("  ", " ")

@@ -280,9 +280,11 @@ def reproduce(ctx: click.Context, figure: str | None, list_figures: bool) -> Non
     from .reproduce import ReproduceError, describe_figures, reproduce_all, reproduce_one
 
     if list_figures:
-        for name, what in describe_figures():
-            click.echo(f"{name:7s} {what}")
-        click.echo("all     every figure in turn")
+        figures = describe_figures()
+        width = max(len(name) for name, _ in figures)
+        for name, what in figures:
+            click.echo(f"{name:{width}s} {what}")
+        click.echo(f"{'all':{width}s} every figure in turn")
         ctx.exit(0)
     if figure is None or figure in ("-h", "--help"):
         from .reproduce import FIGURES

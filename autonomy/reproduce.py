@@ -24,7 +24,7 @@ def figure_module(figure: str) -> str:
     return f"autonomy.experiments.{figure}" if figure in VEHICLE_FIGURES else f"learning.experiments.{figure}"
 
 EXIT_INCOMPLETE, EXIT_USAGE = 1, 2
-LIST_WIDTH = 110  # characters of a figure's description in `murk reproduce --list`
+LIST_LINE = 120  # characters of a line of `murk reproduce --list`: the figure's name, a space, its description
 ALL_DOC = ("Every figure in turn with the same options (the figure-specific ones, such as fig5_6's --episodes, "
            "are for one figure only). With --ray, one Ray session serves them all.")
 
@@ -45,6 +45,7 @@ def describe_figures() -> list[tuple[str, str]]:
     """(figure, the first sentence of its module docstring), read from the source without importing it (so the
     list needs neither torch nor the figure's own dependencies)."""
     out = []
+    width = LIST_LINE - 1 - max(len(f) for f in FIGURES)
     for figure in FIGURES:
         spec = importlib.util.find_spec(figure_module(figure))
         with open(spec.origin, encoding="utf-8") as fh:
@@ -52,7 +53,7 @@ def describe_figures() -> list[tuple[str, str]]:
         paragraph = " ".join(doc.split("\n\n")[0].split())
         title = re.sub(r"^Fig\. [\d.]+:\s*", "", paragraph)
         first = re.split(r"(?<=[a-z0-9)])\. (?=[A-Z])", title, maxsplit=1)[0].rstrip(".")
-        out.append((figure, first if len(first) <= LIST_WIDTH else first[: LIST_WIDTH - 3].rstrip() + "..."))
+        out.append((figure, first if len(first) <= width else first[: width - 3].rstrip() + "..."))
     return out
 
 

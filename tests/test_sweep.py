@@ -92,9 +92,12 @@ def test_an_edit_to_the_experiment_invalidates_its_cached_trials(tmp_path):
 
     assert run() == (QUICK_FIG6_3, 0)
     first = _csv(tmp_path / "out", "fig6_3")
-    with open(src / "learning" / "experiments" / "fig6_3.py", "a") as fh:
-        fh.write("\n# an edit to the experiment's source\n")
+    with open(src / "learning" / "experiments" / "ch6_fits.py", "a") as fh:  # fig6_3's trial lives there
+        fh.write("\n# an edit to the trial's source\n")
     assert run() == (QUICK_FIG6_3, 0)
+    with open(src / "learning" / "experiments" / "fig6_3.py", "a") as fh:
+        fh.write("\n# an edit to the figure's claim table (not its trial)\n")
+    assert run() == (0, QUICK_FIG6_3)
     with open(src / "learning" / "experiments" / "fig5_3.py", "a") as fh:
         fh.write("\n# an edit to another figure\n")
     assert run() == (0, QUICK_FIG6_3)

@@ -26,6 +26,7 @@ import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from .estimator import HISTORY_S, Estimator, EstimatorConfig
+from .identity import IdentityRefused, check_identity, describe
 from .link import Link, LinkError, Received
 from .logs import plan
 from .logs.write import Recorder, stamp
@@ -76,6 +77,7 @@ class Abort(RuntimeError):
     pass
 
 
+REFUSED = "refused"  # how the outcome of a run refused at connect (the wrong vehicle) begins
 NEVER_CONNECTED = "never connected"  # how the outcome of a run that never heard the vehicle begins
 
 
@@ -425,13 +427,18 @@ class Executor:
         code = 1
         try:
             self.event("connect", connection=self.link.connection, timeout_s=self.link.connect_timeout)
+            v = self.m.vehicle
+
+            def identity(hb) -> None:
+                self.connected = True
+                check_identity(hb, v.target_system, v.type, v.autopilot)
+
             try:
-                self.link.start(heartbeat_timeout=self.link.connect_timeout)
+                hb = self.link.start(heartbeat_timeout=self.link.connect_timeout, check=identity)
             except LinkError as exc:
                 raise NeverConnected(str(exc)) from None
             self._t0 = self.link.clock.now()
-            self.connected = True
-            self.event("connected", mode=self.link.mode)
+            self.event("connected", mode=self.link.mode, vehicle=describe(hb))
             self.preflight()
             self._arm_attempted = True  # from here on, the finish disarms whatever the heartbeats say
             self.link.arm()
@@ -441,6 +448,9 @@ class Executor:
             code = 0
         except NeverConnected as exc:
             self.outcome = f"{NEVER_CONNECTED}: {exc}"
+        except IdentityRefused as exc:
+            self.outcome = f"{REFUSED}: {exc}"
+            self.event("identity_refused", why=str(exc))
         except Abort as exc:
             self.outcome = f"aborted: {exc}"
             code = 130 if str(exc).startswith("interrupted") else 1

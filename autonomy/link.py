@@ -23,7 +23,6 @@ import sys
 import threading
 import time
 import traceback
-import warnings
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -37,6 +36,7 @@ from .tasks.api import NEUTRAL_STICKS  # noqa: E402
 from .vehicle_time import ClockEvent, FreeTime, VehicleTime  # noqa: E402
 
 HEARTBEAT_HZ = 1.0
+OTHER_VEHICLE_WAIT_S = 3.0  # wall s another vehicle may heartbeat before its heartbeat is the answer (1 Hz)
 PILOT_RELEASE_S = 1.0  # vehicle seconds without the other pilot's input before we take the sticks back
 TROUBLE_DETAIL = 5  # tracebacks kept per kind of error the link survives (all are counted)
 STALL_S = 0.2  # wall s a partial frame may wait for its next byte
@@ -219,31 +219,43 @@ class Link:
             self.conn.retries = RECONNECT_RETRIES
 
     # ------------------------------------------------------------------ lifecycle
-    def start(self, heartbeat_timeout: float = 30.0) -> mavlink.MAVLink_message:
-        """Start the threads and wait (wall seconds) for the vehicle's autopilot heartbeat."""
+    def start(self, heartbeat_timeout: float = 30.0, other_wait_s: float = OTHER_VEHICLE_WAIT_S,
+              check: Callable[[mavlink.MAVLink_message], None] | None = None) -> mavlink.MAVLink_message:
+        """Start the threads and wait (wall seconds) for the autopilot heartbeat of `target_system`. Once another
+        vehicle has heartbeated for `other_wait_s` with no word from ours, its heartbeat is taken instead, for
+        `check` to refuse (autonomy/identity.py): the target is never rebound to whoever spoke first. `check` sees
+        the heartbeat before anything but our heartbeats and neutral sticks is sent; it raises to refuse."""
         self._running = True
-        w = _Waiter(probably_vehicle)
+        ours = _Waiter(lambda m: probably_vehicle(m) and m.get_srcSystem() == self.target_system)
+        other = _Waiter(probably_vehicle)
         with self._waiters_lock:
-            self._waiters.append(w)  # before the receiver starts: the first heartbeat must not slip past
+            self._waiters += [ours, other]  # before the receiver starts: the first heartbeat must not slip past
         self.clock.start(self)  # first: a keepalive process is forked before the receiver thread exists
         rx = threading.Thread(target=self._receive_loop, name=RECEIVE_THREAD, daemon=True)
         rx.start()
         self._threads.append(rx)
         deadline = time.monotonic() + heartbeat_timeout
+        other_since: float | None = None
         try:
             self.clock.settle(self)
-            while not w.event.wait(0.2):
-                if time.monotonic() > deadline:
+            while not ours.event.wait(0.2):
+                now = time.monotonic()
+                if other.event.is_set():
+                    other_since = now if other_since is None else other_since
+                    if now - other_since > other_wait_s:
+                        break
+                if now > deadline:
                     raise LinkError(f"no vehicle heartbeat on {self.connection} within {heartbeat_timeout:.0f} s")
                 self.clock.poll(self)
         finally:
             with self._waiters_lock:
-                self._waiters.remove(w)
-        hb = w.msg
-        self.target_system, self.target_component = hb.get_srcSystem(), hb.get_srcComponent()
+                self._waiters.remove(ours)
+                self._waiters.remove(other)
+        hb = ours.msg if ours.event.is_set() else other.msg
+        if check is not None:
+            check(hb)
+        self.target_component = hb.get_srcComponent()
         self._to_keepalive("target", self.target_system, self.target_component)
-        if hb.type != mavlink.MAV_TYPE_SUBMARINE:
-            warnings.warn(f"the vehicle is not a submarine (MAV_TYPE {hb.type})", stacklevel=2)
         speedup = self.get_param("SIM_SPEEDUP", timeout=2.0)
         if speedup is not None and speedup > 0:
             self.clock.speedup = speedup

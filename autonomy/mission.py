@@ -43,6 +43,7 @@ import yaml
 
 from .geodesy import Origin
 from .geofence import Geofence
+from .identity import AUTOPILOTS, MAV_TYPES
 from .tasks import registry
 from .tasks.places import Source, Target, with_source
 from .tasks.registry import NUMBERS, POINTS, RECORDS, CheckEnv, TaskKind
@@ -76,6 +77,8 @@ class VehicleSpec:
     sysid: int = 255
     compid: int = 191
     target_system: int = 1
+    type: str = "submarine"  # the MAV_TYPE the vehicle must heartbeat (autonomy/identity.py)
+    autopilot: str = "ardupilotmega"  # the MAV_AUTOPILOT it must heartbeat
 
 
 @dataclass
@@ -104,7 +107,7 @@ class Mission:
 # ----------------------------------------------------------------------- the schema
 TOP_KEYS = {"name": STR, "vehicle": dict, "safety": dict, "estimator": dict, "finish": STR, "params": dict,
             "tasks": list}
-VEHICLE_KEYS = {"connection": STR, "sysid": INT, "compid": INT, "target_system": INT}
+VEHICLE_KEYS = {"connection": STR, "sysid": INT, "compid": INT, "target_system": INT, "type": STR, "autopilot": STR}
 SAFETY_KEYS = {"geofence": dict, "max_depth": NUM, "max_duration": NUM, "min_battery": NUM, "link_loss": dict}
 GEOFENCE_KEYS = {"radius": NUM, "polygon": list}
 LINK_LOSS_KEYS = {"action": STR, "timeout": NUM}
@@ -144,6 +147,11 @@ def load_mission(path: str, origin: Origin | None = None) -> Mission:
         for key in ("sysid", "compid", "target_system"):
             if key in v and not 1 <= v[key][0] <= 255:
                 ck.fail(v[key][1], f"vehicle.{key}", f"must be 1..255, got {v[key][0]}")
+        for key, names in (("type", MAV_TYPES), ("autopilot", AUTOPILOTS)):
+            if key in v and v[key][0] not in names:
+                near = difflib.get_close_matches(str(v[key][0])[:64], list(names), n=1)
+                ck.fail(v[key][1], f"vehicle.{key}", f"unknown {key} {shown(v[key][0])} "
+                        + (f"(did you mean '{near[0]}'?)" if near else "(pymavlink's enum names, lower case)"))
 
     safety = Safety()
     if "safety" in top:

@@ -140,6 +140,14 @@ def probably_vehicle(msg) -> bool:
             and msg.autopilot != mavlink.MAV_AUTOPILOT_INVALID)
 
 
+def float32(x: float) -> float:
+    """x as a float32 carries it (PARAM_VALUE's param_value); beyond float32's range, x itself."""
+    try:
+        return struct.unpack("<f", struct.pack("<f", x))[0]
+    except OverflowError:
+        return x
+
+
 def finite_fields(msg) -> bool:
     for name in msg.get_fieldnames():
         v = getattr(msg, name)
@@ -602,10 +610,20 @@ class Link:
             self.clock.set_stepped(self.clock.now() + span / 1000.0)
 
     # ------------------------------------------------------------------ commands
+    def from_vehicle(self, m) -> bool:
+        """The message comes from the vehicle we fly (its autopilot component)."""
+        return (m.get_srcSystem(), m.get_srcComponent()) == (self.target_system, self.target_component)
+
+    def answer_to_us(self, m, kind: str) -> bool:
+        """An answer of `kind` from our vehicle addressed to us. Target fields of 0 are a wildcard: older firmware and
+        MAVLink 1 frames leave COMMAND_ACK's (an extension) unset."""
+        return (m.get_type() == kind and self.from_vehicle(m) and m.target_system in (0, self.sysid)
+                and m.target_component in (0, self.compid))
+
     def command(self, cmd: int, *params: float, timeout: float = 1.5, retries: int = 3) -> int:
         p = [float(x) for x in params] + [0.0] * (7 - len(params))
         msg = mavlink.MAVLink_command_long_message(self.target_system, self.target_component, cmd, 0, *p)
-        ack = self.request(msg, lambda m: m.get_type() == "COMMAND_ACK" and m.command == cmd, timeout, retries)
+        ack = self.request(msg, lambda m: self.answer_to_us(m, "COMMAND_ACK") and m.command == cmd, timeout, retries)
         if ack is None:
             raise LinkError(f"no COMMAND_ACK for command {cmd} after {retries} tries")
         return ack.result
@@ -633,7 +651,7 @@ class Link:
     def set_mode(self, name: str, timeout: float = 5.0) -> None:
         number = MODES[name]
         msg = mavlink.MAVLink_set_mode_message(self.target_system, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, number)
-        ack = self.request(msg, lambda m: m.get_type() == "COMMAND_ACK"
+        ack = self.request(msg, lambda m: self.answer_to_us(m, "COMMAND_ACK")
                            and m.command == mavlink.MAVLINK_MSG_ID_SET_MODE)
         if ack is None or ack.result != mavlink.MAV_RESULT_ACCEPTED:
             raise LinkError(f"mode change to {name} refused{self._last_text()}")
@@ -648,26 +666,54 @@ class Link:
         return self.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, us)
 
     # ------------------------------------------------------------------ parameters
+    def _param_value(self, m, name: str) -> bool:
+        """PARAM_VALUE has no target fields: matched on its source (our vehicle's autopilot) and param_id."""
+        return m.get_type() == "PARAM_VALUE" and self.from_vehicle(m) and m.param_id == name
+
     def get_param(self, name: str, timeout: float = 1.5, retries: int = 2) -> float | None:
         msg = mavlink.MAVLink_param_request_read_message(self.target_system, self.target_component, name.encode(), -1)
-        got = self.request(msg, lambda m: m.get_type() == "PARAM_VALUE" and m.param_id == name, timeout, retries)
+        got = self.request(msg, lambda m: self._param_value(m, name), timeout, retries)
         return None if got is None else float(got.param_value)
 
     def set_param(self, name: str, value: float, timeout: float = 1.5, retries: int = 3) -> float:
+        """Set a parameter; returns the value the vehicle holds. PARAM_VALUE has no request id and a set's answer
+        goes to every link, so the answer is a PARAM_VALUE of our value (as float32, as it travels); one of
+        another value (another ground station's set of the same parameter, or an old answer) is not taken for it.
+        If ours does not come while another value has (the vehicle kept its own), a re-read says what it holds."""
         msg = mavlink.MAVLink_param_set_message(self.target_system, self.target_component, name.encode(), value,
                                                 mavlink.MAV_PARAM_TYPE_REAL32)
-        got = self.request(msg, lambda m: m.get_type() == "PARAM_VALUE" and m.param_id == name, timeout, retries)
-        if got is None:
+        want = float32(value)
+        other: list[float] = []
+
+        def ours(m) -> bool:
+            if not self._param_value(m, name):
+                return False
+            if float32(m.param_value) == want:
+                return True
+            other.append(float(m.param_value))
+            return False
+
+        for _ in range(retries):
+            got = self.request(msg, ours, timeout, retries=1)
+            if got is not None:
+                return float(got.param_value)
+            if other:
+                break
+            self.clock.before_retry(self)
+        if not other:
             raise LinkError(f"parameter {name} not acknowledged")
-        return float(got.param_value)
+        held = self.get_param(name, timeout, retries)
+        if held is None:
+            raise LinkError(f"parameter {name}: answered {other[-1]:g}, not {value:g}, and could not be re-read")
+        return held
 
     # ------------------------------------------------------------------ missions
     def upload_mission(self, items: list[mavlink.MAVLink_mission_item_int_message], timeout: float = 10.0) -> None:
         """Send MISSION_COUNT and answer MISSION_REQUEST and MISSION_REQUEST_INT until MISSION_ACK."""
         pending: deque = deque()
 
-        def collect(m) -> bool:  # queue every request, never 'satisfy' the waiter
-            if m.get_type() in ("MISSION_REQUEST", "MISSION_REQUEST_INT", "MISSION_ACK"):
+        def collect(m) -> bool:  # queue every request to us, never 'satisfy' the waiter
+            if any(self.answer_to_us(m, kind) for kind in ("MISSION_REQUEST", "MISSION_REQUEST_INT", "MISSION_ACK")):
                 pending.append(m)
             return False
 
@@ -694,14 +740,14 @@ class Link:
 
     def download_mission(self, timeout: float = 1.5) -> list:
         cnt = self.request(mavlink.MAVLink_mission_request_list_message(self.target_system, self.target_component, 0),
-                           lambda m: m.get_type() == "MISSION_COUNT", timeout)
+                           lambda m: self.answer_to_us(m, "MISSION_COUNT"), timeout)
         if cnt is None:
             raise LinkError("no MISSION_COUNT")
         items = []
         for seq in range(cnt.count):
             it = self.request(mavlink.MAVLink_mission_request_int_message(self.target_system, self.target_component,
                                                                            seq, 0),
-                              lambda m, s=seq: m.get_type() == "MISSION_ITEM_INT" and m.seq == s, timeout)
+                              lambda m, s=seq: self.answer_to_us(m, "MISSION_ITEM_INT") and m.seq == s, timeout)
             if it is None:
                 raise LinkError(f"mission item {seq} not received")
             items.append(it)

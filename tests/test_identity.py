@@ -3,11 +3,8 @@ autopilot); a stranger is refused in one line, nothing armed, and the mission's 
 
 from __future__ import annotations
 
-import socket
-import threading
-import time
-
 import pytest
+from fakevehicle import FakeVehicle
 from harness import murk
 from logread import events, read_all
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
@@ -21,51 +18,6 @@ name: who
 tasks:
   - {kind: hold, duration: 5}
 """
-
-
-class FakeVehicle:
-    """A TCP server that heartbeats as (sysid, MAV_TYPE) at 10 Hz and counts what arrives (ARM commands)."""
-
-    def __init__(self, sysid: int, mav_type: int):
-        self.srv = socket.create_server(("127.0.0.1", 0))
-        self.port = self.srv.getsockname()[1]
-        self.mav = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=1)
-        self.parser = mavlink.MAVLink(None)
-        self.mav_type = mav_type
-        self.received: list = []
-        self.stop = threading.Event()
-        self.thread = threading.Thread(target=self._serve, daemon=True)
-        self.thread.start()
-
-    def _serve(self) -> None:
-        self.srv.settimeout(0.1)
-        conn = None
-        while not self.stop.is_set():
-            if conn is None:
-                try:
-                    conn, _ = self.srv.accept()
-                    conn.settimeout(0.1)
-                except TimeoutError:
-                    continue
-            hb = mavlink.MAVLink_heartbeat_message(self.mav_type, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, 0, 0,
-                                                   mavlink.MAV_STATE_STANDBY, 3)
-            try:
-                conn.sendall(hb.pack(self.mav))
-                data = conn.recv(65536)
-                if not data:
-                    conn = None
-                    continue
-                self.received += [m for m in self.parser.parse_buffer(data) or [] if m.get_type() != "BAD_DATA"]
-            except TimeoutError:
-                pass
-            except OSError:
-                conn = None
-            time.sleep(0.1)
-
-    def close(self) -> None:
-        self.stop.set()
-        self.thread.join(2)
-        self.srv.close()
 
 
 @pytest.mark.parametrize("sysid", [7, 1])

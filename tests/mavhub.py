@@ -1,0 +1,74 @@
+"""A shared link for the tests, as BlueOS's router or mavlink-router makes one: every client sees everything the
+vehicle sends (answers to the others included), and each client's frames reach the vehicle whole."""
+
+from __future__ import annotations
+
+import os
+import socket
+import threading
+
+os.environ.setdefault("MAVLINK20", "1")
+from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
+
+
+class MavHub:
+    def __init__(self, vehicle_port: int):
+        self.vehicle = socket.create_connection(("127.0.0.1", vehicle_port))
+        self.vehicle.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        self.ls = socket.create_server(("127.0.0.1", 0))
+        self.port = self.ls.getsockname()[1]
+        self.clients: list[socket.socket] = []
+        self.lock = threading.Lock()
+        threading.Thread(target=self._accept, daemon=True).start()
+        threading.Thread(target=self._down, daemon=True).start()
+
+    def _accept(self) -> None:
+        while True:
+            try:
+                c, _ = self.ls.accept()
+            except OSError:
+                return
+            c.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+            with self.lock:
+                self.clients.append(c)
+            threading.Thread(target=self._up, args=(c,), daemon=True).start()
+
+    def _down(self) -> None:  # the vehicle's bytes to every client, as they came
+        while True:
+            try:
+                data = self.vehicle.recv(65536)
+            except OSError:
+                return
+            if not data:
+                return
+            with self.lock:
+                clients = list(self.clients)
+            for c in clients:
+                try:
+                    c.sendall(data)
+                except OSError:
+                    with self.lock:
+                        if c in self.clients:
+                            self.clients.remove(c)
+
+    def _up(self, c: socket.socket) -> None:  # one client's frames to the vehicle, whole
+        parser = mavlink.MAVLink(None)
+        parser.robust_parsing = True
+        while True:
+            try:
+                data = c.recv(65536)
+            except OSError:
+                return
+            if not data:
+                return
+            for m in parser.parse_buffer(data) or []:
+                if m.get_type() != "BAD_DATA":
+                    with self.lock:
+                        self.vehicle.sendall(bytes(m.get_msgbuf()))
+
+    def close(self) -> None:
+        self.ls.close()
+        with self.lock:
+            for c in self.clients:
+                c.close()
+        self.vehicle.close()

@@ -77,6 +77,11 @@ class Abort(RuntimeError):
     pass
 
 
+class Yielded(RuntimeError):
+    """The mission ends and the vehicle is left to the pilot who has its sticks: no SURFACE, no disarm."""
+
+
+YIELDED = "yielded"  # how the outcome of a run that left the vehicle to a pilot begins
 REFUSED = "refused"  # how the outcome of a run refused at connect (the wrong vehicle) begins
 NEVER_CONNECTED = "never connected"  # how the outcome of a run that never heard the vehicle begins
 
@@ -121,6 +126,7 @@ class Executor:
         self._t0 = 0.0
         self._grace_until = -math.inf
         self._paused = False
+        self._override_since = 0.0
         self.outcome = "not started"
         self.connected = False  # the vehicle's heartbeat was heard
         self._said_logged = 0.0  # wall time of the last pymavlink notice logged
@@ -428,6 +434,7 @@ class Executor:
         try:
             self.event("connect", connection=self.link.connection, timeout_s=self.link.connect_timeout)
             v = self.m.vehicle
+            self.link.pilot_hold_s = self.m.safety.pilot_override.hold  # before start: the keepalive inherits it
 
             def identity(hb) -> None:
                 self.connected = True
@@ -448,6 +455,8 @@ class Executor:
             code = 0
         except NeverConnected as exc:
             self.outcome = f"{NEVER_CONNECTED}: {exc}"
+        except Yielded as exc:
+            self.outcome = f"{YIELDED}: {exc}"
         except IdentityRefused as exc:
             self.outcome = f"{REFUSED}: {exc}"
             self.event("identity_refused", why=str(exc))
@@ -487,12 +496,15 @@ class Executor:
                 if obs.pilot_override:
                     if not self._paused:
                         self._paused = True
+                        self._override_since = obs.t
                         self.event("pilot_override", task=task.kind)
+                    self._override_too_long(obs)
                     continue  # a pilot at another ground station has the sticks: the task waits
                 if self._paused:
                     self._paused = False
                     self._expected_mode = None
-                    self.event("pilot_released", task=task.kind)
+                    self.event("pilot_released", task=task.kind, after_s=obs.t - self._override_since,
+                               hold_s=self.m.safety.pilot_override.hold)
                 for kind, data in self._vehicle_events:
                     task.on_event(kind, data)
                 self._vehicle_events.clear()
@@ -523,6 +535,18 @@ class Executor:
                                    "loss": obs.loss_percent, "silent": obs.link_silent_s})
             self._restore_speed()
             self.event("task_done", index=i, kind=task.kind, summary=_jsonable(task.summary()))
+
+    def _override_too_long(self, obs: Observation) -> None:
+        """A pilot override that outlasts safety.pilot_override.timeout ends the mission as it says: abort (the
+        safe stop) or yield (murk ends and leaves the vehicle, armed, to the pilot)."""
+        po = self.m.safety.pilot_override
+        if obs.t - self._override_since <= po.timeout:
+            return
+        self.event("pilot_override_timeout", timeout_s=po.timeout, action=po.action)
+        if po.action == "yield":
+            raise Yielded(f"pilot override for more than {po.timeout:g} s: the vehicle is left to the pilot "
+                          "(safety.pilot_override.action: yield)")
+        raise Abort(f"pilot override for more than {po.timeout:g} s (safety.pilot_override.action: abort)")
 
     def _record_plan(self, tasks: list[Task]) -> None:
         """What the mission will fly, for the log's map, 3D view and plots (autonomy/logs/plan.py)."""
@@ -599,9 +623,12 @@ class Executor:
             self._finish_step(f"{task.kind}.close", task.close)
         self._finish_step("background jobs", self.jobs.close)
         self._finish_step("neutral sticks", self._neutral)
-        if self._finish_step("surface", self._surface_or_hold) == "surface":
-            self._finish_step("surfacing wait", self._wait_surfaced)
-        self._finish_step("disarm", self._disarm)
+        if self.outcome.startswith(YIELDED):  # the pilot has the vehicle: murk neither surfaces nor disarms it
+            self.event("finish", action="yield")
+        else:
+            if self._finish_step("surface", self._surface_or_hold) == "surface":
+                self._finish_step("surfacing wait", self._wait_surfaced)
+            self._finish_step("disarm", self._disarm)
         self._finish_step("final event", self._final_event)
 
     def _finish_step(self, name: str, step):

@@ -90,7 +90,7 @@ class GcsUdp:
             self.stats.passed += len(msgs)
             for m in msgs:
                 if m.get_type() == "MANUAL_CONTROL":
-                    self.link.pilot_input_seen()
+                    self.link.pilot_input_seen(m)
 
     def close(self) -> None:
         self._running = False

@@ -37,7 +37,8 @@ from .vehicle_time import ClockEvent, FreeTime, VehicleTime  # noqa: E402
 
 HEARTBEAT_HZ = 1.0
 OTHER_VEHICLE_WAIT_S = 3.0  # wall s another vehicle may heartbeat before its heartbeat is the answer (1 Hz)
-PILOT_RELEASE_S = 1.0  # vehicle seconds without the other pilot's input before we take the sticks back
+PILOT_RELEASE_S = 3.0  # vehicle s of the other pilot's sticks neutral (or silent) before we take them back (default)
+PILOT_DEADBAND = 50  # MANUAL_CONTROL units (of 1000) about neutral that are no pilot input: a QGC stream at rest
 TROUBLE_DETAIL = 5  # tracebacks kept per kind of error the link survives (all are counted)
 STALL_S = 0.2  # wall s a partial frame may wait for its next byte
 DUPLICATE_WINDOW = 128  # frames per source searched for an exact repeat: under the 256 of a sequence-number cycle,
@@ -186,6 +187,7 @@ class Link:
         self._override = False
         self._manual_axes = NEUTRAL_STICKS  # x, y, z, r
         self._pilot_seen_at = -math.inf
+        self.pilot_hold_s = PILOT_RELEASE_S  # set before start(): the keepalive process inherits it
         self._ka_child: KeepaliveProcess | None = None  # the keepalive process, while it runs
         self._ka_parser = mavlink.MAVLink(None)  # decodes what the keepalive process reports it sent
         self._send_lock = threading.Lock()
@@ -435,7 +437,7 @@ class Link:
             self.system_status = msg.system_status
         if kind == "STATUSTEXT" and msg.severity <= mavlink.MAV_SEVERITY_CRITICAL:
             self.last_critical_text = msg.text
-        if kind == "MANUAL_CONTROL" and src[0] == self.sysid and src[1] != self.compid:
+        if kind == "MANUAL_CONTROL" and self.is_pilot_input(msg):
             self._pilot_seen_at = now  # another ground station's pilot has the sticks
             self._set_override(True)
         rec = Received(msg, now, time.time(), time_ok)
@@ -501,10 +503,21 @@ class Link:
         self._manual_axes = tuple(axes)
         self._to_keepalive("axes", self._manual_axes)
 
+    def is_pilot_input(self, msg) -> bool:
+        """MANUAL_CONTROL the vehicle obeys from someone else: its GCS sysid (ours) from another component, aimed
+        at our vehicle, with a stick outside PILOT_DEADBAND or a button pressed. A neutral stream (QGroundControl
+        sends one whenever a joystick is connected) is no input."""
+        src = (msg.get_srcSystem(), msg.get_srcComponent())
+        if src[0] != self.sysid or src[1] == self.compid or msg.target != self.target_system:
+            return False
+        sticks = (msg.x - NEUTRAL_STICKS[0], msg.y - NEUTRAL_STICKS[1], msg.z - NEUTRAL_STICKS[2],
+                  msg.r - NEUTRAL_STICKS[3])
+        return any(abs(v) > PILOT_DEADBAND for v in sticks) or msg.buttons != 0
+
     @property
     def pilot_override(self) -> bool:
-        """Another ground station's pilot has the sticks (until PILOT_RELEASE_S of vehicle time without theirs)."""
-        if self._override and self.clock.now() - self._pilot_seen_at > PILOT_RELEASE_S:
+        """Another ground station's pilot has the sticks (until pilot_hold_s of vehicle time without their input)."""
+        if self._override and self.clock.now() - self._pilot_seen_at > self.pilot_hold_s:
             self._set_override(False)
         return self._override
 
@@ -525,8 +538,11 @@ class Link:
         with self._send_lock:
             self.conn.write(data)
 
-    def pilot_input_seen(self) -> None:
-        """Another ground station's pilot has the sticks (seen on a relayed link): ours stop, the task pauses."""
+    def pilot_input_seen(self, msg) -> None:
+        """MANUAL_CONTROL seen on a relayed link: if it is a pilot's input (is_pilot_input), ours stop and the task
+        pauses."""
+        if not self.is_pilot_input(msg):
+            return
         self._pilot_seen_at = self.clock.now()
         self._set_override(True)
 

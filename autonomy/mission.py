@@ -63,12 +63,20 @@ class LinkLoss:
 
 
 @dataclass
+class PilotOverride:
+    hold: float = 3.0  # s of vehicle time with the pilot's sticks neutral (or silent) before the task resumes
+    timeout: float = 120.0  # s of vehicle time an override may last before `action`
+    action: str = "abort"  # abort (the safe stop: surface, disarm) | yield (murk ends, the vehicle stays the pilot's)
+
+
+@dataclass
 class Safety:
     geofence: Geofence = field(default_factory=Geofence)
     max_depth: float = 50.0
     max_duration: float = 3600.0
     min_battery: float = 0.0
     link_loss: LinkLoss = field(default_factory=LinkLoss)
+    pilot_override: PilotOverride = field(default_factory=PilotOverride)
 
 
 @dataclass
@@ -108,9 +116,11 @@ class Mission:
 TOP_KEYS = {"name": STR, "vehicle": dict, "safety": dict, "estimator": dict, "finish": STR, "params": dict,
             "tasks": list}
 VEHICLE_KEYS = {"connection": STR, "sysid": INT, "compid": INT, "target_system": INT, "type": STR, "autopilot": STR}
-SAFETY_KEYS = {"geofence": dict, "max_depth": NUM, "max_duration": NUM, "min_battery": NUM, "link_loss": dict}
+SAFETY_KEYS = {"geofence": dict, "max_depth": NUM, "max_duration": NUM, "min_battery": NUM, "link_loss": dict,
+               "pilot_override": dict}
 GEOFENCE_KEYS = {"radius": NUM, "polygon": list}
 LINK_LOSS_KEYS = {"action": STR, "timeout": NUM}
+PILOT_OVERRIDE_KEYS = {"hold": NUM, "timeout": NUM, "action": STR}
 ESTIMATOR_KEYS = {"usbl_model": STR, "alpha_a": NUM, "alpha_x": NUM, "floor": NUM, "k": NUM, "constant_sigma": NUM,
                   "beacon": list, "processing_delay": NUM, "dvl_sigma": NUM, "heading_sigma_deg": NUM,
                   "depth_sigma": NUM, "converged_std": NUM, "initial_std": NUM, "gate": BOOL}
@@ -186,6 +196,17 @@ def load_mission(path: str, origin: Origin | None = None) -> Mission:
             _positive(ck, ll, "timeout", "safety.link_loss")
             if "timeout" in ll:
                 safety.link_loss.timeout = ll["timeout"][0]
+        if "pilot_override" in s:
+            po = ck.mapping(s["pilot_override"][0], "safety.pilot_override", PILOT_OVERRIDE_KEYS)
+            if "action" in po:
+                if po["action"][0] not in ("abort", "yield"):
+                    ck.fail(po["action"][1], "safety.pilot_override.action",
+                            f"'{po['action'][0]}' is not an action (allowed: abort, yield)")
+                safety.pilot_override.action = po["action"][0]
+            for key in ("hold", "timeout"):
+                _positive(ck, po, key, "safety.pilot_override")
+                if key in po:
+                    setattr(safety.pilot_override, key, po[key][0])
 
     estimator: dict[str, Any] = {}
     if "estimator" in top:

@@ -27,7 +27,7 @@ from importlib import metadata
 
 from . import DISTRIBUTION, __version__
 from .connect_help import message as connection_message
-from .executor import KILLED, REFUSED, Executor
+from .executor import KILLED, REFUSED, YIELDED, Executor
 from .gcs_udp import GcsUdp, GcsUdpError
 from .gcs_udp import parse_endpoint as parse_gcs_endpoint
 from .geodesy import Origin
@@ -318,7 +318,7 @@ def run_mission(opts: RunOptions, out=print, err=None) -> RunResult:
         f"p99 {ex.stats.percentile(99):.1f} ms, deadline misses {ex.stats.deadline_misses}")
     out(f"log: {path}")
     out(f"next: murk logs summary {path}")
-    if code != 0 and ex.outcome.startswith(("aborted", REFUSED)):
+    if code != 0 and ex.outcome.startswith(("aborted", REFUSED, YIELDED)):
         err(f"murk run: {ex.outcome}")
     return RunResult(code, ex.outcome, path, ex.stats)
 

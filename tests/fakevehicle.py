@@ -40,7 +40,7 @@ class FakeVehicle:
             hb = mavlink.MAVLink_heartbeat_message(self.mav_type, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, 0, 0,
                                                    mavlink.MAV_STATE_STANDBY, 3)
             try:
-                conn.sendall(hb.pack(self.mav))
+                conn.sendall(packed(hb, self.mav))
                 data = conn.recv(65536)
                 if not data:
                     conn = None
@@ -49,7 +49,7 @@ class FakeVehicle:
                     if m.get_type() != "BAD_DATA":
                         self.received.append(m)
                         for reply in (self.answer(m) if self.answer else []):
-                            conn.sendall(reply.pack(self.mav))
+                            conn.sendall(packed(reply, self.mav))
             except TimeoutError:
                 pass
             except OSError:
@@ -60,3 +60,10 @@ class FakeVehicle:
         self.stop.set()
         self.thread.join(2)
         self.srv.close()
+
+
+def packed(msg, mav: mavlink.MAVLink) -> bytes:
+    """msg as mav sends it: its next sequence number (msg.pack alone does not advance it)."""
+    frame = msg.pack(mav)
+    mav.seq = (mav.seq + 1) % 256
+    return frame

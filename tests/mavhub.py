@@ -1,5 +1,6 @@
 """A shared link for the tests, as BlueOS's router or mavlink-router makes one: every client sees everything the
-vehicle sends (answers to the others included), and each client's frames reach the vehicle whole."""
+vehicle sends (answers to the others included) and what the other clients send, and each client's frames reach the
+vehicle whole."""
 
 from __future__ import annotations
 
@@ -19,6 +20,7 @@ class MavHub:
         self.port = self.ls.getsockname()[1]
         self.clients: list[socket.socket] = []
         self.lock = threading.Lock()
+        self.send_locks: dict[socket.socket, threading.Lock] = {}  # one writer at a time per client: frames whole
         threading.Thread(target=self._accept, daemon=True).start()
         threading.Thread(target=self._down, daemon=True).start()
 
@@ -30,10 +32,13 @@ class MavHub:
                 return
             c.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
             with self.lock:
+                self.send_locks[c] = threading.Lock()
                 self.clients.append(c)
             threading.Thread(target=self._up, args=(c,), daemon=True).start()
 
-    def _down(self) -> None:  # the vehicle's bytes to every client, as they came
+    def _down(self) -> None:  # the vehicle's frames to every client, whole (another client's may come between)
+        parser = mavlink.MAVLink(None)
+        parser.robust_parsing = True
         while True:
             try:
                 data = self.vehicle.recv(65536)
@@ -41,15 +46,12 @@ class MavHub:
                 return
             if not data:
                 return
+            frames = b"".join(bytes(m.get_msgbuf()) for m in parser.parse_buffer(data) or []
+                              if m.get_type() != "BAD_DATA")
             with self.lock:
                 clients = list(self.clients)
             for c in clients:
-                try:
-                    c.sendall(data)
-                except OSError:
-                    with self.lock:
-                        if c in self.clients:
-                            self.clients.remove(c)
+                self._to(c, frames)
 
     def _up(self, c: socket.socket) -> None:  # one client's frames to the vehicle, whole
         parser = mavlink.MAVLink(None)
@@ -63,8 +65,21 @@ class MavHub:
                 return
             for m in parser.parse_buffer(data) or []:
                 if m.get_type() != "BAD_DATA":
+                    frame = bytes(m.get_msgbuf())
                     with self.lock:
-                        self.vehicle.sendall(bytes(m.get_msgbuf()))
+                        self.vehicle.sendall(frame)
+                        others = [o for o in self.clients if o is not c]
+                    for o in others:
+                        self._to(o, frame)
+
+    def _to(self, c: socket.socket, data: bytes) -> None:
+        try:
+            with self.send_locks[c]:
+                c.sendall(data)
+        except OSError:
+            with self.lock:
+                if c in self.clients:
+                    self.clients.remove(c)
 
     def close(self) -> None:
         self.ls.close()

@@ -9,7 +9,7 @@ import threading
 import time
 
 import pytest
-from fakevehicle import FakeVehicle
+from fakevehicle import FakeVehicle, packed
 from mavhub import MavHub
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from simclient import SimProcess
@@ -40,7 +40,7 @@ class OtherStation:
         self.thread.start()
 
     def _send(self, msg) -> None:
-        self.sock.sendall(msg.pack(self.mav))
+        self.sock.sendall(packed(msg, self.mav))
 
     def _run(self) -> None:
         while not self.stop.is_set():

@@ -126,7 +126,7 @@ def test_heartbeats_and_manual_control_keep_going_and_a_pilot_pauses_ours(fake):
         n_before = sum(1 for _, m in fake.received if m.get_type() == "MANUAL_CONTROL")
         time.sleep(0.5)
         assert sum(1 for _, m in fake.received if m.get_type() == "MANUAL_CONTROL") == n_before
-        time.sleep(1.0)  # the pilot let go
+        time.sleep(3.2)  # the pilot let go (PILOT_RELEASE_S)
         assert not link.pilot_override
     finally:
         link.close()

@@ -127,9 +127,12 @@ class SimReport:
         self.done.set()
 
 
-def launch_sim(seed: int, lockstep: bool, speedup: float, params: tuple[str, ...], origin: Origin | None = None
-               ) -> tuple[subprocess.Popen, int, SimErrors, SimReport]:
-    args = [sys.executable, "-m", "vehicle_sim", "--tcp", "127.0.0.1:0", "--out", "none", "--seed", str(seed)]
+def launch_sim(seed: int, lockstep: bool, speedup: float, params: tuple[str, ...], origin: Origin | None = None,
+               gcs_sysid: int = 255) -> tuple[subprocess.Popen, int, SimErrors, SimReport]:
+    """The embedded simulator, on loopback TCP only, obeying only our sysid (MAV_OPTIONS bit 0; a --sim-param
+    may turn it off again)."""
+    args = [sys.executable, "-m", "vehicle_sim", "--tcp", "127.0.0.1:0", "--out", "none", "--seed", str(seed),
+            "--param", "MAV_OPTIONS=1", "--param", f"MAV_GCS_SYSID={gcs_sysid}"]
     if origin is not None:
         args.append(f"--origin={origin.lat!r},{origin.lon!r},{origin.alt!r}")  # "=": a latitude may be negative
     args += ["--lockstep"] if lockstep else ["--speedup", str(speedup)]
@@ -237,7 +240,7 @@ def run_mission(opts: RunOptions, out=print, err=None) -> RunResult:
     if embedded:
         try:
             sim, port, sim_errors, sim_report = launch_sim(opts.seed, lockstep, speedup, opts.sim_params,
-                                                           mission.origin)
+                                                           mission.origin, mission.vehicle.sysid)
         except LinkError as exc:
             err(f"murk run: {exc}")
             if live:

@@ -58,6 +58,9 @@ def build_parser(prog: str = "murk sim") -> argparse.ArgumentParser:
                     help="TCP server address (port 0 picks a free one)")
     ap.add_argument("--out", type=_udp_out, action="append", metavar="udpout:HOST:PORT",
                     help="UDP destination, repeatable; 'none' for no UDP (default udpout:127.0.0.1:14550)")
+    ap.add_argument("--udp-bind", default="127.0.0.1", metavar="HOST",
+                    help="address the UDP socket binds (0.0.0.0: every interface, needed for a udpout off this "
+                         "machine; anyone who can reach it can then command the vehicle)")
     ap.add_argument("--origin", type=_floats(2, 3), default=list(CMAC), metavar="LAT,LON[,ALT]",
                     help="EKF origin (degrees, m AMSL of the surface); ArduPilot SITL's CMAC by default")
     ap.add_argument("--start", type=_floats(3, 4), default=[0.0, 0.0, 0.0, 0.0], metavar="N,E,D[,YAW]",
@@ -90,7 +93,20 @@ def make_server(args: argparse.Namespace):
     outs = [o for o in (args.out or [("127.0.0.1", 14550)]) if o is not None]
     if args.speedup <= 0:
         raise ParamError(f"--speedup must be positive, got {args.speedup}")
-    return SimServer(vehicle, tcp=args.tcp, udp_outs=outs, speedup=args.speedup, lockstep=args.lockstep)
+    for host, port in outs:
+        if args.udp_bind in ("127.0.0.1", "localhost") and not _loopback(host):
+            raise ParamError(f"--out udpout:{host}:{port} is off this machine: the UDP socket binds {args.udp_bind} "
+                             "(add --udp-bind 0.0.0.0, or this machine's address on that network)")
+    return SimServer(vehicle, tcp=args.tcp, udp_outs=outs, speedup=args.speedup, lockstep=args.lockstep,
+                     udp_bind=args.udp_bind)
+
+
+def _loopback(host: str) -> bool:
+    import ipaddress
+    try:
+        return host == "localhost" or ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
 
 
 def main(argv: list[str] | None = None, prog: str = "murk sim") -> int:

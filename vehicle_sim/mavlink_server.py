@@ -34,6 +34,7 @@ MAV_CMD_LOCKSTEP = mavlink.MAV_CMD_USER_1  # 31010
 PARSER_ERRORS = (mavlink.MAVError, struct.error, ValueError, TypeError, IndexError, OverflowError, KeyError,
                  UnicodeError)
 FAULT_PARAMS = (b"SIM_LOSS_UP", b"SIM_LOSS_DN", b"SIM_PAUSE_S", b"SIM_LATENCY_MS")  # their reset always passes
+ENFORCE_SYSID_BIT = 1  # MAV_OPTIONS bit 0: accept MAVLink only from the ground-station sysids
 MAX_CLIENT_BUFFER = 8 * 1024 * 1024  # bytes queued to a slow TCP client before we drop it
 CATCH_UP_WALL_S = 0.02  # wall s of physics steps between waits on the sockets
 RECV_SIZE = 65536
@@ -46,6 +47,7 @@ class Stats:
     messages_out: int = 0
     bad_frames: int = 0  # bytes that did not parse as MAVLink
     dropped_in: int = 0  # dropped by fault injection
+    refused_sysid: int = 0  # dropped by sysid enforcement (MAV_OPTIONS bit 0)
     dropped_out: int = 0
     unknown_in: int = 0  # frames of message ids outside the dialect
     unpackable: int = 0  # outbound messages with a value no field can carry (dropped, reported on stderr)
@@ -87,7 +89,8 @@ class TcpClient:
 
 class SimServer:
     def __init__(self, vehicle: Vehicle, tcp: tuple[str, int] | None = ("127.0.0.1", 5760),
-                 udp_outs: list[tuple[str, int]] | None = None, speedup: float = 1.0, lockstep: bool = False):
+                 udp_outs: list[tuple[str, int]] | None = None, speedup: float = 1.0, lockstep: bool = False,
+                 udp_bind: str = "127.0.0.1"):
         self.v = vehicle
         self.tm = Telemetry(vehicle)
         self.enc = Encoder(int(vehicle.p["MAV_SYSID"]))
@@ -118,7 +121,7 @@ class SimServer:
             self.sel.register(ls, selectors.EVENT_READ, ("listen", None))
         if self.udp_outs:
             us = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-            us.bind(("0.0.0.0", 0))
+            us.bind((udp_bind, 0))  # loopback unless told: a stranger on the network cannot command the vehicle
             us.setblocking(False)
             self.udp = us
             self.sel.register(us, selectors.EVENT_READ, ("udp", None))
@@ -133,7 +136,8 @@ class SimServer:
             h, p = self.tcp_address
             out.append(f"tcp: {h}:{p}")
         for h, p in self.udp_outs:
-            out.append(f"udpout: {h}:{p} (from port {self.udp.getsockname()[1]})")
+            bh, bp = self.udp.getsockname()
+            out.append(f"udpout: {h}:{p} (from {bh}:{bp})")
         return out
 
     # ------------------------------------------------------------------ outbound
@@ -248,6 +252,9 @@ class SimServer:
     def _dispatch(self, msg: mavlink.MAVLink_message, route: Peer | None = None) -> None:
         if msg.get_srcSystem() == int(self.v.p["MAV_SYSID"]):
             return  # our own echo
+        if not self._sysid_accepted(msg):
+            self.stats.refused_sysid += 1
+            return
         if msg.get_type() == "COMMAND_LONG" and msg.command == MAV_CMD_LOCKSTEP:
             self._lockstep_command(msg, route)
             return
@@ -258,6 +265,20 @@ class SimServer:
             return
         self.gcs.handle(msg, route)
         self._announce_state()
+
+    def _sysid_accepted(self, msg: mavlink.MAVLink_message) -> bool:
+        """ArduPilot's accept_packet: with MAV_OPTIONS bit 0 (SYSID_ENFORCE) only the ground-station sysids
+        MAV_GCS_SYSID..MAV_GCS_SYSID_HI are obeyed; RADIO / RADIO_STATUS always pass (its own system's components
+        pass in ArduPilot; here they never reach this: the simulator takes its own sysid for its echo). Off by
+        default, as in ArduPilot (stable ArduSub 4.5 has no enforcement at all)."""
+        p = self.v.p
+        if not int(p["MAV_OPTIONS"]) & ENFORCE_SYSID_BIT:
+            return True
+        sysid = msg.get_srcSystem()
+        if msg.get_type() in ("RADIO", "RADIO_STATUS"):
+            return True
+        lo = int(p["MAV_GCS_SYSID"])
+        return lo <= sysid <= max(lo, int(p["MAV_GCS_SYSID_HI"]))
 
     def _announce_state(self) -> None:
         """The autopilot's status texts and waypoint events, and a HEARTBEAT on every mode or arming change."""

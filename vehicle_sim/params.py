@@ -38,6 +38,11 @@ _SPECS: list[ParamSpec] = [
     ParamSpec("MAV_SYSID", 1, "vehicle MAVLink system id (alias SYSID_THISMAV)", 1, 255, True),
     ParamSpec("MAV_GCS_SYSID", 255, "ground-station sysid: MANUAL_CONTROL and the GCS failsafe follow it "
               "(alias SYSID_MYGCS)", 1, 255, True),
+    ParamSpec("MAV_GCS_SYSID_HI", 0, "upper end of the ground-station sysids (MAV_GCS_SYSID..this; below "
+              "MAV_GCS_SYSID: that one alone)", 0, 255, True),
+    ParamSpec("MAV_OPTIONS", 0, "bit 0: accept MAVLink only from MAV_GCS_SYSID..MAV_GCS_SYSID_HI (own system's "
+              "components and RADIO/RADIO_STATUS always pass; alias SYSID_ENFORCE); no other bit is modelled", 0, 1,
+              True),
     ParamSpec("ARMING_CHECK", 1, "1: run pre-arm checks, 0: skip them", 0, 1, True),
     ParamSpec("SIM_SPEEDUP", 1, "vehicle time / wall time (read-only; set with --speedup)", 0, 1e6),
     # --- failsafes (ArduSub names and defaults) --------------------------------------------------------------
@@ -154,6 +159,7 @@ _SPECS: list[ParamSpec] = [
 # old name -> (current name, old units per current unit): ArduPilot 4.5 names that 4.7 converts at boot
 ALIASES: dict[str, tuple[str, float]] = {
     "SYSID_THISMAV": ("MAV_SYSID", 1.0), "SYSID_MYGCS": ("MAV_GCS_SYSID", 1.0),
+    "SYSID_ENFORCE": ("MAV_OPTIONS", 1.0),  # MAV_OPTIONS holds only bit 0 here, so the old 0/1 maps one to one
     "FS_BATT_ENABLE": ("BATT_FS_LOW_ACT", 1.0),
     "WPNAV_SPEED": ("WP_SPD", 100.0), "WPNAV_SPEED_UP": ("WP_SPD_UP", 100.0), "WPNAV_SPEED_DN": ("WP_SPD_DN", 100.0),
     "WPNAV_RADIUS": ("WP_RADIUS_M", 100.0),

@@ -54,6 +54,9 @@ KILLED = "killed"  # stop_requested after a second signal: the finish skips its 
 LINK_SILENT_S = 3.0
 RESTORE_GRACE_S = 4.0  # after the link comes back, the vehicle's pilot/GCS failsafes take a moment to clear
 PREFLIGHT_TIMEOUT_S = 120.0
+FAILSAFE_PARAMS = ("FS_GCS_ENABLE", "FS_GCS_TIMEOUT", "FS_PILOT_INPUT", "FS_PILOT_TIMEOUT")  # read and logged
+GCS_FS_NO_ACTION = (0, 1)  # ArduSub's FS_GCS_ENABLE: 0 off, 1 warn only (2 disarm, 3 depth hold, 4 surface)
+PILOT_FS_NO_ACTION = (0, 1)  # FS_PILOT_INPUT: 0 off, 1 warn only (2 disarm)
 FINISH_SURFACE_S = 90.0
 _M = mavlink
 SPEED_TYPE_GROUND = _M.SPEED_TYPE_GROUNDSPEED  # DO_CHANGE_SPEED param1 (ArduSub sets its horizontal WPNAV speed)
@@ -397,6 +400,7 @@ class Executor:
             got = link.set_param(name, value)
             if abs(got - value) > 1e-4 * max(1.0, abs(value)):
                 raise PreflightError(f"{self.m.path}: params.{name}: the vehicle kept {got:g}, not {value:g}")
+        self._check_failsafes()
         try:  # a nudge only: the vehicle also sends its origin at boot, and the loop below waits for it
             link.command(mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN)
         except LinkError as exc:
@@ -427,6 +431,24 @@ class Executor:
         except MissionError as exc:
             raise PreflightError(f"{exc} (checked at preflight, about the vehicle's own EKF origin)") from None
         self.event("preflight_ok", position=[n, e], std=self.estimator.position_std())
+
+    def _check_failsafes(self) -> None:
+        """Read (never write) the vehicle's GCS and pilot-input failsafes and log them. Should murk die, they are
+        what acts: refused when neither would disarm or surface (FS_GCS_ENABLE 0 or 1, warn only, and FS_PILOT_INPUT
+        0 or 1), which would leave the vehicle armed and powered with no ground station."""
+        link = self.link
+        values = {name: link.get_param(name) for name in FAILSAFE_PARAMS}
+        self.event("vehicle_failsafes", **values)
+        gcs, pilot = values["FS_GCS_ENABLE"], values["FS_PILOT_INPUT"]
+        if gcs is None or pilot is None:
+            self.rec.log(link.clock.now(), "warning", "preflight: the vehicle did not report FS_GCS_ENABLE / "
+                         "FS_PILOT_INPUT: nothing is known of what it does should murk die", "executor")
+            return
+        if int(gcs) in GCS_FS_NO_ACTION and int(pilot) in PILOT_FS_NO_ACTION:
+            raise PreflightError(f"{self.m.path}: preflight: the vehicle would stay armed with no ground station "
+                                 f"should murk die (FS_GCS_ENABLE {gcs:g}, FS_PILOT_INPUT {pilot:g}): set "
+                                 "FS_PILOT_INPUT 2 (disarm) or FS_GCS_ENABLE 2 (disarm) / 4 (surface) on the vehicle "
+                                 "or in the mission's params")
 
     def run(self) -> int:
         """Fly the mission. Returns the exit code: 0 completed, 1 failed or aborted, 130 interrupted."""

@@ -68,6 +68,7 @@ SERIAL = (
     "test_safe_stop.py::test_a_dead_receive_thread_is_noticed_and_the_vehicle_is_disarmed",
     "test_sweep_ray.py::",
     "test_keepalive_load.py::",  # the demo at 20x under a 2-core burner: load is what it measures
+    "test_kill_external.py::",  # free-running at 5x: the vehicle's failsafe timing after a kill -9
 )
 # The genuinely slow tests (measured: more than ~10 s of wall time each on the 2-core development machine; the
 # numbers are in docs/benchmarks.md). `make test-fast` leaves them out; a test can also mark itself.

@@ -18,6 +18,14 @@ from autonomy.run import launch_sim
 FORCE = 2989  # ArduPilot's force-arm magic: the pre-arm checks are not what is tested
 
 
+def stranger_arms(c: Client):
+    """The stranger's forced ARM and its COMMAND_ACK (None: unanswered within 0.5 s; an answer comes at once)."""
+    c.send(mavlink.MAVLink_command_long_message(1, 1, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, FORCE, 0, 0, 0, 0,
+                                                0))
+    return c.wait_for(lambda m: m.get_type() == "COMMAND_ACK" and m.command == mavlink.MAV_CMD_COMPONENT_ARM_DISARM,
+                      timeout=0.5)
+
+
 def armed(c: Client) -> bool:
     hbs = [m for m in c.step(1100) if m.get_type() == "HEARTBEAT" and m.get_srcSystem() == 1]
     return bool(hbs[-1].base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
@@ -35,7 +43,7 @@ def test_a_strangers_arm_is_obeyed_only_without_enforcement(params, obeyed):
         stranger = Client(sim.port, sysid=42, compid=1)
         try:
             ours.step(200)
-            ack = stranger.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, FORCE)
+            ack = stranger_arms(stranger)
             assert (ack is not None and ack.result == mavlink.MAV_RESULT_ACCEPTED) == obeyed
             assert armed(ours) == obeyed
             if not obeyed:  # our own station is still obeyed
@@ -51,7 +59,7 @@ def test_the_embedded_simulator_obeys_only_the_missions_sysid():
     try:
         ours, stranger = Client(port), Client(port, sysid=42, compid=1)
         ours.step(200)
-        assert stranger.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, FORCE) is None
+        assert stranger_arms(stranger) is None
         assert ours.get_param("MAV_OPTIONS") == 1 and not armed(ours)
         ours.close()
         stranger.close()

@@ -61,6 +61,10 @@ def build_parser(prog: str = "murk sim") -> argparse.ArgumentParser:
     ap.add_argument("--udp-bind", default="127.0.0.1", metavar="HOST",
                     help="address the UDP socket binds (0.0.0.0: every interface, needed for a udpout off this "
                          "machine; anyone who can reach it can then command the vehicle)")
+    ap.add_argument("--signing-key", metavar="FILE", help="MAVLink 2 signing key file (64 hex digits, as `murk keys "
+                    "new` writes; or SETUP_SIGNING over MAVLink): UDP links then take only signed frames")
+    ap.add_argument("--sign-all-links", action="store_true", help="with a key, refuse unsigned frames on TCP too "
+                    "(murk's option: ArduPilot accepts them on SERIAL0, which the TCP server plays)")
     ap.add_argument("--origin", type=_floats(2, 3), default=list(CMAC), metavar="LAT,LON[,ALT]",
                     help="EKF origin (degrees, m AMSL of the surface); ArduPilot SITL's CMAC by default")
     ap.add_argument("--start", type=_floats(3, 4), default=[0.0, 0.0, 0.0, 0.0], metavar="N,E,D[,YAW]",
@@ -97,8 +101,18 @@ def make_server(args: argparse.Namespace):
         if args.udp_bind in ("127.0.0.1", "localhost") and not _loopback(host):
             raise ParamError(f"--out udpout:{host}:{port} is off this machine: the UDP socket binds {args.udp_bind} "
                              "(add --udp-bind 0.0.0.0, or this machine's address on that network)")
-    return SimServer(vehicle, tcp=args.tcp, udp_outs=outs, speedup=args.speedup, lockstep=args.lockstep,
-                     udp_bind=args.udp_bind)
+    key = None
+    if args.signing_key:
+        from .signing import read_key
+        try:
+            key = read_key(args.signing_key)
+        except (OSError, ValueError) as exc:
+            raise ParamError(f"--signing-key: {exc}") from None
+    server = SimServer(vehicle, tcp=args.tcp, udp_outs=outs, speedup=args.speedup, lockstep=args.lockstep,
+                       udp_bind=args.udp_bind, sign_all_links=args.sign_all_links)
+    if key is not None:
+        server.set_signing_key(key)
+    return server
 
 
 def _loopback(host: str) -> bool:

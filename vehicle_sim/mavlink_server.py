@@ -27,6 +27,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from .clock import FreeClock, LockstepClock
 from .gcs_mavlink import GcsMavlink
+from .signing import BAD, OK, UNSIGNED, LinkCounts, Signing
 from .telemetry import COMP_AUTOPILOT, COMP_DVL, COMP_USBL, Encoder, Telemetry
 from .vehicle import DT, Vehicle
 
@@ -34,6 +35,7 @@ MAV_CMD_LOCKSTEP = mavlink.MAV_CMD_USER_1  # 31010
 PARSER_ERRORS = (mavlink.MAVError, struct.error, ValueError, TypeError, IndexError, OverflowError, KeyError,
                  UnicodeError)
 FAULT_PARAMS = (b"SIM_LOSS_UP", b"SIM_LOSS_DN", b"SIM_PAUSE_S", b"SIM_LATENCY_MS")  # their reset always passes
+SEV_WARNING = mavlink.MAV_SEVERITY_WARNING
 ENFORCE_SYSID_BIT = 1  # MAV_OPTIONS bit 0: accept MAVLink only from the ground-station sysids
 MAX_CLIENT_BUFFER = 8 * 1024 * 1024  # bytes queued to a slow TCP client before we drop it
 CATCH_UP_WALL_S = 0.02  # wall s of physics steps between waits on the sockets
@@ -48,6 +50,7 @@ class Stats:
     bad_frames: int = 0  # bytes that did not parse as MAVLink
     dropped_in: int = 0  # dropped by fault injection
     refused_sysid: int = 0  # dropped by sysid enforcement (MAV_OPTIONS bit 0)
+    refused_signing: int = 0  # dropped by the signing check (unsigned where signing is required, bad, old)
     dropped_out: int = 0
     unknown_in: int = 0  # frames of message ids outside the dialect
     unpackable: int = 0  # outbound messages with a value no field can carry (dropped, reported on stderr)
@@ -57,9 +60,11 @@ class Stats:
 class Peer:
     """One link: a TCP client, or one address on the UDP socket, with its own parser. It is what a received message
     came on and where an answer to it goes (`route` in gcs_mavlink.py): per-link state (the parser; MAVLink 2
-    signing's keys and timestamps, later) lives here. Compared by identity."""
+    signing's refusals) lives here; the signing key and stream timestamps are the vehicle's (vehicle_sim/signing.py),
+    so a parser reset cannot reopen replay. Compared by identity."""
 
     parser: mavlink.MAVLink = field(default_factory=lambda: _parser())
+    signing: LinkCounts = field(default_factory=LinkCounts)
     addr: tuple | None = None  # UDP: the address an answer goes to
     client: TcpClient | None = None  # TCP: the connection an answer goes to
 
@@ -90,7 +95,7 @@ class TcpClient:
 class SimServer:
     def __init__(self, vehicle: Vehicle, tcp: tuple[str, int] | None = ("127.0.0.1", 5760),
                  udp_outs: list[tuple[str, int]] | None = None, speedup: float = 1.0, lockstep: bool = False,
-                 udp_bind: str = "127.0.0.1"):
+                 udp_bind: str = "127.0.0.1", signing_key: bytes | None = None, sign_all_links: bool = False):
         self.v = vehicle
         self.tm = Telemetry(vehicle)
         self.enc = Encoder(int(vehicle.p["MAV_SYSID"]))
@@ -100,6 +105,10 @@ class SimServer:
         self.speedup = speedup
         vehicle.p.set("SIM_SPEEDUP", 0.0 if lockstep else speedup)
         self.stats = Stats()
+        self.signing = Signing()
+        self.sign_all_links = sign_all_links  # murk's own option: unsigned frames refused on TCP (SERIAL0) too
+        self._signing_reported = (0, 0, 0)
+        self._signing_report_t = -math.inf
         self.sel = selectors.DefaultSelector()
         self.clients: list[TcpClient] = []
         self.listener: socket.socket | None = None
@@ -230,6 +239,43 @@ class SimServer:
             c.out += self.enc.pack(msg)
         self._flush_client(c)
 
+    def set_signing_key(self, key: bytes, initial_timestamp: int = 0) -> None:
+        """SETUP_SIGNING or a key file: check what comes in, sign what goes out (all zeros: signing off)."""
+        self.signing.set_key(key, initial_timestamp)
+        for m in self.enc.mav.values():
+            m.signing.secret_key = self.signing.key
+            m.signing.sign_outgoing = self.signing.active
+            m.signing.timestamp = self.signing.timestamp
+
+    def _signed_enough(self, peer: Peer, frame: bytes) -> bool:
+        """With a key: a signed frame must verify; an unsigned one passes only on TCP (ArduPilot's SERIAL0, which
+        accepts unsigned frames, compiled in) unless sign_all_links. Refusals are counted per link and reported."""
+        verdict = self.signing.check(frame)
+        counts = peer.signing
+        if verdict == OK or (verdict == UNSIGNED and peer.client is not None and not self.sign_all_links):
+            counts.accepted += 1
+            return True
+        if verdict == UNSIGNED:
+            counts.unsigned += 1
+        elif verdict == BAD:
+            counts.bad += 1
+        else:
+            counts.old += 1
+        self.stats.refused_signing += 1
+        self._report_signing()
+        return False
+
+    def _report_signing(self) -> None:
+        """A STATUSTEXT of the refusals so far, at most once a vehicle second."""
+        if self.v.time - self._signing_report_t < 1.0:
+            return
+        peers = [c.peer for c in self.clients] + list(self.udp_peers.values())
+        totals = tuple(sum(getattr(p.signing, k) for p in peers) for k in ("unsigned", "bad", "old"))
+        if totals == self._signing_reported:
+            return
+        self._signing_reported, self._signing_report_t = totals, self.v.time
+        self.send(self.tm.statustext(SEV_WARNING, "Signing refused: {} unsigned {} bad {} old".format(*totals)))
+
     def _receive(self, peer: Peer, data: bytes) -> None:
         self.stats.bytes_in += len(data)
         try:
@@ -246,6 +292,8 @@ class SimServer:
             if kind.startswith("UNKNOWN"):  # an id outside the dialect: nothing to do with it
                 self.stats.unknown_in += 1
                 continue
+            if self.signing.active and not self._signed_enough(peer, bytes(msg.get_msgbuf())):
+                continue
             self.stats.messages_in += 1
             self._dispatch(msg, peer)
 
@@ -254,6 +302,10 @@ class SimServer:
             return  # our own echo
         if not self._sysid_accepted(msg):
             self.stats.refused_sysid += 1
+            return
+        if msg.get_type() == "SETUP_SIGNING":
+            if self.gcs.for_us(msg.target_system):
+                self.set_signing_key(bytes(msg.secret_key), msg.initial_timestamp)
             return
         if msg.get_type() == "COMMAND_LONG" and msg.command == MAV_CMD_LOCKSTEP:
             self._lockstep_command(msg, route)

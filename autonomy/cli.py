@@ -100,8 +100,10 @@ def _origin(ctx, param, text: str | None) -> tuple[float, ...] | None:
 @click.option("--gcs-udp", metavar="HOST:PORT", help="send the vehicle's telemetry to a ground station on UDP "
               "(QGroundControl: 127.0.0.1:14550); what it sends back is ignored and counted")
 @click.option("--gcs-udp-commands", is_flag=True, help="let the --gcs-udp station's commands through to the vehicle")
+@click.option("--signing-key", metavar="FILE", help="MAVLink 2 signing key file (murk keys new): everything murk "
+              "sends is signed, unsigned answers are refused (docs/signing.md)")
 def run(mission, connect, connect_timeout, speedup, lockstep, log_dir, seed, sim_param, origin, save_path, yes, quiet,
-        foxglove, gcs_udp, gcs_udp_commands) -> None:
+        foxglove, gcs_udp, gcs_udp_commands, signing_key) -> None:
     """Fly MISSION (a YAML file, or the name of a shipped one: `murk missions`) and record everything to an MCAP
     log. The progress line shows vehicle time, mode, task, distance to the target and the link."""
     from .resources import resolve_mission
@@ -114,7 +116,7 @@ def run(mission, connect, connect_timeout, speedup, lockstep, log_dir, seed, sim
     opts = RunOptions(mission=resolve_mission(mission), connect=connect, speedup=speedup, lockstep=lockstep,
                       log_dir=log_dir, seed=seed, yes=yes, sim_params=tuple(sim_param), quiet=quiet,
                       connect_timeout=connect_timeout, foxglove=foxglove, gcs_udp=gcs_udp,
-                      gcs_udp_commands=gcs_udp_commands, origin=origin, save=save_path)
+                      gcs_udp_commands=gcs_udp_commands, origin=origin, save=save_path, signing_key=signing_key)
     result = run_mission(opts, out=click.echo, err=lambda s: click.echo(s, err=True))
     raise SystemExit(result.code)
 
@@ -260,6 +262,45 @@ def compare(a, b) -> None:
     click.echo(f"{'':22s} {os.path.basename(a)[:30]:>30s} {os.path.basename(b)[:30]:>30s}")
     for name, x, y in rows:
         click.echo(f"{name:22s} {fmt(x)[:30]:>30s} {fmt(y)[:30]:>30s}")
+
+
+@main.group(epilog=examples("murk keys new ~/.config/murk/rov.key",
+                           "murk keys install ~/.config/murk/rov.key --connect tcp:127.0.0.1:5760"))
+def keys() -> None:
+    """MAVLink 2 signing keys (docs/signing.md): make one, give it to a vehicle; `murk run --signing-key FILE`
+    then signs everything it sends."""
+
+
+@keys.command("new", epilog=examples("murk keys new ~/.config/murk/rov.key"))
+@click.argument("path")
+def keys_new(path: str) -> None:
+    """Write a new 32-byte key to PATH (64 hex digits, mode 0600; never over an existing file)."""
+    from .keys import new_key
+
+    try:
+        new_key(path)
+    except OSError as exc:
+        raise click.ClickException(f"{path}: {exc.strerror}") from None
+    click.echo(f"{path}: a new signing key (mode 0600). Keep it out of mission files and logs.")
+
+
+@keys.command("install", epilog=examples(
+    "murk keys install rov.key --connect tcp:127.0.0.1:5760        the simulator (or SITL's SERIAL0)",
+    "murk keys install rov.key --connect /dev/ttyACM0,115200       a vehicle's USB port"))
+@click.argument("path")
+@click.option("--connect", required=True, metavar="CONN", help="pymavlink connection string to the vehicle")
+@click.option("--target-system", type=click.IntRange(1, 255), default=1, show_default=True)
+@click.option("--connect-timeout", type=click.FloatRange(min=0.5), default=10.0, show_default=True, metavar="S")
+def keys_install(path: str, connect: str, target_system: int, connect_timeout: float) -> None:
+    """Give the key in PATH to the vehicle by SETUP_SIGNING, then confirm it by a signed parameter read."""
+    from .keys import KeyError_, install_key
+    from .link import LinkError
+
+    try:
+        install_key(path, connect, target_system, connect_timeout)
+    except (KeyError_, LinkError) as exc:
+        raise click.ClickException(str(exc)) from None
+    click.echo(f"{connect}: the vehicle signs with the key in {path} (a signed read was answered)")
 
 
 @main.command(context_settings={"ignore_unknown_options": True, "allow_extra_args": True,

@@ -49,6 +49,7 @@ if TYPE_CHECKING:
 
 MANUAL_HZ = 4.0  # MANUAL_CONTROL frames per vehicle second (Link.keepalive schedules them; link.py re-exports it)
 
+KEEPALIVE_LINK_ID = 2  # MAVLink 2 signing link_id of the keepalive process: a stream of its own beside the link's
 PR_SET_PDEATHSIG = 1
 RT_PRIORITY = 1  # the lowest SCHED_RR priority: above every normal process, below every real-time one
 RT_CPU_LIMIT_US = (200_000, 500_000)  # RLIMIT_RTTIME soft / hard: CPU us without blocking before the kernel stops it
@@ -295,6 +296,10 @@ def _child_main(link: Link, sock: socket.socket, kind: str, parent_pid: int, clo
     sock.setblocking(False)
     writer = _ChildWriter(link.conn, kind)
     enc = mavlink.MAVLink(None, srcSystem=link.sysid, srcComponent=link.compid)
+    parent_signing = link.conn.mav.signing
+    if parent_signing.secret_key is not None:  # signed as the parent signs, on a stream of its own (link_id)
+        enc.signing.secret_key, enc.signing.sign_outgoing = parent_signing.secret_key, True
+        enc.signing.timestamp, enc.signing.link_id = parent_signing.timestamp, KEEPALIVE_LINK_ID
     dropped = [0, 0]  # records the parent's full socket refused; the count last told
 
     def report(record: tuple) -> None:

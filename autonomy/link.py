@@ -31,7 +31,7 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
-from .keepalive import MANUAL_HZ, KeepaliveProcess  # noqa: E402
+from .keepalive import KEEPALIVE_LINK_ID, MANUAL_HZ, KeepaliveProcess  # noqa: E402, F401
 from .tasks.api import NEUTRAL_STICKS  # noqa: E402
 from .vehicle_time import ClockEvent, FreeTime, VehicleTime  # noqa: E402
 
@@ -46,6 +46,7 @@ DUPLICATE_WINDOW = 128  # frames per source searched for an exact repeat: under 
 RECEIVE_THREAD, KEEPALIVE_THREAD = "murk-link-rx", "murk-link-tx"
 DECODE_ERRORS = (mavlink.MAVError, struct.error, ValueError, TypeError, IndexError, OverflowError, UnicodeError)
 LOCKSTEP_CMD = mavlink.MAV_CMD_USER_1
+LINK_ID = 1  # MAVLink 2 signing link_id of the link (the keepalive process signs as KEEPALIVE_LINK_ID)
 
 FORCE_ARM_MAGIC, FORCE_DISARM_MAGIC = 2989, 21196  # ArduPilot's param2 values that skip the (pre-)arm checks
 MODE_NAMES = dict(mavutil.mode_mapping_sub)  # ArduSub's custom_mode numbers, as pymavlink knows them
@@ -169,7 +170,7 @@ class _Waiter:
 class Link:
     def __init__(self, connection: str, sysid: int = 255, compid: int = 191, clock: VehicleTime | None = None,
                  target_system: int = 1, target_component: int = 1, baud: int = 115200,
-                 connect_timeout: float = 30.0):
+                 connect_timeout: float = 30.0, signing_key: bytes | None = None):
         self.connection = connection
         self.connect_timeout = connect_timeout  # wall s: for a TCP connect, and then for the first heartbeat
         self.said: deque[tuple[float, str]] = deque(maxlen=SAID_KEPT)  # (wall time, what pymavlink printed)
@@ -227,6 +228,9 @@ class Link:
             raise LinkError(f"cannot open {connection!r}: {exc}") from None
         if hasattr(self.conn, "retries"):  # TCP: later reconnects (autoreconnect) try as pymavlink does by default
             self.conn.retries = RECONNECT_RETRIES
+        self.signed = signing_key is not None
+        if signing_key is not None:  # MAVLink 2 signing: everything we send is signed, unsigned answers refused
+            self.conn.setup_signing(signing_key, sign_outgoing=True, link_id=LINK_ID)
 
     # ------------------------------------------------------------------ lifecycle
     def start(self, heartbeat_timeout: float = 30.0, other_wait_s: float = OTHER_VEHICLE_WAIT_S,

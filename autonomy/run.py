@@ -31,6 +31,7 @@ from .executor import KILLED, REFUSED, YIELDED, Executor
 from .gcs_udp import GcsUdp, GcsUdpError
 from .gcs_udp import parse_endpoint as parse_gcs_endpoint
 from .geodesy import Origin
+from .keys import KeyError_, read_key
 from .link import Link, LinkError
 from .logs.live import LiveError, LiveView
 from .logs.live import parse_endpoint as parse_live_endpoint
@@ -69,6 +70,7 @@ class RunOptions:
     gcs_udp_commands: bool = False  # let that station's commands through to the vehicle
     origin: tuple[float, ...] | None = None  # lat, lon[, alt]: the EKF origin the targets are checked about
     save: str | None = None  # where the mission's one learner saves (instead of its save: under log_dir)
+    signing_key: str | None = None  # a key file (murk keys new): every frame murk sends is signed with it
 
 
 def _die_with_parent() -> None:
@@ -206,6 +208,13 @@ def run_mission(opts: RunOptions, out=print, err=None) -> RunResult:
     except MissionError as exc:
         err(str(exc))
         return RunResult(2, str(exc))
+    key = None
+    if opts.signing_key:
+        try:
+            key = read_key(opts.signing_key)
+        except KeyError_ as exc:
+            err(f"murk run: {exc}")
+            return RunResult(2, str(exc))
     embedded = connection is None
     if not embedded and not is_loopback(connection) and not opts.yes:
         s = mission.safety
@@ -261,7 +270,8 @@ def run_mission(opts: RunOptions, out=print, err=None) -> RunResult:
     try:
         clock = LockstepTime() if lockstep else FreeTime()
         link = Link(connection, sysid=mission.vehicle.sysid, compid=mission.vehicle.compid, clock=clock,
-                    target_system=mission.vehicle.target_system, connect_timeout=opts.connect_timeout)
+                    target_system=mission.vehicle.target_system, connect_timeout=opts.connect_timeout,
+                    signing_key=key)
     except (LinkError, KeyboardInterrupt) as exc:  # the port would not open: nothing happened, so no log
         rec.close()
         os.remove(path)

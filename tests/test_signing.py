@@ -9,6 +9,8 @@ import socket
 import time
 
 from fakevehicle import packed
+from harness import murk, murk_run
+from logread import read_all
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from simclient import SimProcess
 
@@ -92,3 +94,24 @@ def test_the_check_refuses_forgeries_before_they_move_a_streams_clock():
     assert s.check(packed(hb, mavlink.MAVLink(None, srcSystem=255, srcComponent=190))) == UNSIGNED
     s.set_key(bytes(32))  # all zeros: signing off
     assert not s.active
+
+
+def test_murk_installs_a_key_and_flies_signed(tmp_path):
+    """murk keys new / install, then a lockstep flight with --signing-key against a simulator that refuses every
+    unsigned frame on every link (--sign-all-links, murk's own option): every frame murk sends was signed."""
+    key = tmp_path / "rov.key"
+    assert murk("keys", "new", str(key)).returncode == 0
+    assert oct(os.stat(key).st_mode & 0o777) == "0o600" and len(bytes.fromhex(key.read_text().strip())) == 32
+    again = murk("keys", "new", str(key))
+    assert again.returncode == 1 and "File exists" in again.stderr  # never over a key
+    (tmp_path / "m.yaml").write_text("name: signed\ntasks:\n  - {kind: hold, duration: 3}\n")
+    with SimProcess(seed=2, extra=["--sign-all-links"]) as sim:
+        inst = murk("keys", "install", str(key), "--connect", f"tcp:127.0.0.1:{sim.port}", timeout=120)
+        assert inst.returncode == 0, inst.stdout + inst.stderr
+        proc, log = murk_run(tmp_path / "m.yaml", tmp_path / "logs", "--connect", f"tcp:127.0.0.1:{sim.port}",
+                             "--lockstep", "--signing-key", str(key), timeout=300)
+        assert proc.returncode == 0, proc.stdout + proc.stderr
+    topics = read_all(log)
+    texts = [d["text"] for _, d in topics.get("/mavlink/1/1/STATUSTEXT", [])]
+    assert not any(t.startswith("Signing refused") for t in texts), texts  # every frame murk sent was signed
+    assert key.read_text().strip() not in open(log, "rb").read().hex()  # the key is not in the log

@@ -83,6 +83,7 @@ SLOW = (
     "test_executor_e2e.py::test_pilot_input_failsafe", "test_executor_e2e.py::test_link_cut_mid_mission",
     "test_packaging.py::", "test_task_plugins.py::test_the_orbit_plugin_flies",
     "test_plan_flight.py::", "test_mission_hostile.py::test_murk_run_gives_hostile_files",
+    "test_pilot_override.py::",  # two lockstep flights whose steps wait for the pilot's thread (12-16 s each, loaded)
     # ArduSub's autotest replayed with its own timings: each flies 60-400 s of vehicle time (the rest of
     # test_ardusub_conformance.py stays in the fast set)
     "test_ardusub_conformance.py::test_dive_mission", "test_ardusub_conformance.py::test_motor_thrust_hover",

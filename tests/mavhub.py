@@ -13,7 +13,13 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
 
 class MavHub:
-    def __init__(self, vehicle_port: int):
+    """`gate(msg)`, if given, is called (on that client's thread) before a client's frame goes to the vehicle; it may
+    wait. `sent_to[c]` counts the bytes each client was sent, `frames_from[c]` the frames it sent that went on."""
+
+    def __init__(self, vehicle_port: int, gate=None):
+        self.gate = gate
+        self.sent_to: dict[socket.socket, int] = {}
+        self.frames_from: dict[socket.socket, int] = {}
         self.vehicle = socket.create_connection(("127.0.0.1", vehicle_port))
         self.vehicle.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         self.ls = socket.create_server(("127.0.0.1", 0))
@@ -33,6 +39,7 @@ class MavHub:
             c.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
             with self.lock:
                 self.send_locks[c] = threading.Lock()
+                self.sent_to[c], self.frames_from[c] = 0, 0
                 self.clients.append(c)
             threading.Thread(target=self._up, args=(c,), daemon=True).start()
 
@@ -66,7 +73,10 @@ class MavHub:
             for m in parser.parse_buffer(data) or []:
                 if m.get_type() != "BAD_DATA":
                     frame = bytes(m.get_msgbuf())
+                    if self.gate is not None:
+                        self.gate(m)
                     with self.lock:
+                        self.frames_from[c] += 1
                         self.vehicle.sendall(frame)
                         others = [o for o in self.clients if o is not c]
                     for o in others:
@@ -76,6 +86,7 @@ class MavHub:
         try:
             with self.send_locks[c]:
                 c.sendall(data)
+                self.sent_to[c] += len(data)
         except OSError:
             with self.lock:
                 if c in self.clients:

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import socket
 import threading
+import time
 
 from fakevehicle import packed
 from harness import murk_run
@@ -33,6 +34,7 @@ class Pilot:
         self.sticks = sticks
         self.t_armed: float | None = None
         self.sent: list[tuple[float, tuple]] = []
+        self.bytes_in = 0  # what it has read and answered
         self.stop = threading.Event()
         self.thread = threading.Thread(target=self._run, daemon=True)
         self.thread.start()
@@ -46,7 +48,8 @@ class Pilot:
                 continue
             except OSError:
                 return
-            for m in self.parser.parse_buffer(data) or []:
+            msgs = self.parser.parse_buffer(data) or []
+            for m in msgs:
                 if m.get_srcSystem() != 1:
                     continue
                 t = max(t, getattr(m, "time_boot_ms", 0) / 1000.0)
@@ -58,6 +61,7 @@ class Pilot:
                 self.sock.sendall(packed(mavlink.MAVLink_manual_control_message(1, *axes, 0), self.mav))
                 self.sent.append((next_t, axes))
                 next_t += 1.0 / PILOT_HZ
+            self.bytes_in += len(data)
 
     def close(self) -> None:
         self.stop.set()
@@ -70,9 +74,26 @@ def fly_with_pilot(tmp_path, mission: str, sticks):
     MANUAL_CONTROL vehicle times, the pilot)."""
     m = tmp_path / "m.yaml"
     m.write_text(mission)
+    box = {}
+
+    def pilot_keeps_up(msg) -> None:
+        """murk's lockstep step waits until the pilot has read everything the vehicle sent and its answers are on
+        their way: the pilot streams at PILOT_HZ of vehicle time however fast murk steps."""
+        if msg.get_type() != "COMMAND_LONG" or msg.command != mavlink.MAV_CMD_USER_1 or "pilot" not in box:
+            return
+        pilot, sock = box["pilot"], box.get("sock")
+        end = time.monotonic() + 5.0
+        while time.monotonic() < end:
+            if sock is None:
+                sock = box["sock"] = next((c for c in list(hub.sent_to) if hub.frames_from.get(c, 0) and
+                                           c.getpeername()[1] == pilot.sock.getsockname()[1]), None)
+            if sock is not None and pilot.bytes_in >= hub.sent_to[sock] and hub.frames_from[sock] >= len(pilot.sent):
+                return
+            time.sleep(0.001)
+
     with SimProcess(seed=3) as sim:
-        hub = MavHub(sim.port)
-        pilot = Pilot(hub.port, sticks)
+        hub = MavHub(sim.port, gate=pilot_keeps_up)
+        pilot = box["pilot"] = Pilot(hub.port, sticks)
         try:
             proc, log = murk_run(m, tmp_path / "logs", "--connect", f"tcp:127.0.0.1:{hub.port}", "--lockstep",
                                  timeout=300)

@@ -26,6 +26,7 @@ import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from .estimator import HISTORY_S, Estimator, EstimatorConfig
+from .identity import IdentityRefused, check_identity, describe
 from .link import Link, LinkError, Received
 from .logs import plan
 from .logs.write import Recorder, stamp
@@ -54,6 +55,9 @@ KILLED = "killed"  # stop_requested after a second signal: the finish skips its 
 LINK_SILENT_S = 3.0
 RESTORE_GRACE_S = 4.0  # after the link comes back, the vehicle's pilot/GCS failsafes take a moment to clear
 PREFLIGHT_TIMEOUT_S = 120.0
+FAILSAFE_PARAMS = ("FS_GCS_ENABLE", "FS_GCS_TIMEOUT", "FS_PILOT_INPUT", "FS_PILOT_TIMEOUT")  # read and logged
+GCS_FS_NO_ACTION = (0, 1)  # ArduSub's FS_GCS_ENABLE: 0 off, 1 warn only (2 disarm, 3 depth hold, 4 surface)
+PILOT_FS_NO_ACTION = (0, 1)  # FS_PILOT_INPUT: 0 off, 1 warn only (2 disarm)
 FINISH_SURFACE_S = 90.0
 _M = mavlink
 SPEED_TYPE_GROUND = _M.SPEED_TYPE_GROUNDSPEED  # DO_CHANGE_SPEED param1 (ArduSub sets its horizontal WPNAV speed)
@@ -77,6 +81,12 @@ class Abort(RuntimeError):
     pass
 
 
+class Yielded(RuntimeError):
+    """The mission ends and the vehicle is left to the pilot who has its sticks: no SURFACE, no disarm."""
+
+
+YIELDED = "yielded"  # how the outcome of a run that left the vehicle to a pilot begins
+REFUSED = "refused"  # how the outcome of a run refused at connect (the wrong vehicle) begins
 NEVER_CONNECTED = "never connected"  # how the outcome of a run that never heard the vehicle begins
 
 
@@ -122,6 +132,7 @@ class Executor:
         self._t0 = 0.0
         self._grace_until = -math.inf
         self._paused = False
+        self._override_since = 0.0
         self.outcome = "not started"
         self.connected = False  # the vehicle's heartbeat was heard
         self._said_logged = 0.0  # wall time of the last pymavlink notice logged
@@ -409,6 +420,7 @@ class Executor:
             got = link.set_param(name, value)
             if abs(got - value) > 1e-4 * max(1.0, abs(value)):
                 raise PreflightError(f"{self.m.path}: params.{name}: the vehicle kept {got:g}, not {value:g}")
+        self._check_failsafes()
         try:  # a nudge only: the vehicle also sends its origin at boot, and the loop below waits for it
             link.command(mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN)
         except LinkError as exc:
@@ -440,18 +452,42 @@ class Executor:
             raise PreflightError(f"{exc} (checked at preflight, about the vehicle's own EKF origin)") from None
         self.event("preflight_ok", position=[n, e], std=self.estimator.position_std())
 
+    def _check_failsafes(self) -> None:
+        """Read (never write) the vehicle's GCS and pilot-input failsafes and log them. Should murk die, they are
+        what acts: refused when neither would disarm or surface (FS_GCS_ENABLE 0 or 1, warn only, and FS_PILOT_INPUT
+        0 or 1), which would leave the vehicle armed and powered with no ground station."""
+        link = self.link
+        values = {name: link.get_param(name) for name in FAILSAFE_PARAMS}
+        self.event("vehicle_failsafes", **values)
+        gcs, pilot = values["FS_GCS_ENABLE"], values["FS_PILOT_INPUT"]
+        if gcs is None or pilot is None:
+            self.rec.log(link.clock.now(), "warning", "preflight: the vehicle did not report FS_GCS_ENABLE / "
+                         "FS_PILOT_INPUT: nothing is known of what it does should murk die", "executor")
+            return
+        if int(gcs) in GCS_FS_NO_ACTION and int(pilot) in PILOT_FS_NO_ACTION:
+            raise PreflightError(f"{self.m.path}: preflight: the vehicle would stay armed with no ground station "
+                                 f"should murk die (FS_GCS_ENABLE {gcs:g}, FS_PILOT_INPUT {pilot:g}): set "
+                                 "FS_PILOT_INPUT 2 (disarm) or FS_GCS_ENABLE 2 (disarm) / 4 (surface) on the vehicle "
+                                 "or in the mission's params")
+
     def run(self) -> int:
         """Fly the mission. Returns the exit code: 0 completed, 1 failed or aborted, 130 interrupted."""
         code = 1
         try:
             self.event("connect", connection=self.link.connection, timeout_s=self.link.connect_timeout)
+            v = self.m.vehicle
+            self.link.pilot_hold_s = self.m.safety.pilot_override.hold  # before start: the keepalive inherits it
+
+            def identity(hb) -> None:
+                self.connected = True
+                check_identity(hb, v.target_system, v.type, v.autopilot)
+
             try:
-                self.link.start(heartbeat_timeout=self.link.connect_timeout)
+                hb = self.link.start(heartbeat_timeout=self.link.connect_timeout, check=identity)
             except LinkError as exc:
                 raise NeverConnected(str(exc)) from None
             self._t0 = self.link.clock.now()
-            self.connected = True
-            self.event("connected", mode=self.link.mode)
+            self.event("connected", mode=self.link.mode, vehicle=describe(hb))
             self.preflight()
             self._arm_attempted = True  # from here on, the finish disarms whatever the heartbeats say
             self.link.arm()
@@ -461,6 +497,11 @@ class Executor:
             code = 0
         except NeverConnected as exc:
             self.outcome = f"{NEVER_CONNECTED}: {exc}"
+        except Yielded as exc:
+            self.outcome = f"{YIELDED}: {exc}"
+        except IdentityRefused as exc:
+            self.outcome = f"{REFUSED}: {exc}"
+            self.event("identity_refused", why=str(exc))
         except Abort as exc:
             self.outcome = f"aborted: {exc}"
             code = 130 if str(exc).startswith("interrupted") else 1
@@ -497,12 +538,15 @@ class Executor:
                 if obs.pilot_override:
                     if not self._paused:
                         self._paused = True
+                        self._override_since = obs.t
                         self.event("pilot_override", task=task.kind)
+                    self._override_too_long(obs)
                     continue  # a pilot at another ground station has the sticks: the task waits
                 if self._paused:
                     self._paused = False
                     self._expected_mode = None
-                    self.event("pilot_released", task=task.kind)
+                    self.event("pilot_released", task=task.kind, after_s=obs.t - self._override_since,
+                               hold_s=self.m.safety.pilot_override.hold)
                 for kind, data in self._vehicle_events:
                     task.on_event(kind, data)
                 self._vehicle_events.clear()
@@ -533,6 +577,18 @@ class Executor:
                                    "loss": obs.loss_percent, "silent": obs.link_silent_s})
             self._restore_speed()
             self.event("task_done", index=i, kind=task.kind, summary=_jsonable(task.summary()))
+
+    def _override_too_long(self, obs: Observation) -> None:
+        """A pilot override that outlasts safety.pilot_override.timeout ends the mission as it says: abort (the
+        safe stop) or yield (murk ends and leaves the vehicle, armed, to the pilot)."""
+        po = self.m.safety.pilot_override
+        if obs.t - self._override_since <= po.timeout:
+            return
+        self.event("pilot_override_timeout", timeout_s=po.timeout, action=po.action)
+        if po.action == "yield":
+            raise Yielded(f"pilot override for more than {po.timeout:g} s: the vehicle is left to the pilot "
+                          "(safety.pilot_override.action: yield)")
+        raise Abort(f"pilot override for more than {po.timeout:g} s (safety.pilot_override.action: abort)")
 
     def _record_plan(self, tasks: list[Task]) -> None:
         """What the mission will fly, for the log's map, 3D view and plots (autonomy/logs/plan.py)."""
@@ -609,9 +665,12 @@ class Executor:
             self._finish_step(f"{task.kind}.close", task.close)
         self._finish_step("background jobs", self.jobs.close)
         self._finish_step("neutral sticks", self._neutral)
-        if self._finish_step("surface", self._surface_or_hold) == "surface":
-            self._finish_step("surfacing wait", self._wait_surfaced)
-        self._finish_step("disarm", self._disarm)
+        if self.outcome.startswith(YIELDED):  # the pilot has the vehicle: murk neither surfaces nor disarms it
+            self.event("finish", action="yield")
+        else:
+            if self._finish_step("surface", self._surface_or_hold) == "surface":
+                self._finish_step("surfacing wait", self._wait_surfaced)
+            self._finish_step("disarm", self._disarm)
         self._finish_step("final event", self._final_event)
 
     def _finish_step(self, name: str, step):

@@ -23,7 +23,6 @@ import sys
 import threading
 import time
 import traceback
-import warnings
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -32,12 +31,14 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
-from .keepalive import MANUAL_HZ, KeepaliveProcess  # noqa: E402
+from .keepalive import KEEPALIVE_LINK_ID, MANUAL_HZ, KeepaliveProcess  # noqa: E402, F401
 from .tasks.api import NEUTRAL_STICKS  # noqa: E402
 from .vehicle_time import ClockEvent, FreeTime, VehicleTime  # noqa: E402
 
 HEARTBEAT_HZ = 1.0
-PILOT_RELEASE_S = 1.0  # vehicle seconds without the other pilot's input before we take the sticks back
+OTHER_VEHICLE_WAIT_S = 3.0  # wall s another vehicle may heartbeat before its heartbeat is the answer (1 Hz)
+PILOT_RELEASE_S = 3.0  # vehicle s of the other pilot's sticks neutral (or silent) before we take them back (default)
+PILOT_DEADBAND = 50  # MANUAL_CONTROL units (of 1000) about neutral that are no pilot input: a QGC stream at rest
 TROUBLE_DETAIL = 5  # tracebacks kept per kind of error the link survives (all are counted)
 STALL_S = 0.2  # wall s a partial frame may wait for its next byte
 DUPLICATE_WINDOW = 128  # frames per source searched for an exact repeat: under the 256 of a sequence-number cycle,
@@ -45,6 +46,7 @@ DUPLICATE_WINDOW = 128  # frames per source searched for an exact repeat: under 
 RECEIVE_THREAD, KEEPALIVE_THREAD = "murk-link-rx", "murk-link-tx"
 DECODE_ERRORS = (mavlink.MAVError, struct.error, ValueError, TypeError, IndexError, OverflowError, UnicodeError)
 LOCKSTEP_CMD = mavlink.MAV_CMD_USER_1
+LINK_ID = 1  # MAVLink 2 signing link_id of the link (the keepalive process signs as KEEPALIVE_LINK_ID)
 
 FORCE_ARM_MAGIC, FORCE_DISARM_MAGIC = 2989, 21196  # ArduPilot's param2 values that skip the (pre-)arm checks
 MODE_NAMES = dict(mavutil.mode_mapping_sub)  # ArduSub's custom_mode numbers, as pymavlink knows them
@@ -140,6 +142,14 @@ def probably_vehicle(msg) -> bool:
             and msg.autopilot != mavlink.MAV_AUTOPILOT_INVALID)
 
 
+def float32(x: float) -> float:
+    """x as a float32 carries it (PARAM_VALUE's param_value); beyond float32's range, x itself."""
+    try:
+        return struct.unpack("<f", struct.pack("<f", x))[0]
+    except OverflowError:
+        return x
+
+
 def finite_fields(msg) -> bool:
     for name in msg.get_fieldnames():
         v = getattr(msg, name)
@@ -160,7 +170,7 @@ class _Waiter:
 class Link:
     def __init__(self, connection: str, sysid: int = 255, compid: int = 191, clock: VehicleTime | None = None,
                  target_system: int = 1, target_component: int = 1, baud: int = 115200,
-                 connect_timeout: float = 30.0):
+                 connect_timeout: float = 30.0, signing_key: bytes | None = None):
         self.connection = connection
         self.connect_timeout = connect_timeout  # wall s: for a TCP connect, and then for the first heartbeat
         self.said: deque[tuple[float, str]] = deque(maxlen=SAID_KEPT)  # (wall time, what pymavlink printed)
@@ -178,6 +188,7 @@ class Link:
         self._override = False
         self._manual_axes = NEUTRAL_STICKS  # x, y, z, r
         self._pilot_seen_at = -math.inf
+        self.pilot_hold_s = PILOT_RELEASE_S  # set before start(): the keepalive process inherits it
         self._ka_child: KeepaliveProcess | None = None  # the keepalive process, while it runs
         self._ka_parser = mavlink.MAVLink(None)  # decodes what the keepalive process reports it sent
         self._send_lock = threading.Lock()
@@ -217,33 +228,48 @@ class Link:
             raise LinkError(f"cannot open {connection!r}: {exc}") from None
         if hasattr(self.conn, "retries"):  # TCP: later reconnects (autoreconnect) try as pymavlink does by default
             self.conn.retries = RECONNECT_RETRIES
+        self.signed = signing_key is not None
+        if signing_key is not None:  # MAVLink 2 signing: everything we send is signed, unsigned answers refused
+            self.conn.setup_signing(signing_key, sign_outgoing=True, link_id=LINK_ID)
 
     # ------------------------------------------------------------------ lifecycle
-    def start(self, heartbeat_timeout: float = 30.0) -> mavlink.MAVLink_message:
-        """Start the threads and wait (wall seconds) for the vehicle's autopilot heartbeat."""
+    def start(self, heartbeat_timeout: float = 30.0, other_wait_s: float = OTHER_VEHICLE_WAIT_S,
+              check: Callable[[mavlink.MAVLink_message], None] | None = None) -> mavlink.MAVLink_message:
+        """Start the threads and wait (wall seconds) for the autopilot heartbeat of `target_system`. Once another
+        vehicle has heartbeated for `other_wait_s` with no word from ours, its heartbeat is taken instead, for
+        `check` to refuse (autonomy/identity.py): the target is never rebound to whoever spoke first. `check` sees
+        the heartbeat before anything but our heartbeats and neutral sticks is sent; it raises to refuse."""
         self._running = True
-        w = _Waiter(probably_vehicle)
+        ours = _Waiter(lambda m: probably_vehicle(m) and m.get_srcSystem() == self.target_system)
+        other = _Waiter(probably_vehicle)
         with self._waiters_lock:
-            self._waiters.append(w)  # before the receiver starts: the first heartbeat must not slip past
+            self._waiters += [ours, other]  # before the receiver starts: the first heartbeat must not slip past
         self.clock.start(self)  # first: a keepalive process is forked before the receiver thread exists
         rx = threading.Thread(target=self._receive_loop, name=RECEIVE_THREAD, daemon=True)
         rx.start()
         self._threads.append(rx)
         deadline = time.monotonic() + heartbeat_timeout
+        other_since: float | None = None
         try:
             self.clock.settle(self)
-            while not w.event.wait(0.2):
-                if time.monotonic() > deadline:
+            while not ours.event.wait(0.2):
+                now = time.monotonic()
+                if other.event.is_set():
+                    other_since = now if other_since is None else other_since
+                    if now - other_since > other_wait_s:
+                        break
+                if now > deadline:
                     raise LinkError(f"no vehicle heartbeat on {self.connection} within {heartbeat_timeout:.0f} s")
                 self.clock.poll(self)
         finally:
             with self._waiters_lock:
-                self._waiters.remove(w)
-        hb = w.msg
-        self.target_system, self.target_component = hb.get_srcSystem(), hb.get_srcComponent()
+                self._waiters.remove(ours)
+                self._waiters.remove(other)
+        hb = ours.msg if ours.event.is_set() else other.msg
+        if check is not None:
+            check(hb)
+        self.target_component = hb.get_srcComponent()
         self._to_keepalive("target", self.target_system, self.target_component)
-        if hb.type != mavlink.MAV_TYPE_SUBMARINE:
-            warnings.warn(f"the vehicle is not a submarine (MAV_TYPE {hb.type})", stacklevel=2)
         speedup = self.get_param("SIM_SPEEDUP", timeout=2.0)
         if speedup is not None and speedup > 0:
             self.clock.speedup = speedup
@@ -415,7 +441,7 @@ class Link:
             self.system_status = msg.system_status
         if kind == "STATUSTEXT" and msg.severity <= mavlink.MAV_SEVERITY_CRITICAL:
             self.last_critical_text = msg.text
-        if kind == "MANUAL_CONTROL" and src[0] == self.sysid and src[1] != self.compid:
+        if kind == "MANUAL_CONTROL" and self.is_pilot_input(msg):
             self._pilot_seen_at = now  # another ground station's pilot has the sticks
             self._set_override(True)
         rec = Received(msg, now, time.time(), time_ok)
@@ -481,10 +507,21 @@ class Link:
         self._manual_axes = tuple(axes)
         self._to_keepalive("axes", self._manual_axes)
 
+    def is_pilot_input(self, msg) -> bool:
+        """MANUAL_CONTROL the vehicle obeys from someone else: its GCS sysid (ours) from another component, aimed
+        at our vehicle, with a stick outside PILOT_DEADBAND or a button pressed. A neutral stream (QGroundControl
+        sends one whenever a joystick is connected) is no input."""
+        src = (msg.get_srcSystem(), msg.get_srcComponent())
+        if src[0] != self.sysid or src[1] == self.compid or msg.target != self.target_system:
+            return False
+        sticks = (msg.x - NEUTRAL_STICKS[0], msg.y - NEUTRAL_STICKS[1], msg.z - NEUTRAL_STICKS[2],
+                  msg.r - NEUTRAL_STICKS[3])
+        return any(abs(v) > PILOT_DEADBAND for v in sticks) or msg.buttons != 0
+
     @property
     def pilot_override(self) -> bool:
-        """Another ground station's pilot has the sticks (until PILOT_RELEASE_S of vehicle time without theirs)."""
-        if self._override and self.clock.now() - self._pilot_seen_at > PILOT_RELEASE_S:
+        """Another ground station's pilot has the sticks (until pilot_hold_s of vehicle time without their input)."""
+        if self._override and self.clock.now() - self._pilot_seen_at > self.pilot_hold_s:
             self._set_override(False)
         return self._override
 
@@ -505,8 +542,11 @@ class Link:
         with self._send_lock:
             self.conn.write(data)
 
-    def pilot_input_seen(self) -> None:
-        """Another ground station's pilot has the sticks (seen on a relayed link): ours stop, the task pauses."""
+    def pilot_input_seen(self, msg) -> None:
+        """MANUAL_CONTROL seen on a relayed link: if it is a pilot's input (is_pilot_input), ours stop and the task
+        pauses."""
+        if not self.is_pilot_input(msg):
+            return
         self._pilot_seen_at = self.clock.now()
         self._set_override(True)
 
@@ -590,10 +630,20 @@ class Link:
             self.clock.set_stepped(self.clock.now() + span / 1000.0)
 
     # ------------------------------------------------------------------ commands
+    def from_vehicle(self, m) -> bool:
+        """The message comes from the vehicle we fly (its autopilot component)."""
+        return (m.get_srcSystem(), m.get_srcComponent()) == (self.target_system, self.target_component)
+
+    def answer_to_us(self, m, kind: str) -> bool:
+        """An answer of `kind` from our vehicle addressed to us. Target fields of 0 are a wildcard: older firmware and
+        MAVLink 1 frames leave COMMAND_ACK's (an extension) unset."""
+        return (m.get_type() == kind and self.from_vehicle(m) and m.target_system in (0, self.sysid)
+                and m.target_component in (0, self.compid))
+
     def command(self, cmd: int, *params: float, timeout: float = 1.5, retries: int = 3) -> int:
         p = [float(x) for x in params] + [0.0] * (7 - len(params))
         msg = mavlink.MAVLink_command_long_message(self.target_system, self.target_component, cmd, 0, *p)
-        ack = self.request(msg, lambda m: m.get_type() == "COMMAND_ACK" and m.command == cmd, timeout, retries)
+        ack = self.request(msg, lambda m: self.answer_to_us(m, "COMMAND_ACK") and m.command == cmd, timeout, retries)
         if ack is None:
             raise LinkError(f"no COMMAND_ACK for command {cmd} after {retries} tries")
         return ack.result
@@ -621,7 +671,7 @@ class Link:
     def set_mode(self, name: str, timeout: float = 5.0) -> None:
         number = MODES[name]
         msg = mavlink.MAVLink_set_mode_message(self.target_system, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, number)
-        ack = self.request(msg, lambda m: m.get_type() == "COMMAND_ACK"
+        ack = self.request(msg, lambda m: self.answer_to_us(m, "COMMAND_ACK")
                            and m.command == mavlink.MAVLINK_MSG_ID_SET_MODE)
         if ack is None or ack.result != mavlink.MAV_RESULT_ACCEPTED:
             raise LinkError(f"mode change to {name} refused{self._last_text()}")
@@ -636,26 +686,54 @@ class Link:
         return self.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, us)
 
     # ------------------------------------------------------------------ parameters
+    def _param_value(self, m, name: str) -> bool:
+        """PARAM_VALUE has no target fields: matched on its source (our vehicle's autopilot) and param_id."""
+        return m.get_type() == "PARAM_VALUE" and self.from_vehicle(m) and m.param_id == name
+
     def get_param(self, name: str, timeout: float = 1.5, retries: int = 2) -> float | None:
         msg = mavlink.MAVLink_param_request_read_message(self.target_system, self.target_component, name.encode(), -1)
-        got = self.request(msg, lambda m: m.get_type() == "PARAM_VALUE" and m.param_id == name, timeout, retries)
+        got = self.request(msg, lambda m: self._param_value(m, name), timeout, retries)
         return None if got is None else float(got.param_value)
 
     def set_param(self, name: str, value: float, timeout: float = 1.5, retries: int = 3) -> float:
+        """Set a parameter; returns the value the vehicle holds. PARAM_VALUE has no request id and a set's answer
+        goes to every link, so the answer is a PARAM_VALUE of our value (as float32, as it travels); one of
+        another value (another ground station's set of the same parameter, or an old answer) is not taken for it.
+        If ours does not come while another value has (the vehicle kept its own), a re-read says what it holds."""
         msg = mavlink.MAVLink_param_set_message(self.target_system, self.target_component, name.encode(), value,
                                                 mavlink.MAV_PARAM_TYPE_REAL32)
-        got = self.request(msg, lambda m: m.get_type() == "PARAM_VALUE" and m.param_id == name, timeout, retries)
-        if got is None:
+        want = float32(value)
+        other: list[float] = []
+
+        def ours(m) -> bool:
+            if not self._param_value(m, name):
+                return False
+            if float32(m.param_value) == want:
+                return True
+            other.append(float(m.param_value))
+            return False
+
+        for _ in range(retries):
+            got = self.request(msg, ours, timeout, retries=1)
+            if got is not None:
+                return float(got.param_value)
+            if other:
+                break
+            self.clock.before_retry(self)
+        if not other:
             raise LinkError(f"parameter {name} not acknowledged")
-        return float(got.param_value)
+        held = self.get_param(name, timeout, retries)
+        if held is None:
+            raise LinkError(f"parameter {name}: answered {other[-1]:g}, not {value:g}, and could not be re-read")
+        return held
 
     # ------------------------------------------------------------------ missions
     def upload_mission(self, items: list[mavlink.MAVLink_mission_item_int_message], timeout: float = 10.0) -> None:
         """Send MISSION_COUNT and answer MISSION_REQUEST and MISSION_REQUEST_INT until MISSION_ACK."""
         pending: deque = deque()
 
-        def collect(m) -> bool:  # queue every request, never 'satisfy' the waiter
-            if m.get_type() in ("MISSION_REQUEST", "MISSION_REQUEST_INT", "MISSION_ACK"):
+        def collect(m) -> bool:  # queue every request to us, never 'satisfy' the waiter
+            if any(self.answer_to_us(m, kind) for kind in ("MISSION_REQUEST", "MISSION_REQUEST_INT", "MISSION_ACK")):
                 pending.append(m)
             return False
 
@@ -682,14 +760,14 @@ class Link:
 
     def download_mission(self, timeout: float = 1.5) -> list:
         cnt = self.request(mavlink.MAVLink_mission_request_list_message(self.target_system, self.target_component, 0),
-                           lambda m: m.get_type() == "MISSION_COUNT", timeout)
+                           lambda m: self.answer_to_us(m, "MISSION_COUNT"), timeout)
         if cnt is None:
             raise LinkError("no MISSION_COUNT")
         items = []
         for seq in range(cnt.count):
             it = self.request(mavlink.MAVLink_mission_request_int_message(self.target_system, self.target_component,
                                                                            seq, 0),
-                              lambda m, s=seq: m.get_type() == "MISSION_ITEM_INT" and m.seq == s, timeout)
+                              lambda m, s=seq: self.answer_to_us(m, "MISSION_ITEM_INT") and m.seq == s, timeout)
             if it is None:
                 raise LinkError(f"mission item {seq} not received")
             items.append(it)

@@ -43,6 +43,7 @@ import yaml
 
 from .geodesy import Origin
 from .geofence import Geofence
+from .identity import AUTOPILOTS, MAV_TYPES
 from .tasks import registry
 from .tasks.places import Source, Target, with_source
 from .tasks.registry import NUMBERS, POINTS, RECORDS, CheckEnv, TaskKind
@@ -62,12 +63,20 @@ class LinkLoss:
 
 
 @dataclass
+class PilotOverride:
+    hold: float = 3.0  # s of vehicle time with the pilot's sticks neutral (or silent) before the task resumes
+    timeout: float = 120.0  # s of vehicle time an override may last before `action`
+    action: str = "abort"  # abort (the safe stop: surface, disarm) | yield (murk ends, the vehicle stays the pilot's)
+
+
+@dataclass
 class Safety:
     geofence: Geofence = field(default_factory=Geofence)
     max_depth: float = 50.0
     max_duration: float = 3600.0
     min_battery: float = 0.0
     link_loss: LinkLoss = field(default_factory=LinkLoss)
+    pilot_override: PilotOverride = field(default_factory=PilotOverride)
 
 
 @dataclass
@@ -76,6 +85,8 @@ class VehicleSpec:
     sysid: int = 255
     compid: int = 191
     target_system: int = 1
+    type: str = "submarine"  # the MAV_TYPE the vehicle must heartbeat (autonomy/identity.py)
+    autopilot: str = "ardupilotmega"  # the MAV_AUTOPILOT it must heartbeat
 
 
 @dataclass
@@ -104,10 +115,12 @@ class Mission:
 # ----------------------------------------------------------------------- the schema
 TOP_KEYS = {"name": STR, "vehicle": dict, "safety": dict, "estimator": dict, "finish": STR, "params": dict,
             "tasks": list}
-VEHICLE_KEYS = {"connection": STR, "sysid": INT, "compid": INT, "target_system": INT}
-SAFETY_KEYS = {"geofence": dict, "max_depth": NUM, "max_duration": NUM, "min_battery": NUM, "link_loss": dict}
+VEHICLE_KEYS = {"connection": STR, "sysid": INT, "compid": INT, "target_system": INT, "type": STR, "autopilot": STR}
+SAFETY_KEYS = {"geofence": dict, "max_depth": NUM, "max_duration": NUM, "min_battery": NUM, "link_loss": dict,
+               "pilot_override": dict}
 GEOFENCE_KEYS = {"radius": NUM, "polygon": list}
 LINK_LOSS_KEYS = {"action": STR, "timeout": NUM}
+PILOT_OVERRIDE_KEYS = {"hold": NUM, "timeout": NUM, "action": STR}
 ESTIMATOR_KEYS = {"usbl_model": STR, "alpha_a": NUM, "alpha_x": NUM, "floor": NUM, "k": NUM, "constant_sigma": NUM,
                   "beacon": list, "processing_delay": NUM, "dvl_sigma": NUM, "heading_sigma_deg": NUM,
                   "depth_sigma": NUM, "converged_std": NUM, "initial_std": NUM, "gate": BOOL,
@@ -148,6 +161,11 @@ def load_mission(path: str, origin: Origin | None = None) -> Mission:
         for key in ("sysid", "compid", "target_system"):
             if key in v and not 1 <= v[key][0] <= 255:
                 ck.fail(v[key][1], f"vehicle.{key}", f"must be 1..255, got {v[key][0]}")
+        for key, names in (("type", MAV_TYPES), ("autopilot", AUTOPILOTS)):
+            if key in v and v[key][0] not in names:
+                near = difflib.get_close_matches(str(v[key][0])[:64], list(names), n=1)
+                ck.fail(v[key][1], f"vehicle.{key}", f"unknown {key} {shown(v[key][0])} "
+                        + (f"(did you mean '{near[0]}'?)" if near else "(pymavlink's enum names, lower case)"))
 
     safety = Safety()
     if "safety" in top:
@@ -182,6 +200,17 @@ def load_mission(path: str, origin: Origin | None = None) -> Mission:
             _positive(ck, ll, "timeout", "safety.link_loss")
             if "timeout" in ll:
                 safety.link_loss.timeout = ll["timeout"][0]
+        if "pilot_override" in s:
+            po = ck.mapping(s["pilot_override"][0], "safety.pilot_override", PILOT_OVERRIDE_KEYS)
+            if "action" in po:
+                if po["action"][0] not in ("abort", "yield"):
+                    ck.fail(po["action"][1], "safety.pilot_override.action",
+                            f"'{po['action'][0]}' is not an action (allowed: abort, yield)")
+                safety.pilot_override.action = po["action"][0]
+            for key in ("hold", "timeout"):
+                _positive(ck, po, key, "safety.pilot_override")
+                if key in po:
+                    setattr(safety.pilot_override, key, po[key][0])
 
     estimator: dict[str, Any] = {}
     if "estimator" in top:

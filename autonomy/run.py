@@ -27,10 +27,11 @@ from importlib import metadata
 
 from . import DISTRIBUTION, __version__
 from .connect_help import message as connection_message
-from .executor import KILLED, Executor
+from .executor import KILLED, REFUSED, YIELDED, Executor
 from .gcs_udp import GcsUdp, GcsUdpError
 from .gcs_udp import parse_endpoint as parse_gcs_endpoint
 from .geodesy import Origin
+from .keys import KeyError_, read_key
 from .link import Link, LinkError
 from .logs.live import LiveError, LiveView
 from .logs.live import parse_endpoint as parse_live_endpoint
@@ -69,6 +70,7 @@ class RunOptions:
     gcs_udp_commands: bool = False  # let that station's commands through to the vehicle
     origin: tuple[float, ...] | None = None  # lat, lon[, alt]: the EKF origin the targets are checked about
     save: str | None = None  # where the mission's one learner saves (instead of its save: under log_dir)
+    signing_key: str | None = None  # a key file (murk keys new): every frame murk sends is signed with it
 
 
 def _die_with_parent() -> None:
@@ -127,9 +129,12 @@ class SimReport:
         self.done.set()
 
 
-def launch_sim(seed: int, lockstep: bool, speedup: float, params: tuple[str, ...], origin: Origin | None = None
-               ) -> tuple[subprocess.Popen, int, SimErrors, SimReport]:
-    args = [sys.executable, "-m", "vehicle_sim", "--tcp", "127.0.0.1:0", "--out", "none", "--seed", str(seed)]
+def launch_sim(seed: int, lockstep: bool, speedup: float, params: tuple[str, ...], origin: Origin | None = None,
+               gcs_sysid: int = 255) -> tuple[subprocess.Popen, int, SimErrors, SimReport]:
+    """The embedded simulator, on loopback TCP only, obeying only our sysid (MAV_OPTIONS bit 0; a --sim-param
+    may turn it off again)."""
+    args = [sys.executable, "-m", "vehicle_sim", "--tcp", "127.0.0.1:0", "--out", "none", "--seed", str(seed),
+            "--param", "MAV_OPTIONS=1", "--param", f"MAV_GCS_SYSID={gcs_sysid}"]
     if origin is not None:
         args.append(f"--origin={origin.lat!r},{origin.lon!r},{origin.alt!r}")  # "=": a latitude may be negative
     args += ["--lockstep"] if lockstep else ["--speedup", str(speedup)]
@@ -203,6 +208,13 @@ def run_mission(opts: RunOptions, out=print, err=None) -> RunResult:
     except MissionError as exc:
         err(str(exc))
         return RunResult(2, str(exc))
+    key = None
+    if opts.signing_key:
+        try:
+            key = read_key(opts.signing_key)
+        except KeyError_ as exc:
+            err(f"murk run: {exc}")
+            return RunResult(2, str(exc))
     embedded = connection is None
     if not embedded and not is_loopback(connection) and not opts.yes:
         s = mission.safety
@@ -237,7 +249,7 @@ def run_mission(opts: RunOptions, out=print, err=None) -> RunResult:
     if embedded:
         try:
             sim, port, sim_errors, sim_report = launch_sim(opts.seed, lockstep, speedup, opts.sim_params,
-                                                           mission.origin)
+                                                           mission.origin, mission.vehicle.sysid)
         except LinkError as exc:
             err(f"murk run: {exc}")
             if live:
@@ -258,7 +270,8 @@ def run_mission(opts: RunOptions, out=print, err=None) -> RunResult:
     try:
         clock = LockstepTime() if lockstep else FreeTime()
         link = Link(connection, sysid=mission.vehicle.sysid, compid=mission.vehicle.compid, clock=clock,
-                    target_system=mission.vehicle.target_system, connect_timeout=opts.connect_timeout)
+                    target_system=mission.vehicle.target_system, connect_timeout=opts.connect_timeout,
+                    signing_key=key)
     except (LinkError, KeyboardInterrupt) as exc:  # the port would not open: nothing happened, so no log
         rec.close()
         os.remove(path)
@@ -324,7 +337,7 @@ def run_mission(opts: RunOptions, out=print, err=None) -> RunResult:
     for curve in _learning_curves(path):
         out(f"learning curve: {curve}")
     out(f"next: murk logs summary {path}")
-    if code != 0 and ex.outcome.startswith("aborted"):
+    if code != 0 and ex.outcome.startswith(("aborted", REFUSED, YIELDED)):
         err(f"murk run: {ex.outcome}")
     return RunResult(code, ex.outcome, path, ex.stats)
 

@@ -104,8 +104,10 @@ def writer_kind(conn) -> str | None:
 
 
 def _udp_state(conn) -> dict:
-    return {k: getattr(conn, k) for k in ("clients", "clients_last_alive", "destination_addr", "last_address",
-                                          "broadcast") if hasattr(conn, k)}
+    """A copy of where pymavlink's UDP connection sends (its peers): copied, so a later look sees what changed."""
+    return {k: (set(v) if isinstance(v, set) else dict(v) if isinstance(v, dict) else v)
+            for k, v in ((k, getattr(conn, k)) for k in ("clients", "clients_last_alive", "destination_addr",
+                                                          "last_address", "broadcast") if hasattr(conn, k))}
 
 
 def _send_record(sock: socket.socket, record: tuple, fds: list[int] | None = None) -> bool:
@@ -193,9 +195,8 @@ class KeepaliveProcess:
         if self.kind == "udp":
             state = _udp_state(conn)
             if state != self._udp:
-                self._udp = {k: (set(v) if isinstance(v, set) else dict(v) if isinstance(v, dict) else v)
-                             for k, v in state.items()}
-                self.push("udp", self._udp)
+                self._udp = state
+                self.push("udp", state)
 
     # ------------------------------------------------------------------ child -> parent
     def reports(self, timeout: float) -> list[tuple]:

@@ -126,7 +126,9 @@ def test_validating_a_mission_imports_neither_torch_nor_scipy():
 
 def test_no_code_outside_the_time_module_asks_for_the_time_mode():
     """Option parsing (cli, run) and the simulator launch may name lockstep; no other code reads the time mode, by
-    flag, isinstance or name (Link's default clock for a real vehicle is a FreeTime it never asks about)."""
+    flag, isinstance or name (Link's default clock for a real vehicle is a FreeTime it never asks about). Choosing
+    the mode for a run, as `murk run --lockstep` does, is option setting: `RunOptions(lockstep=...)` anywhere (the
+    vehicle experiments fly lockstep runs)."""
     import ast
 
     allowed = {"autonomy/vehicle_time.py", "autonomy/cli.py", "autonomy/run.py"}
@@ -135,7 +137,12 @@ def test_no_code_outside_the_time_module_asks_for_the_time_mode():
         rel = os.path.relpath(path, ROOT)
         if rel in allowed:
             continue
-        for node in ast.walk(ast.parse(open(path).read())):
+        tree = ast.parse(open(path).read())
+        chosen = {id(k) for call in ast.walk(tree) if isinstance(call, ast.Call)
+                  and getattr(call.func, "id", "") == "RunOptions" for k in call.keywords}
+        for node in ast.walk(tree):
+            if id(node) in chosen:
+                continue
             named = (node.attr if isinstance(node, ast.Attribute) else node.id if isinstance(node, ast.Name)
                      else node.arg if isinstance(node, ast.arg | ast.keyword) else None)
             if named in ("lockstep", "LockstepTime") or (

@@ -19,8 +19,12 @@ from autonomy.logs.plots import depth_plot, error_plot, plot_all, top_view
 from autonomy.logs.read import LogError, open_log
 from autonomy.logs.summary import summarize
 
+# survey speed, as missions/demo.yaml: at ArduSub's default WPNAV_SPEED (500 cm/s) the flight lasts 17 s of vehicle
+# time, a few wall seconds in lockstep: two 10 s ellipses, and the first chunk (flushed each wall second) ends past
+# 30% of the file
 MISSION = """
 name: logtest
+params: {WPNAV_SPEED: 50}
 safety: {geofence: {radius: 80}}
 tasks:
   - {kind: goto, n: 6, e: 2, depth: 2, tolerance: 1.0}

@@ -69,6 +69,7 @@ SERIAL = (
     "test_sweep_ray.py::",
     "test_keepalive_load.py::",  # the demo at 20x under a 2-core burner: load is what it measures
     "test_kill_external.py::",  # free-running at 5x: the vehicle's failsafe timing after a kill -9
+    "test_udp_flight.py::",  # free-running at 5x over UDP (lockstep cannot start over UDP)
 )
 # The genuinely slow tests (measured: more than ~10 s of wall time each on the 2-core development machine; the
 # numbers are in docs/benchmarks.md). `make test-fast` leaves them out; a test can also mark itself.

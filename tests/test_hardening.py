@@ -132,7 +132,9 @@ def test_huge_finite_dvl_deltas_are_refused_and_time_usec_max_is_not_a_time(tmp_
             return [repack(msg, time_usec=2 ** 64 - 1)]
         return [f]
 
-    proc, log, disarmed = fly_through(tmp_path, rewrite)
+    # a 30 s hold: at ArduSub's WPNAV_SPEED (5 m/s) the 5 m goto takes seconds, and the flight must still carry
+    # enough DVL frames (every 25th rewritten) for five of each
+    proc, log, disarmed = fly_through(tmp_path, rewrite, MISSION.replace("duration: 10", "duration: 30"))
     assert proc.returncode == 0, proc.stdout + proc.stderr
     topics = assert_safe(proc, log, disarmed)
     detail = finished_detail(topics)

@@ -15,6 +15,9 @@ from simclient import SimProcess
 
 from autonomy.mission import load_mission
 from autonomy.tasks.places import legs
+from vehicle_sim.params import SPECS
+
+WP_SPD, WP_RADIUS = SPECS["WP_SPD"].default, SPECS["WP_RADIUS_M"].default  # ArduSub's 500 cm/s and 200 cm
 
 PLAN = os.path.join(MISSIONS, "lake_survey.plan")
 MISSION = os.path.join(MISSIONS, "lake_survey.yaml")
@@ -67,7 +70,7 @@ def test_the_lake_plan_flies_as_planned(tmp_path, via):
         start = {k: change[k - 1] if k else steps[0][0] for k in range(len(planned))}
         hold = (arrived[LOITER_LEG], change[LOITER_LEG])
         speeds = [d["detail"] for _, d in topics["/mission/events"] if d["event"] == "speed"]
-        assert [s["speed"] for s in speeds] == [0.3, 0.7, 0.5] and speeds[-1]["restored"]  # WPNAV_SPEED again
+        assert [s["speed"] for s in speeds] == [0.3, 0.7, WP_SPD] and speeds[-1]["restored"]  # WPNAV_SPEED again
     else:
         reached = {d["seq"]: t for t, d in topics["/mavlink/1/1/MISSION_ITEM_REACHED"]}
         seq = [1, 3, 4, 6, 7]  # auto_layout: home 0, wp, speed, wp, loiter, speed, wp, wp
@@ -78,8 +81,11 @@ def test_the_lake_plan_flies_as_planned(tmp_path, via):
     for k, leg in enumerate(planned):  # each waypoint reached at its own depth (frames 0 and 3 alike)
         depth = _truth_at(track, arrived[k])[3]
         assert abs(depth - leg.depth) <= 1.0, (k, depth, leg)
-    spread, centre, depth = _spread(track, *hold)  # held: within the acceptance radius (1 m) and a little
-    assert hold[1] - hold[0] >= 14.0 and spread <= 1.5 and abs(depth - 5.0) <= 1.0, (hold, spread, depth)
+    # held: within the acceptance radius and a little: murk's tolerance (1 m) by GUIDED, the vehicle's WPNAV_RADIUS
+    # (ArduSub's 2 m) in AUTO, where the 15 s start on entering it and the simulator (no s-curve target) still closes
+    radius = 1.0 if via == "guided" else WP_RADIUS
+    spread, centre, depth = _spread(track, *hold)
+    assert hold[1] - hold[0] >= 14.0 and spread <= radius + 0.5 and abs(depth - 5.0) <= 1.0, (hold, spread, depth)
     if via == "guided":  # GUIDED closes on our estimate: the loiter is where the plan put it
         assert math.hypot(centre[0] - planned[LOITER_LEG].n, centre[1] - planned[LOITER_LEG].e) <= 1.5, centre
     slow = _speed(track, start[SLOW_LEG] + 5, arrived[SLOW_LEG] - 5)

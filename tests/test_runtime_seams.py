@@ -31,7 +31,9 @@ def test_sigint_mid_mission_stops_safely_at_the_tick_rate(tmp_path):
         if "[1/5 goto]" in line:
             break
     time.sleep(4.0)  # diving
+    assert proc.poll() is None, f"the run ended before the signal: {proc.stderr.read()}"
     cpu0, wall0 = sum(me.cpu_times()[:2]), time.monotonic()
+    cpu1, wall1 = cpu0, wall0
     proc.send_signal(signal.SIGINT)
     try:
         while proc.poll() is None:

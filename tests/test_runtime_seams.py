@@ -28,11 +28,13 @@ def test_sigint_mid_mission_stops_safely_at_the_tick_rate(tmp_path):
                              "--log-dir", str(tmp_path)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     me = psutil.Process(proc.pid)
     for line in proc.stdout:  # progress lines come every 10 ticks once the first task flies
-        if "[1/5 goto]" in line:
+        if "task 1/5 goto" in line:
             break
+    cpu_fly, wall_fly = sum(me.cpu_times()[:2]), time.monotonic()
     time.sleep(4.0)  # diving
     assert proc.poll() is None, f"the run ended before the signal: {proc.stderr.read()}"
     cpu0, wall0 = sum(me.cpu_times()[:2]), time.monotonic()
+    flying = (cpu0 - cpu_fly) / (wall0 - wall_fly)  # what flying costs (receive, filter, recorder threads)
     cpu1, wall1 = cpu0, wall0
     proc.send_signal(signal.SIGINT)
     try:
@@ -45,7 +47,8 @@ def test_sigint_mid_mission_stops_safely_at_the_tick_rate(tmp_path):
     stop_wall = wall1 - wall0
     assert proc.returncode == 130, proc.stderr.read()
     assert stop_wall > 1.0  # it did wait for the vehicle to come up
-    assert (cpu1 - cpu0) / stop_wall < 0.5, (cpu1 - cpu0, stop_wall)  # not spinning through the surfacing wait
+    # not spinning through the surfacing wait: a loop that never sleeps adds a whole core to what flying costs
+    assert (cpu1 - cpu0) / stop_wall < flying + 0.5, (cpu1 - cpu0, stop_wall, flying)
     topics = read_all(glob.glob(str(tmp_path / "*.mcap"))[0])
     ev = events(topics)
     assert ev[-3:] == ["finish", "disarmed", "finished"]

@@ -51,6 +51,7 @@ from .kernels import SEKernel
 from .persistence import load_npz, save_npz
 
 JITTER = 1e-8
+JITTER_TRIES = 6  # a factor that fails gets JITTER x 10^k of its scale added, k = 1 .. JITTER_TRIES - 1
 LOG_VAR_MIN, LOG_VAR_MAX = math.log(1e-6), math.log(1e6)
 EM_TOL, EM_MAX_ITER = 1e-2, 20  # murk's fast rule (max-norm)
 SEED_EM_TOL, SEED_EM_MAX_ITER = 1e-4, 1000  # the seed's (section 6.4, Euclidean)
@@ -61,6 +62,18 @@ SEED_EM_TOL, SEED_EM_MAX_ITER = 1e-4, 1000  # the seed's (section 6.4, Euclidean
 NOISE_GP_STD = 1.0
 BOUNDS = (-8.0, 8.0)
 
+
+
+def cholesky_jittered(C: np.ndarray, scale: float) -> np.ndarray:
+    """Lower Cholesky factor of C; where rounding leaves C not positive definite (near-duplicate inputs with little
+    noise: a vehicle at rest), add JITTER x scale x 10^k to the diagonal, k = 1, 2, ... (JITTER_TRIES in all)."""
+    eye = np.eye(len(C))
+    for k in range(JITTER_TRIES - 1):
+        try:
+            return np.linalg.cholesky(C if k == 0 else C + (JITTER * scale * 10.0 ** k) * eye)
+        except np.linalg.LinAlgError:
+            continue
+    return np.linalg.cholesky(C + (JITTER * scale * 10.0 ** (JITTER_TRIES - 1)) * eye)  # raises if still not PD
 
 def _inverse_weights(L: np.ndarray) -> np.ndarray:
     """A lower-triangular V with sum(V * M) = sum(K^-1 * M) for every symmetric M, from K's lower Cholesky factor
@@ -301,7 +314,8 @@ class GPTransitionModel:
         self._chol, self._alpha = [], []
         for i in range(self.n_out):
             kf = self.kernel(self.f_params[i])
-            cf = cho_factor(self.noise.train_cov(self, i, kf(self.X, self.X), kf.signal_var), lower=True)
+            cf = (cholesky_jittered(self.noise.train_cov(self, i, kf(self.X, self.X), kf.signal_var),
+                                    kf.signal_var), True)
             self._chol.append(cf)
             self._alpha.append(cho_solve(cf, self.Y[:, i]))
 
@@ -466,7 +480,7 @@ class LearnedNoise(NoiseModel):
             nvec = noise + jitter
             C = Kf.copy()
             C[diag, diag] += nvec
-            L = np.linalg.cholesky(C)
+            L = cholesky_jittered(C, kf.signal_var)
             # with C = K_f + N: K_f C^-1 y = y - N C^-1 y and diag(K_f C^-1 K_f) = diag(K_f) - N + N^2 diag(C^-1),
             # so the predictive mean and variance (6.1, 6.2) at the training inputs need no n x n solve
             mean = y - nvec * cho_solve((L, True), y)

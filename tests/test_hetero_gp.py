@@ -147,3 +147,17 @@ def test_model_rollouts_and_a_policy_step():
         pg.update(returns, rng)
     after = returns(np.repeat(pg.theta[None], 200, 0), rng).mean()
     assert pg.theta[0] > 0.2 and after > before
+
+
+def test_a_factor_that_rounding_breaks_gets_jitter_and_an_intact_one_none():
+    # thirty copies of one input (a vehicle at rest): K is rank one, and rounding makes it not positive definite
+    from learning.hetero_gp import JITTER, cholesky_jittered
+
+    X = np.zeros((30, 1))
+    K = np.exp(-0.5 * (X - X.T) ** 2)
+    with pytest.raises(np.linalg.LinAlgError):
+        np.linalg.cholesky(K)
+    L = cholesky_jittered(K, 1.0)
+    assert np.abs(L @ L.T - K).max() < 1e3 * JITTER
+    A = K + np.eye(30)  # positive definite: factored as it is
+    assert np.array_equal(cholesky_jittered(A, 1.0), np.linalg.cholesky(A))

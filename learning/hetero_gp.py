@@ -314,8 +314,11 @@ class GPTransitionModel:
         self._chol, self._alpha = [], []
         for i in range(self.n_out):
             kf = self.kernel(self.f_params[i])
-            cf = (cholesky_jittered(self.noise.train_cov(self, i, kf(self.X, self.X), kf.signal_var),
-                                    kf.signal_var), True)
+            C = self.noise.train_cov(self, i, kf(self.X, self.X), kf.signal_var)
+            try:
+                cf = cho_factor(C, lower=True)
+            except np.linalg.LinAlgError:  # rounding broke it: the jittered factor
+                cf = (cholesky_jittered(C, kf.signal_var), True)
             self._chol.append(cf)
             self._alpha.append(cho_solve(cf, self.Y[:, i]))
 

@@ -53,8 +53,10 @@ class MissionError(ValueError):
 def read_text(path: str, limit: int, what: str) -> str:
     """The whole of a regular UTF-8 file of at most `limit` bytes, else MissionError (one line)."""
     def refused(why: str, line: int | None = None) -> MissionError:
-        return MissionError(path, line, "", why, "read")
+        return MissionError(path.replace("\0", "\\0"), line, "", why, "read")
 
+    if "\0" in path:  # no file can have that name (os.open would raise ValueError)
+        raise refused(f"a {what} file name cannot hold a NUL byte")
     try:
         fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))  # a pipe must not block the open
     except FileNotFoundError:

@@ -114,6 +114,13 @@ def test_a_hostile_plan_is_one_line(tmp_path, name):
     assert _one_line(str(tmp_path / "m.yaml"), fragment).startswith(str(plan))
 
 
+def test_a_plan_name_with_a_nul_byte_is_one_line(tmp_path):
+    # the long reliability run's 10^5 mutants found it: os.open raised ValueError on the name (a traceback)
+    path = tmp_path / "m.yaml"
+    path.write_text(PLAN_MISSION.replace("p.plan", '"p\\0.plan"'))
+    assert "p\\0.plan: a plan file name cannot hold a NUL byte" in _one_line(str(path), "NUL byte")
+
+
 def test_a_mission_that_is_not_a_file_is_one_line(tmp_path):
     (tmp_path / "d.yaml").mkdir()
     _one_line(str(tmp_path / "d.yaml"), "is a directory, not a mission file")

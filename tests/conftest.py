@@ -55,7 +55,7 @@ def sim_client():
 # Tests that run alone after the rest in `make test` (the parallel workers would disturb them): free-running
 # timing, wall-clock counts, load, a Ray cluster. A test can also say so itself with @pytest.mark.serial.
 SERIAL = (
-    "test_executor_e2e.py::test_demo_free_running_at_speedup_20",
+    "test_executor_e2e.py::test_demo_free_running_at_speedup_10",
     "test_executor_e2e.py::test_kill_9_leaves_a_readable_log_and_no_simulator",
     "test_link_estimator.py::test_vehicle_clock_extrapolates_and_detects_a_reboot",
     "test_link_estimator.py::test_heartbeats_and_manual_control_keep_going_and_a_pilot_pauses_ours",

@@ -22,8 +22,11 @@ RATES = {"SYS_STATUS": 2, "GPS_RAW_INT": 2, "RC_CHANNELS": 2, "SERVO_OUTPUT_RAW"
          "BATTERY_STATUS": 3, "SIM_STATE": 10, "SIMSTATE": 10, "HEARTBEAT": 1}
 
 
-def test_demo_free_running_at_speedup_20(tmp_path):
-    proc, log = murk_run(DEMO, tmp_path, "--speedup", "20")
+def test_demo_free_running_at_speedup_10(tmp_path):
+    # 10x, not 20x: at 20x the executor's navigation feed takes 38-53 ms of each 50 ms tick even on a quiet 2-core
+    # machine (profiled), so the flight's outcome measured the machine; the 20x tick timing is a benchmark's goal
+    # (benchmarks/executor_tick.py), not this test's
+    proc, log = murk_run(DEMO, tmp_path, "--speedup", "10")
     assert proc.returncode == 0, proc.stderr
     assert "completed" in proc.stdout and log in proc.stdout
     topics = read_all(log)

@@ -61,7 +61,7 @@ SERIAL = (
     "test_link_estimator.py::test_heartbeats_and_manual_control_keep_going_and_a_pilot_pauses_ours",
     "test_sim_robustness.py::test_free_running_speedup_10",
     "test_sim_robustness.py::test_garbage_and_hostile_frames_on_tcp_and_udp",
-    "test_learn_hetero_pg_task.py::test_free_running_at_20x_one_update_misses_no_deadlines",
+    "test_learn_hetero_pg_task.py::test_free_running_at_10x_one_update_misses_no_deadlines",
     "test_learn_spgp_task.py::test_free_running_rings_with_fits_has_at_most_one_percent_deadline_misses",
     "test_runtime_seams.py::test_sigint_mid_mission_stops_safely_at_the_tick_rate",
     "test_runtime_seams.py::test_a_failing_keepalive_is_logged_and_the_mission_goes_on",

@@ -25,8 +25,8 @@ ROOT = os.path.dirname(os.path.dirname(__file__))
 
 
 @pytest.mark.xfail(reason="open since the 2026-12-16 merges: on a quiet machine the stop phase cost 0.63 CPU per "
-                   "wall s against 0.09 while diving (the bound is +0.5); not yet found whether the finish path polls too "
-                   "often or the new telemetry costs it; the closing note of 2026-12-16", strict=False)
+                   "wall s against 0.09 while diving (the bound is +0.5); not yet found whether the finish path "
+                   "polls too often or the new telemetry costs it; the closing note of 2026-12-16", strict=False)
 def test_sigint_mid_mission_stops_safely_at_the_tick_rate(tmp_path):
     proc = subprocess.Popen([MURK, "run", os.path.join(ROOT, "missions", "demo.yaml"), "--speedup", "2",
                              "--log-dir", str(tmp_path)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)

@@ -545,8 +545,10 @@ class Executor:
                 if self._paused:
                     self._paused = False
                     self._expected_mode = None
+                    released = self.link.override_released_at  # the link's instant; this tick comes after it
                     self.event("pilot_released", task=task.kind, after_s=obs.t - self._override_since,
-                               hold_s=self.m.safety.pilot_override.hold)
+                               hold_s=self.m.safety.pilot_override.hold,
+                               released_at=round(released if released is not None else obs.t, 3))
                 for kind, data in self._vehicle_events:
                     task.on_event(kind, data)
                 self._vehicle_events.clear()

@@ -188,6 +188,7 @@ class Link:
         self._override = False
         self._manual_axes = NEUTRAL_STICKS  # x, y, z, r
         self._pilot_seen_at = -math.inf
+        self.override_released_at: float | None = None  # vehicle s at which the last override's hold ran out
         self.pilot_hold_s = PILOT_RELEASE_S  # set before start(): the keepalive process inherits it
         self._ka_child: KeepaliveProcess | None = None  # the keepalive process, while it runs
         self._ka_parser = mavlink.MAVLink(None)  # decodes what the keepalive process reports it sent
@@ -522,6 +523,7 @@ class Link:
     def pilot_override(self) -> bool:
         """Another ground station's pilot has the sticks (until pilot_hold_s of vehicle time without their input)."""
         if self._override and self.clock.now() - self._pilot_seen_at > self.pilot_hold_s:
+            self.override_released_at = self._pilot_seen_at + self.pilot_hold_s  # murk's sticks resume from here
             self._set_override(False)
         return self._override
 

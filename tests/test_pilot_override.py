@@ -16,6 +16,8 @@ from mavhub import MavHub
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from simclient import SimProcess
 
+from autonomy.executor import TICK_S
+
 NEUTRAL = (0, 0, 500, 0)
 PUSH = (300, 0, 500, 0)
 PILOT_HZ = 10  # of vehicle time
@@ -127,7 +129,9 @@ tasks:
     assert proc.returncode == 0, proc.stdout + proc.stderr
     names = [e for _, e, _ in evs]
     assert names.count("pilot_override") == 1 and names.count("pilot_released") == 1, names
-    (t_on,), (t_off,) = when(evs, "pilot_override"), when(evs, "pilot_released")
+    (t_on,), (t_logged,) = when(evs, "pilot_override"), when(evs, "pilot_released")
+    t_off = next(d for _, e, d in evs if e == "pilot_released")["released_at"]  # when the link gave murk the sticks
+    assert t_off <= t_logged <= t_off + TICK_S + 0.01  # the executor's next tick logs it
     pushes = [t for t, axes in pilot.sent if axes == PUSH]
     neutral_before = [t for t, axes in pilot.sent if axes == NEUTRAL and t < pushes[0]]
     assert len(neutral_before) >= 4 * PILOT_HZ and min(when(evs, "task_start")) < pushes[0]  # streamed, no pause

@@ -36,6 +36,7 @@ from .tasks.api import NEUTRAL_STICKS  # noqa: E402
 from .vehicle_time import ClockEvent, FreeTime, VehicleTime  # noqa: E402
 
 HEARTBEAT_HZ = 1.0
+LOCKSTEP_SUB_STEP_MS = 250.0  # vehicle ms of one lockstep step: heartbeats and sticks go out between steps
 OTHER_VEHICLE_WAIT_S = 3.0  # wall s another vehicle may heartbeat before its heartbeat is the answer (1 Hz)
 PILOT_RELEASE_S = 3.0  # vehicle s of the other pilot's sticks neutral (or silent) before we take them back (default)
 PILOT_DEADBAND = 50  # MANUAL_CONTROL units (of 1000) about neutral that are no pilot input: a QGC stream at rest
@@ -613,7 +614,7 @@ class Link:
                         and m.result_param2 == seq, timeout=10.0, retries=3, advance=False) is None:
             raise LinkError("the simulator did not acknowledge a lockstep sync")
 
-    def step(self, ms: float, sub_ms: float = 250.0) -> None:
+    def step(self, ms: float, sub_ms: float = LOCKSTEP_SUB_STEP_MS) -> None:
         """Lockstep: advance the vehicle clock by ms, keeping heartbeats and sticks going every sub_ms."""
         done = 0.0
         while done < ms - 1e-9:

@@ -17,6 +17,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from simclient import SimProcess
 
 from autonomy.executor import TICK_S
+from autonomy.link import LOCKSTEP_SUB_STEP_MS
 
 NEUTRAL = (0, 0, 500, 0)
 PUSH = (300, 0, 500, 0)
@@ -135,7 +136,10 @@ tasks:
     pushes = [t for t, axes in pilot.sent if axes == PUSH]
     neutral_before = [t for t, axes in pilot.sent if axes == NEUTRAL and t < pushes[0]]
     assert len(neutral_before) >= 4 * PILOT_HZ and min(when(evs, "task_start")) < pushes[0]  # streamed, no pause
-    assert pushes[0] <= t_on <= pushes[0] + 2 and t_off >= pushes[-1] + HOLD
+    # murk stamps a pilot's frame with its clock, the last acknowledged step: the pilot, which reads the vehicle's
+    # stamps as they come, may be up to one step ahead of it
+    step_s = LOCKSTEP_SUB_STEP_MS / 1000.0
+    assert pushes[0] - step_s <= t_on <= pushes[0] + 2 and t_off >= pushes[-1] + HOLD - step_s
     assert t_off <= pushes[-1] + HOLD + 2
     during = [t for t in ours if t_on + 0.5 < t < t_off - 0.5]
     assert during == [], during[:5]  # murk's own sticks stop while the pilot has them

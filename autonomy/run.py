@@ -334,7 +334,7 @@ def run_mission(opts: RunOptions, out=print, err=None) -> RunResult:
         if line:
             out(f"{task.kind}: {line}")
     out(f"log: {path}")
-    for curve in _learning_curves(path):
+    for curve in _learning_curves(path, rec.topics):
         out(f"learning curve: {curve}")
     out(f"next: murk logs summary {path}")
     if code != 0 and ex.outcome.startswith(("aborted", REFUSED, YIELDED)):
@@ -342,16 +342,17 @@ def run_mission(opts: RunOptions, out=print, err=None) -> RunResult:
     return RunResult(code, ex.outcome, path, ex.stats)
 
 
-def _learning_curves(path: str) -> list[str]:
-    """The learning-curve PNGs beside the log, for tasks that logged episodes (autonomy/logs/plots.py)."""
+def _learning_curves(path: str, topics: frozenset[str]) -> list[str]:
+    """The learning-curve PNGs beside the log, for tasks that logged episodes (autonomy/logs/plots.py). The
+    reader and matplotlib (seconds of CPU to import) are loaded only for a run that has curves to draw."""
+    if not any(t.endswith("/episode") and t.startswith("/learning/") for t in topics):
+        return []
     from .logs.plots import write_learning_curves
     from .logs.read import LogError, open_log
 
     try:
         log = open_log(path)
     except LogError:
-        return []
-    if not any(t.endswith("/episode") and t.startswith("/learning/") for t in log.topics):
         return []
     stem = os.path.splitext(os.path.basename(path))[0]
     return write_learning_curves(log, os.path.dirname(path) or ".", stem)

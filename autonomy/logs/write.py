@@ -95,6 +95,11 @@ class Recorder:
             now = time.time_ns()
             self._w.add_attachment(now, now, name, "text/yaml", data)
 
+    @property
+    def topics(self) -> frozenset[str]:
+        """The topics written so far."""
+        return frozenset(topic for topic, _ in self._channels)
+
     def log_time_ns(self, vehicle_time: float) -> int:
         """Vehicle time -> MCAP log time. An impossible time (non-finite, beyond MAX_VEHICLE_S) never reaches the
         writer: the last good one stands in, and it is counted."""

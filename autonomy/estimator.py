@@ -12,6 +12,11 @@ range / 1500 m/s + a processing delay before it arrives: the filter keeps HISTOR
 state after each, rewinds to the fix's own time, applies it there and replays what came after (filterpy has no
 such buffer). With neither DVL nor USBL (a real ArduSub without them) it fuses LOCAL_POSITION_NED instead.
 
+filterpy's ExtendedKalmanFilter holds the state and covariance and makes the nonlinear prediction; every
+measurement is linear in the state, so the updates are the Kalman update itself (Joseph form, the gain from a
+Cholesky solve, a scalar form for heading and depth): filterpy's general update to rounding (tests), at about half
+the cost, which a free-running tick at speed-up 20 needs (it shares one interpreter with the receive thread).
+
 What the filter does not model of the simulator's DVL errors: the scale-factor error (0.4% at the defaults, up to
 2 mm/s at 0.5 m/s) enters as white velocity noise, and the compass noise as white heading noise.
 """
@@ -24,6 +29,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
+import scipy.linalg
 from filterpy.kalman import ExtendedKalmanFilter
 
 from learning.angles import wrap
@@ -34,6 +40,9 @@ CHI2_3DOF_999 = 16.27  # 99.9% gate for a 3-D fix
 MAX_EXPONENT = 50.0  # eq. 6.11 at 5e21 times alpha_a: far beyond any real fix, and finite
 N_STATE = 9
 IN, IE, ID, IPSI, IU, IV, IW, IBU, IBV = range(N_STATE)
+DVL_ROWS = np.zeros((3, N_STATE))  # the DVL measures (u + b_u, v + b_v, w)
+DVL_ROWS[0, IU] = DVL_ROWS[0, IBU] = DVL_ROWS[1, IV] = DVL_ROWS[1, IBV] = DVL_ROWS[2, IW] = 1.0
+POSITION_ROWS = np.eye(3, N_STATE)  # a USBL fix or LOCAL_POSITION_NED measures (n, e, d)
 
 
 @dataclass
@@ -172,30 +181,18 @@ class Estimator:
     def _update(self, m: Measurement) -> None:
         self._predict_to(m.t)
         f, cfg = self.ekf, self.cfg
-        R = np.diag(m.sigma ** 2)
         if m.kind == "dvl":
-            H = np.zeros((3, N_STATE))
-            H[0, IU] = H[0, IBU] = 1.0
-            H[1, IV] = H[1, IBV] = 1.0
-            H[2, IW] = 1.0
-            f.update(m.z.reshape(3, 1), lambda x: H, lambda x: H @ x, R)
+            self._linear_update(DVL_ROWS, m.z, m.sigma)
             self.stats.dvl_used += 1
         elif m.kind == "heading":
-            H = np.zeros((1, N_STATE))
-            H[0, IPSI] = 1.0
-            f.update(m.z.reshape(1, 1), lambda x: H, lambda x: H @ x, R,
-                     residual=lambda a, b: np.array([[wrap(a[0, 0] - b[0, 0])]]))
+            self._scalar_update(IPSI, wrap(float(m.z[0]) - f.x[IPSI, 0]), float(m.sigma[0]))
             f.x[IPSI, 0] = wrap(f.x[IPSI, 0])
         elif m.kind == "depth":
-            H = np.zeros((1, N_STATE))
-            H[0, ID] = 1.0
-            f.update(m.z.reshape(1, 1), lambda x: H, lambda x: H @ x, R)
+            self._scalar_update(ID, float(m.z[0]) - f.x[ID, 0], float(m.sigma[0]))
         elif m.kind in ("usbl", "local"):
-            H = np.zeros((3, N_STATE))
-            H[0, IN] = H[1, IE] = H[2, ID] = 1.0
-            y = m.z.reshape(3, 1) - H @ f.x
-            S = H @ f.P @ H.T + R
-            nis = float((y.T @ np.linalg.solve(S, y))[0, 0])
+            y = m.z - f.x[:3, 0]
+            S = f.P[:3, :3] + np.diag(m.sigma ** 2)
+            nis = float(y @ np.linalg.solve(S, y))
             if m.kind == "usbl":
                 if cfg.gate and self._positioned and nis > CHI2_3DOF_999:
                     self.stats.usbl_gated += 1
@@ -204,10 +201,35 @@ class Estimator:
                 self.stats.usbl_used += 1
             else:
                 self.stats.fallback_used += 1
-            f.update(m.z.reshape(3, 1), lambda x: H, lambda x: H @ x, R)
+            self._linear_update(POSITION_ROWS, m.z, m.sigma)
             if self.position_std() < cfg.converged_std:
                 self._positioned = True
         f.P = 0.5 * (f.P + f.P.T)
+
+    def _scalar_update(self, i: int, innovation: float, sigma: float) -> None:
+        """The Kalman update for a measurement of state component i alone (heading, depth), in Joseph form:
+        a few 9-vectors instead of filterpy's general matrix update (a tenth of the cost; issue 20's tick)."""
+        f = self.ekf
+        x, P = f.x[:, 0], f.P
+        r = sigma * sigma
+        pht = P[:, i].copy()
+        k = pht / (pht[i] + r)
+        x += k * innovation
+        a = P - np.outer(k, pht)  # (I - k h) P
+        f.P = a - np.outer(a[:, i], k) + r * np.outer(k, k)  # (I - k h) P (I - k h)^T + k r k^T
+
+    def _linear_update(self, H: np.ndarray, z: np.ndarray, sigma: np.ndarray) -> None:
+        """The Kalman update for z = H x + noise (std `sigma` per component; every measurement here is linear in
+        the state), Joseph form, the gain from a Cholesky solve of the innovation covariance (not its inverse)."""
+        f = self.ekf
+        x, P = f.x[:, 0], f.P
+        R = np.diag(sigma * sigma)
+        pht = P @ H.T
+        S = H @ pht + R
+        K = scipy.linalg.cho_solve(scipy.linalg.cho_factor(S), pht.T).T
+        x += K @ (z - H @ x)
+        a = np.eye(N_STATE) - K @ H
+        f.P = a @ P @ a.T + K @ R @ K.T
 
     def add(self, m: Measurement) -> None:
         """Feed one measurement; one older than the newest is applied at its own time and the rest replayed."""

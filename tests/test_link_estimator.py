@@ -193,3 +193,34 @@ def test_non_loopback_vehicle_asks_first_and_sends_nothing_without_yes(tmp_path)
     assert proc.returncode == 1
     assert "ARM the vehicle" in proc.stdout and "Proceed?" in proc.stdout
     assert "not confirmed: nothing was sent" in proc.stderr
+
+
+@pytest.mark.parametrize("kind", ["dvl", "heading", "depth", "usbl"])
+def test_the_filters_update_is_filterpys_ekf_update(kind):
+    """The estimator's own linear updates (scalar and Cholesky, Joseph form) against filterpy's general EKF update
+    on the same state, covariance and measurement: equal to rounding, over 50 random draws each."""
+    from filterpy.kalman import ExtendedKalmanFilter
+
+    from autonomy.estimator import DVL_ROWS, ID, IPSI, N_STATE, POSITION_ROWS
+    from learning.angles import wrap
+
+    rows = {"dvl": DVL_ROWS, "usbl": POSITION_ROWS, "heading": np.eye(1, N_STATE, IPSI),
+            "depth": np.eye(1, N_STATE, ID)}[kind]
+    rng = np.random.default_rng(7)
+    for _ in range(50):
+        est = Estimator(EstimatorConfig(gate=False))
+        a = rng.normal(size=(N_STATE, N_STATE))
+        x, P = rng.normal(size=(N_STATE, 1)), a @ a.T + 0.1 * np.eye(N_STATE)
+        x[IPSI, 0] = wrap(x[IPSI, 0])
+        z = rows @ x[:, 0] + rng.normal(scale=0.5, size=rows.shape[0])
+        sigma = rng.uniform(0.05, 1.0, size=rows.shape[0])
+        est.ekf.x, est.ekf.P, est.t = x.copy(), P.copy(), 1.0
+        est._update(Measurement(1.0, kind, z, sigma))
+        ref = ExtendedKalmanFilter(dim_x=N_STATE, dim_z=rows.shape[0])
+        ref.x, ref.P = x.copy(), P.copy()
+        residual = (lambda u, v: np.array([[wrap(u[0, 0] - v[0, 0])]])) if kind == "heading" else np.subtract
+        ref.update(z.reshape(-1, 1), lambda s: rows, lambda s: rows @ s, np.diag(sigma ** 2), residual=residual)
+        if kind == "heading":
+            ref.x[IPSI, 0] = wrap(ref.x[IPSI, 0])
+        np.testing.assert_allclose(est.ekf.x, ref.x, rtol=1e-9, atol=1e-10)
+        np.testing.assert_allclose(est.ekf.P, 0.5 * (ref.P + ref.P.T), rtol=1e-9, atol=1e-10)

@@ -11,9 +11,11 @@ BURN_S = 400.0  # wall s the burner runs at most (the run takes about a minute o
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason="open since the 2026-12-16 merges: the executor's tick regressed 7x (executor_tick p50 32 ms "
-                   "vs 4.4 ms), so at 20x under a 2-core burner the demo can run out of max_duration and murk's logged "
-                   "gap grows (vehicle gap 0.56 s, logged 2.47 s); the closing note of 2026-12-16", strict=False)
+@pytest.mark.xfail(reason="open: the keepalive holds (the vehicle's largest gap 0.54-0.60 s in 3 runs after the "
+                   "estimator's cheaper update), but the gap between murk's logged MANUAL_CONTROL (stamped with the "
+                   "keepalive process's clock) reaches 1.2-1.7 s under the burner, and 1 demo in 3 runs out of "
+                   "max_duration at 20x: the executor process is interpreter-bound there (0.93 of a core on a quiet "
+                   "machine); the closing note of 2026-12-16 (second session)", strict=False)
 def test_pilot_input_gap_under_load_at_speedup_20(tmp_path):
     with cpu_burner(BURN_CORES, BURN_S):
         run = fly_demo(str(tmp_path), speedup=20.0, seed=0, timeout=BURN_S)

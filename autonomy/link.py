@@ -31,6 +31,7 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
+from . import signed_receive  # noqa: E402
 from .keepalive import KEEPALIVE_LINK_ID, MANUAL_HZ, KeepaliveProcess  # noqa: E402, F401
 from .tasks.api import NEUTRAL_STICKS  # noqa: E402
 from .vehicle_time import ClockEvent, FreeTime, VehicleTime  # noqa: E402
@@ -233,6 +234,7 @@ class Link:
         self.signed = signing_key is not None
         if signing_key is not None:  # MAVLink 2 signing: everything we send is signed, unsigned answers refused
             self.conn.setup_signing(signing_key, sign_outgoing=True, link_id=LINK_ID)
+            signed_receive.install(self.conn.mav)  # the signature before the timestamp (pymavlink's order is not)
 
     # ------------------------------------------------------------------ lifecycle
     def start(self, heartbeat_timeout: float = 30.0, other_wait_s: float = OTHER_VEHICLE_WAIT_S,

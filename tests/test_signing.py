@@ -115,3 +115,38 @@ def test_murk_installs_a_key_and_flies_signed(tmp_path):
     texts = [d["text"] for _, d in topics.get("/mavlink/1/1/STATUSTEXT", [])]
     assert not any(t.startswith("Signing refused") for t in texts), texts  # every frame murk sent was signed
     assert key.read_text().strip() not in open(log, "rb").read().hex()  # the key is not in the log
+
+
+def test_murks_own_check_lets_no_forgery_move_a_streams_clock():
+    """What murk receives: a forged frame with a far-future timestamp must not make the vehicle's genuine frames
+    "old" (pymavlink's own check records the timestamp before the signature, and would); a replay is refused."""
+    from autonomy import signed_receive
+
+    vehicle = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    vehicle.signing.secret_key, vehicle.signing.sign_outgoing = KEY, True
+    vehicle.signing.timestamp = int((time.time() - 1420070400) * 100_000)
+    hb = mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_SUBMARINE, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, 0, 0, 4, 3)
+    forged = bytearray(packed(hb, vehicle))
+    forged[-12:-6] = (2 ** 48 - 1).to_bytes(6, "little")  # signature now wrong
+    genuine = packed(hb, vehicle)
+
+    def parser(ours: bool) -> mavlink.MAVLink:
+        mav = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+        mav.signing.secret_key, mav.signing.timestamp = KEY, vehicle.signing.timestamp
+        if ours:
+            signed_receive.install(mav)
+        return mav
+
+    def kinds(mav, frame) -> list[str]:
+        try:
+            return [m.get_type() for m in mav.parse_buffer(frame) or []]
+        except mavlink.MAVError as exc:  # "Invalid signature": the link's receive loop counts it as bad data
+            return [f"refused: {exc}"]
+
+    plain, ours = parser(False), parser(True)
+    refused = ["refused: Invalid signature"]
+    assert kinds(plain, bytes(forged)) == refused and kinds(plain, genuine) == refused  # pymavlink alone: deaf
+    assert kinds(ours, bytes(forged)) == refused and kinds(ours, genuine) == ["HEARTBEAT"]
+    assert kinds(ours, genuine) == refused  # the replay of the frame it has just taken
+    assert kinds(ours, packed(hb, vehicle)) == ["HEARTBEAT"]  # the stream goes on
+    assert kinds(ours, packed(hb, mavlink.MAVLink(None, srcSystem=1, srcComponent=1))) == refused  # unsigned

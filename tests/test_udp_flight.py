@@ -37,3 +37,29 @@ def test_a_mission_flies_over_udp_with_the_keepalive_process(tmp_path):
         watcher.poll(1.0)
     assert proc.returncode == 0 and "udp: completed" in proc.stdout, (proc.stdout, proc.stderr)
     assert watcher.armed is False  # disarmed at the end
+
+
+def test_a_signed_mission_flies_over_udp(tmp_path):
+    """Issue 22: the same flight with a key on both sides. The simulator's UDP links then take only frames signed
+    with it (tests/test_signing.py), so arming, the mode changes and the keepalive process's sticks (its own
+    link_id) all had to be signed and fresh for the mission to complete."""
+    import os
+
+    from logread import read_all
+
+    key = tmp_path / "vehicle.key"
+    key.write_text(bytes(range(7, 39)).hex() + "\n")
+    os.chmod(key, 0o600)
+    (tmp_path / "m.yaml").write_text(MISSION)
+    port = free_udp_port()
+    with SimProcess(lockstep=False, speedup=SPEEDUP,
+                    extra=["--out", f"udpout:127.0.0.1:{port}", "--signing-key", str(key)]) as sim:
+        watcher = Observer(sim.port)
+        proc = murk("run", str(tmp_path / "m.yaml"), "--connect", f"udpin:127.0.0.1:{port}", "--yes",
+                    "--signing-key", str(key), "--log-dir", str(tmp_path / "logs"), "--quiet", timeout=180)
+        watcher.poll(1.0)
+    assert proc.returncode == 0 and "udp: completed" in proc.stdout, (proc.stdout, proc.stderr)
+    assert watcher.armed is False
+    (log,) = (tmp_path / "logs").glob("*.mcap")
+    texts = [d["text"] for _, d in read_all(str(log)).get("/mavlink/1/1/STATUSTEXT", [])]
+    assert not [t for t in texts if t.startswith("Signing refused")], texts  # nothing of murk's was refused

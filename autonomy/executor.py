@@ -48,6 +48,7 @@ from .tasks.jobs import JobRunner
 from .usbl_noise import LearnedUsblNoise
 
 TICK_S = 1.0
+WP_SPEED_PARAMS = (("WPNAV_SPEED", 0.01), ("WP_SPD", 1.0))  # the vehicle's waypoint speed by name, to m/s (4.5, 4.7)
 NEUTRAL_AXES = NEUTRAL_STICKS  # x, y, z, r
 AXIS_RANGES = ((-1000, 1000), (-1000, 1000), (0, 1000), (-1000, 1000))
 SURFACED_DEPTH = 0.3  # m
@@ -140,7 +141,7 @@ class Executor:
         self._finishing = False
         self._arm_attempted = False
         self._speed: float | None = None  # the horizontal speed a task set (None: the vehicle's own)
-        self._default_speed: float | None = None  # the vehicle's WPNAV_SPEED, m/s, read before the first change
+        self._default_speed: float | None = None  # the vehicle's waypoint speed, m/s, read before the first change
         self._after_measurement = {"usbl": self._took_usbl, "dvl": self._took_dvl, "depth": self._took_depth}
         self._on_vehicle_message = {"LOCAL_POSITION_NED": self._local_position, "SYS_STATUS": self._sys_status,
                                     "MISSION_ITEM_REACHED": self._item_reached, "STATUSTEXT": self._statustext,
@@ -331,28 +332,37 @@ class Executor:
             self._send_guided(cmd, obs)
 
     def _change_speed(self, speed: float) -> None:
-        """DO_CHANGE_SPEED (horizontal, m/s) for GUIDED legs; the vehicle's own WPNAV_SPEED is read first, so the
+        """DO_CHANGE_SPEED (horizontal, m/s) for GUIDED legs; the vehicle's own speed is read first, so the
         task's end can restore it."""
         link = self.link
         if self._default_speed is None:
-            cms = link.get_param("WPNAV_SPEED")
-            self._default_speed = cms / 100.0 if cms is not None and math.isfinite(cms) and cms > 0 else math.nan
+            self._default_speed = self._vehicle_speed()
         result = link.command(mavlink.MAV_CMD_DO_CHANGE_SPEED, SPEED_TYPE_GROUND, speed, -1)
         if result != mavlink.MAV_RESULT_ACCEPTED:
             raise TaskFailed(f"the vehicle refused DO_CHANGE_SPEED {speed:g} m/s (MAV_RESULT {result})")
         self._speed = speed
         self.event("speed", speed=speed)
 
+    def _vehicle_speed(self) -> float:
+        """The vehicle's own horizontal waypoint speed, m/s, read before murk first changes it: WPNAV_SPEED (cm/s,
+        ArduSub 4.5 and before) or, where the vehicle has no such parameter, WP_SPD (m/s, ArduPilot 4.7's name);
+        NaN when it answers neither."""
+        for name, to_m_s in WP_SPEED_PARAMS:
+            value = self.link.get_param(name)
+            if value is not None and math.isfinite(value) and value > 0:
+                return value * to_m_s
+        return math.nan
+
     def _restore_speed(self) -> None:
         """After a task that changed the speed (GUIDED legs or an AUTO mission's DO_CHANGE_SPEED): the vehicle's
-        own WPNAV_SPEED again, so the next task flies as it would have."""
+        own waypoint speed again, so the next task flies as it would have."""
         if self._speed is None:
             return
         default = self._default_speed
         self._speed = None
         if default is None or not math.isfinite(default):
-            self.rec.log(self.link.clock.now(), "warning", "the vehicle's WPNAV_SPEED is unknown: the speed a plan "
-                         "set stays", "executor")
+            self.rec.log(self.link.clock.now(), "warning", "the vehicle's waypoint speed (WPNAV_SPEED, WP_SPD) is "
+                         "unknown: the speed a plan set stays", "executor")
             return
         result = self.link.command(mavlink.MAV_CMD_DO_CHANGE_SPEED, SPEED_TYPE_GROUND, default, -1)
         if result != mavlink.MAV_RESULT_ACCEPTED:
@@ -395,8 +405,7 @@ class Executor:
                                                           mavlink.MAV_CMD_NAV_WAYPOINT, 0, 1, 0, 0, 0, 0,
                                                           int(origin.lat * 1e7), int(origin.lon * 1e7), 0.0, 0)]
         if self._default_speed is None and any(leg.speed is not None for leg in legs):
-            cms = self.link.get_param("WPNAV_SPEED")
-            self._default_speed = cms / 100.0 if cms is not None and math.isfinite(cms) and cms > 0 else math.nan
+            self._default_speed = self._vehicle_speed()
         for seq, (what, i) in enumerate(auto_layout(legs), start=1):
             leg = legs[i]
             if what == "speed":

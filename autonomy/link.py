@@ -598,9 +598,13 @@ class Link:
         if rec[0] == "sent":  # ("sent", monotonic wall s, frame, the child's vehicle time when it sent it)
             msgs = [m for m in (self._ka_parser.parse_buffer(rec[2]) or []) if m.get_type() != "BAD_DATA"]
             ago = max(0.0, time.monotonic() - rec[1])
+            # logged at our clock's vehicle time for the instant it went out: the child's own clock is re-anchored
+            # only every CLOCK_PUSH_WALL_S, and a starved vehicle's rate moves in between (its stamps then showed
+            # gaps of 1.2-1.7 s the vehicle never saw: 0.54-0.60 s, tests/test_keepalive_load.py)
+            t = self.clock.at_wall(rec[1])
             for msg in msgs:
                 self.stats.sent += 1
-                self._tell_listeners(Received(msg, rec[3], time.time() - ago), "out")
+                self._tell_listeners(Received(msg, t, time.time() - ago), "out")
         elif rec[0] == "trouble":
             self.stats.keepalive_errors += 1
             self._record_trouble(rec[1], rec[2].split(":")[0], rec[2], lambda: rec[3])

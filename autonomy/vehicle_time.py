@@ -203,6 +203,11 @@ class VehicleTime(ABC):
         with self._lock:
             return self._now_locked()
 
+    def at_wall(self, wall: float) -> float:
+        """Vehicle seconds at a recent wall instant (time.monotonic()), for what another process did then (the
+        keepalive process's frames): here, now; a free-running clock maps it from its newest stamp."""
+        return self.now()
+
     def plausible_time(self, t: float, history_s: float) -> bool:
         """Whether a measurement time (murk vehicle s) carried in a message's own field can be true now: not in
         the future beyond the slack, not older than history_s."""
@@ -255,6 +260,14 @@ class FreeTime(VehicleTime):
 
     def _ceiling(self, now_wall: float) -> float:
         return self._stamp + (now_wall - self._stamp_wall) * self.speedup * RATE_SLACK + FORWARD_SLACK_S
+
+    def at_wall(self, wall: float) -> float:
+        """From the newest vehicle stamp at the measured rate, as now() is, but at `wall` (never after now())."""
+        with self._lock:
+            if self._stamp is None:
+                return self._now_locked()
+            t = self._stamp + self._offset + (wall - self._stamp_wall) * self.rate
+            return min(t, self._now_locked())
 
     def start(self, link: Link) -> None:
         link.start_keepalive_thread()

@@ -152,3 +152,22 @@ def test_no_code_outside_the_time_module_asks_for_the_time_mode():
                     and any(getattr(a, "id", "") in ("FreeTime", "LockstepTime", "VehicleTime") for a in node.args)):
                 offenders.append(f"{rel}:{node.lineno}")
     assert not offenders, offenders
+
+
+def test_a_free_clock_maps_a_past_wall_instant_from_its_newest_stamp(monkeypatch):
+    """FreeTime.at_wall: what the keepalive process's frames are logged at. A vehicle at 20x whose stamps came
+    0.05 wall s apart: a frame sent 0.02 wall s after the newest stamp is at that stamp + 0.4 vehicle s, and a
+    mapping never runs ahead of now()."""
+    from autonomy.vehicle_time import FreeTime
+
+    wall = [100.0]
+    monkeypatch.setattr(time, "monotonic", lambda: wall[0])
+    clock = FreeTime()
+    clock.speedup = 20.0
+    for k in range(40):  # 2 wall s of stamps, 1 vehicle s apart: the measured rate is 20
+        wall[0] = 100.0 + 0.05 * k
+        clock.observe(10.0 + k, "SYSTEM_TIME")
+    newest_wall = wall[0]
+    wall[0] = newest_wall + 0.03
+    assert abs(clock.at_wall(newest_wall + 0.02) - (49.0 + 0.4)) < 1e-9
+    assert clock.at_wall(newest_wall + 1.0) == clock.now()  # not ahead of the clock itself

@@ -667,9 +667,10 @@ class Link:
         raise LinkError(f"{what} not confirmed by the vehicle's heartbeat")
 
     def arm(self, force: bool = False, timeout: float = 5.0) -> None:
+        asked = time.time()
         result = self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, FORCE_ARM_MAGIC if force else 0)
         if result != mavlink.MAV_RESULT_ACCEPTED:
-            raise LinkError(f"arming refused{self._last_text()}")
+            raise LinkError(f"arming refused{self._text_since(asked)}")
         self._confirm(lambda: self.armed, "arming", timeout)
 
     def disarm(self, force: bool = False, timeout: float = 5.0) -> None:
@@ -680,15 +681,20 @@ class Link:
     def set_mode(self, name: str, timeout: float = 5.0) -> None:
         number = MODES[name]
         msg = mavlink.MAVLink_set_mode_message(self.target_system, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, number)
+        asked = time.time()
         ack = self.request(msg, lambda m: self.answer_to_us(m, "COMMAND_ACK")
                            and m.command == mavlink.MAVLINK_MSG_ID_SET_MODE)
-        if ack is None or ack.result != mavlink.MAV_RESULT_ACCEPTED:
-            raise LinkError(f"mode change to {name} refused{self._last_text()}")
+        if ack is None:
+            raise LinkError(f"mode change to {name}: the vehicle sent no COMMAND_ACK (every try timed out)")
+        if ack.result != mavlink.MAV_RESULT_ACCEPTED:
+            raise LinkError(f"mode change to {name} refused{self._text_since(asked)}")
         self._confirm(lambda: self.mode == name, f"mode {name}", timeout)
 
-    def _last_text(self) -> str:
+    def _text_since(self, wall: float) -> str:
+        """The vehicle's newest STATUSTEXT if it came after `wall` (time.time()): the reason it gave, not an
+        older line (a refusal once read "refused: Arming motors")."""
         rec = self.latest.get("STATUSTEXT")
-        return f": {rec.msg.text}" if rec else ""
+        return f": {rec.msg.text}" if rec is not None and rec.wall_time >= wall else ""
 
     def set_message_interval(self, msg_id: int, hz: float) -> int:
         us = -1 if hz < 0 else 0 if hz == 0 else 1e6 / hz

@@ -11,11 +11,11 @@ BURN_S = 400.0  # wall s the burner runs at most (the run takes about a minute o
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason="open: the keepalive holds (the vehicle's largest gap 0.54-0.60 s in 3 runs after the "
-                   "estimator's cheaper update), but the gap between murk's logged MANUAL_CONTROL (stamped with the "
-                   "keepalive process's clock) reaches 1.2-1.7 s under the burner, and 1 demo in 3 runs out of "
-                   "max_duration at 20x: the executor process is interpreter-bound there (0.93 of a core on a quiet "
-                   "machine); the closing note of 2026-12-16 (second session)", strict=False)
+@pytest.mark.xfail(reason="open (issue 20): in 20 runs of the benchmark under the burner, 2026-12-16, the largest "
+                   "gap at the vehicle was 0.44-0.62 s in 19 and 4.38 s in one (murk's own record 0.84 s: suspect the "
+                   "starved simulator), murk's logged gap at most 1.1 s since it is stamped on the parent's clock, "
+                   "and 8 demos of 20 aborted at 20x (the executor is interpreter-bound there); docs/benchmarks.md",
+                   strict=False)
 def test_pilot_input_gap_under_load_at_speedup_20(tmp_path):
     with cpu_burner(BURN_CORES, BURN_S):
         run = fly_demo(str(tmp_path), speedup=20.0, seed=0, timeout=BURN_S)

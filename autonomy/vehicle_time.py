@@ -254,20 +254,21 @@ class FreeTime(VehicleTime):
         self._rate = None
 
     def _raw_now(self) -> float:
+        return self._raw_at(time.monotonic())
+
+    def _raw_at(self, wall: float) -> float:
+        """Vehicle seconds at a wall instant: from the newest stamp at the measured rate."""
         if self._stamp is None:
-            return (time.monotonic() - self._stamp_wall) * self.speedup
-        return self._stamp + self._offset + (time.monotonic() - self._stamp_wall) * self.rate
+            return (wall - self._stamp_wall) * self.speedup
+        return self._stamp + self._offset + (wall - self._stamp_wall) * self.rate
 
     def _ceiling(self, now_wall: float) -> float:
         return self._stamp + (now_wall - self._stamp_wall) * self.speedup * RATE_SLACK + FORWARD_SLACK_S
 
     def at_wall(self, wall: float) -> float:
-        """From the newest vehicle stamp at the measured rate, as now() is, but at `wall` (never after now())."""
+        """As now() is, but at `wall` (never after now())."""
         with self._lock:
-            if self._stamp is None:
-                return self._now_locked()
-            t = self._stamp + self._offset + (wall - self._stamp_wall) * self.rate
-            return min(t, self._now_locked())
+            return min(self._raw_at(wall), self._now_locked())
 
     def start(self, link: Link) -> None:
         link.start_keepalive_thread()

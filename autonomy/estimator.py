@@ -208,7 +208,7 @@ class Estimator:
 
     def _scalar_update(self, i: int, innovation: float, sigma: float) -> None:
         """The Kalman update for a measurement of state component i alone (heading, depth), in Joseph form:
-        a few 9-vectors instead of filterpy's general matrix update (a tenth of the cost; issue 20's tick)."""
+        a few 9-vectors instead of filterpy's general matrix update (a measurement costs ~0.2 ms against ~0.38)."""
         f = self.ekf
         x, P = f.x[:, 0], f.P
         r = sigma * sigma

@@ -138,6 +138,14 @@ def _positive(ck: Checker, vals: dict, key: str, where: str, allow_zero: bool = 
             ck.fail(node, f"{where}.{key}", f"must be {'>= 0' if allow_zero else '> 0'}, got {v:g}")
 
 
+def _action(ck: Checker, vals: dict, where: str, allowed: tuple[str, ...]) -> str:
+    """The mapping's `action`, one of `allowed` (a refusal in one line otherwise)."""
+    v, node = vals["action"]
+    if v not in allowed:
+        ck.fail(node, f"{where}.action", f"'{v}' is not an action (allowed: {', '.join(allowed)})")
+    return v
+
+
 def load_mission(path: str, origin: Origin | None = None) -> Mission:
     """Parse and validate a mission file; raises MissionError (one line) for anything a person got wrong. Its
     targets are checked against `origin`, else against the first plan's home when a plan has one (else later:
@@ -193,20 +201,14 @@ def load_mission(path: str, origin: Origin | None = None) -> Mission:
         if "link_loss" in s:
             ll = ck.mapping(s["link_loss"][0], "safety.link_loss", LINK_LOSS_KEYS)
             if "action" in ll:
-                if ll["action"][0] not in ("continue", "abort"):
-                    ck.fail(ll["action"][1], "safety.link_loss.action",
-                            f"'{ll['action'][0]}' is not an action (allowed: continue, abort)")
-                safety.link_loss.action = ll["action"][0]
+                safety.link_loss.action = _action(ck, ll, "safety.link_loss", ("continue", "abort"))
             _positive(ck, ll, "timeout", "safety.link_loss")
             if "timeout" in ll:
                 safety.link_loss.timeout = ll["timeout"][0]
         if "pilot_override" in s:
             po = ck.mapping(s["pilot_override"][0], "safety.pilot_override", PILOT_OVERRIDE_KEYS)
             if "action" in po:
-                if po["action"][0] not in ("abort", "yield"):
-                    ck.fail(po["action"][1], "safety.pilot_override.action",
-                            f"'{po['action'][0]}' is not an action (allowed: abort, yield)")
-                safety.pilot_override.action = po["action"][0]
+                safety.pilot_override.action = _action(ck, po, "safety.pilot_override", ("abort", "yield"))
             for key in ("hold", "timeout"):
                 _positive(ck, po, key, "safety.pilot_override")
                 if key in po:

@@ -137,6 +137,7 @@ class KeepaliveProcess:
         self._conn_port = None
         self._udp: dict = {}
         self._last_clock_push = -math.inf
+        self._pushed_speedup: float | None = None  # the stated speed-up the child last heard
 
     @classmethod
     def fork(cls, link: Link) -> KeepaliveProcess | None:
@@ -179,12 +180,20 @@ class KeepaliveProcess:
         except (OSError, ValueError):
             return False
 
-    def sync(self, link: Link) -> None:
-        """Keep the child's clock anchored and its connection current (a reconnected socket, UDP peers)."""
+    def push_clock(self, link: Link) -> None:
+        """Re-anchor the child's clock on the link's now (any thread may: one record, one system call)."""
         now = time.monotonic()
-        if now - self._last_clock_push >= CLOCK_PUSH_WALL_S:
-            self._last_clock_push = now
-            self.push("clock", link.clock.now(), now, link.clock.rate, link.clock.speedup)
+        speedup = link.clock.speedup
+        self._last_clock_push, self._pushed_speedup = now, speedup
+        self.push("clock", link.clock.now(), now, link.clock.rate, speedup)
+
+    def sync(self, link: Link) -> None:
+        """Keep the child's clock anchored and its connection current (a reconnected socket, UDP peers). A new
+        stated speed-up goes at once: until it arrives the child paces its sticks for the old one (at 1x where the
+        vehicle runs at 20x, one MANUAL_CONTROL every 5 vehicle s: the start-up gap a vehicle armed into)."""
+        if time.monotonic() - self._last_clock_push >= CLOCK_PUSH_WALL_S or \
+                link.clock.speedup != self._pushed_speedup:
+            self.push_clock(link)
         conn = link.conn
         if self.kind == "tcp" and getattr(conn, "port", None) is not self._conn_port and conn.port is not None:
             self._conn_port = conn.port

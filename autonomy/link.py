@@ -277,6 +277,9 @@ class Link:
         speedup = self.get_param("SIM_SPEEDUP", timeout=2.0)
         if speedup is not None and speedup > 0:
             self.clock.speedup = speedup
+            child = self._ka_child
+            if child is not None:  # the sticks paced for this rate from now, not from the next clock push
+                child.push_clock(self)
         return hb
 
     def start_keepalive_thread(self) -> None:

@@ -171,3 +171,34 @@ def test_a_free_clock_maps_a_past_wall_instant_from_its_newest_stamp(monkeypatch
     wall[0] = newest_wall + 0.03
     assert abs(clock.at_wall(newest_wall + 0.02) - (49.0 + 0.4)) < 1e-9
     assert clock.at_wall(newest_wall + 1.0) == clock.now()  # not ahead of the clock itself
+
+
+def test_the_keepalive_paces_the_sticks_for_the_stated_speedup_as_soon_as_the_link_reads_it(monkeypatch):
+    """The keepalive process is forked before the link knows the vehicle's speed-up (SIM_SPEEDUP is read at the
+    end of Link.start), so it first paces MANUAL_CONTROL at 1x: one frame every 0.25 wall s, 5 vehicle s at 20x.
+    The new speed-up reaches it at once, not at its next periodic clock push (0.2 wall s later, when a demo at 20x
+    had armed into a 4.3 s gap): with the periodic push held off, every gap between the frames it sends after
+    start() returns stays under half of FS_PILOT_TIMEOUT (3 s), the bound of tests/test_keepalive_load.py."""
+    from simclient import SimProcess
+
+    from autonomy import keepalive
+    from autonomy.vehicle_time import FreeTime
+
+    speedup = 20.0
+    monkeypatch.setattr(keepalive, "CLOCK_PUSH_WALL_S", 60.0)  # only a change of speed-up re-anchors the child
+    with SimProcess(lockstep=False, speedup=speedup) as sim:
+        link = Link(f"tcp:127.0.0.1:{sim.port}", clock=FreeTime(), connect_timeout=10)
+        sent: list[float] = []
+        link.listeners.append(lambda rec, d: sent.append(rec.wall_time)
+                              if d == "out" and rec.msg.get_type() == "MANUAL_CONTROL" else None)
+        try:
+            link.start()
+            started = time.time()
+            assert link.keepalive_process is not None
+            time.sleep(0.6)
+        finally:
+            link.close()
+    after = [started] + [t for t in sent if t >= started]
+    gaps = [b - a for a, b in zip(after, after[1:], strict=False)]
+    assert len(gaps) > 10, gaps  # 0.6 wall s at 20x: ~48 frames
+    assert max(gaps) * speedup < 1.5, f"largest gap {max(gaps) * speedup:.2f} vehicle s"

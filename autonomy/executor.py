@@ -60,6 +60,7 @@ FAILSAFE_PARAMS = ("FS_GCS_ENABLE", "FS_GCS_TIMEOUT", "FS_PILOT_INPUT", "FS_PILO
 GCS_FS_NO_ACTION = (0, 1)  # ArduSub's FS_GCS_ENABLE: 0 off, 1 warn only (2 disarm, 3 depth hold, 4 surface)
 PILOT_FS_NO_ACTION = (0, 1)  # FS_PILOT_INPUT: 0 off, 1 warn only (2 disarm)
 FINISH_SURFACE_S = 90.0
+UNREAD_WARN_BYTES = 32768  # unread at a tick before the log warns: ~10 vehicle s of ArduSub's default streams
 _M = mavlink
 SPEED_TYPE_GROUND = _M.SPEED_TYPE_GROUNDSPEED  # DO_CHANGE_SPEED param1 (ArduSub sets its horizontal WPNAV speed)
 _IGNORE_VEL = _M.POSITION_TARGET_TYPEMASK_VX_IGNORE | _M.POSITION_TARGET_TYPEMASK_VY_IGNORE | \
@@ -100,6 +101,7 @@ class TickStats:
     latencies_ms: list[float] = field(default_factory=list)
     deadline_misses: int = 0
     ticks: int = 0
+    unread_max: int | None = None  # the most bytes the vehicle had sent and murk not yet read, at a tick
 
     def percentile(self, q: float) -> float:
         return float(np.percentile(self.latencies_ms, q)) if self.latencies_ms else 0.0
@@ -496,7 +498,10 @@ class Executor:
             except LinkError as exc:
                 raise NeverConnected(str(exc)) from None
             self._t0 = self.link.clock.now()
-            self.event("connected", mode=self.link.mode, vehicle=describe(hb))
+            child = self.link.keepalive_process
+            self.event("connected", mode=self.link.mode, vehicle=describe(hb),
+                       keepalive="thread" if child is None else "process",
+                       keepalive_realtime=None if child is None else child.realtime)
             self.preflight()
             self._arm_attempted = True  # from here on, the finish disarms whatever the heartbeats say
             self.link.arm()
@@ -573,8 +578,10 @@ class Executor:
                 latency = (time.monotonic() - tick_wall) * 1000.0
                 self.stats.latencies_ms.append(latency)
                 self.stats.ticks += 1
+                unread = self._unread(obs.t)
                 self.rec.record("/executor/tick", "murk.Tick", obs.t, {"t": obs.t, "latency_ms": latency,
-                                                                      "task": task.kind, "task_ms": task_ms})
+                                                                      "task": task.kind, "task_ms": task_ms,
+                                                                      "unread_bytes": unread})
                 self.rec.record(f"/tasks/{task.kind}/step", "murk.TaskStep", obs.t,
                                 {"t": obs.t, "index": i, "info": _jsonable(cmd.info),
                                  "offset": list(self.drift_offset(obs))})
@@ -739,6 +746,20 @@ class Executor:
                 raise
         self.event("disarmed")
 
+    def _unread(self, t: float) -> int | None:
+        """What the vehicle has sent that the link has not read yet (Link.unread_bytes), kept for the finished
+        event; the first time it passes UNREAD_WARN_BYTES the log says that murk is acting on late telemetry."""
+        unread = self.link.unread_bytes()
+        if unread is None:
+            return None
+        first = self.stats.unread_max is None or self.stats.unread_max <= UNREAD_WARN_BYTES
+        self.stats.unread_max = max(unread, self.stats.unread_max or 0)
+        if first and unread > UNREAD_WARN_BYTES:
+            self.rec.log(t, "warning", f"murk is reading the vehicle's telemetry late: {unread} bytes waited unread "
+                         "at this tick (the receive thread cannot keep up with the streams: a busy machine, or a "
+                         "speed-up too high for it); commands are answered as late", "executor")
+        return unread
+
     def _final_event(self) -> None:
         link = self.link
         p50, p99 = self.stats.percentile(50), self.stats.percentile(99)
@@ -751,7 +772,7 @@ class Executor:
                    link=link.stats.counts(), time_fields_refused=self.time_fields_refused,
                    measurements_refused=self.feed.refused, origins_refused=self.feed.origins_refused,
                    clock_implausible=link.clock.implausible,
-                   recorder_bad_times=self.rec.bad_times)
+                   recorder_bad_times=self.rec.bad_times, unread_bytes_max=self.stats.unread_max)
 
 
 def manual_axes(axes) -> tuple[int, int, int, int]:

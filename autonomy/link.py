@@ -15,11 +15,14 @@ field is stamped at receipt.
 
 from __future__ import annotations
 
+import fcntl
 import logging
 import math
 import os
+import socket
 import struct
 import sys
+import termios
 import threading
 import time
 import traceback
@@ -471,6 +474,24 @@ class Link:
     def dead_threads(self) -> list[str]:
         """Names of the link's threads that have died while the link runs (the executor's watchdog)."""
         return [t.name for t in self._threads if self._running and not t.is_alive()]
+
+    def unread_bytes(self) -> int | None:
+        """Bytes the vehicle has sent that murk has not taken in yet: the kernel's receive queue of a TCP socket
+        (FIONREAD) or a serial port (pyserial's in_waiting), plus what pymavlink holds unparsed. A receive thread
+        that cannot keep up with the streams shows here first: murk is then acting on telemetry that much behind
+        the vehicle. None where the connection cannot say (UDP: the kernel gives only the next datagram's size)."""
+        port = getattr(self.conn, "port", None)
+        try:
+            if isinstance(port, socket.socket) and port.type == socket.SOCK_STREAM:
+                queued = struct.unpack("i", fcntl.ioctl(port.fileno(), termios.FIONREAD, b"\0\0\0\0"))[0]
+            elif hasattr(port, "in_waiting"):
+                queued = int(port.in_waiting)
+            else:
+                return None
+        except (OSError, ValueError):  # closed, or reconnecting
+            return None
+        parser = self.conn.mav
+        return queued + max(0, len(parser.buf) - parser.buf_index)
 
     @property
     def keepalive_running(self) -> bool:

@@ -1,7 +1,9 @@
 """The keepalive under load (issue 20): `murk run missions/demo.yaml --speedup 20` N times while a bounded burner
 keeps every core busy. Prints one JSON line: runs completed, the largest gap between our pilot inputs as the vehicle
 received them while armed (vehicle s; ArduSub's pilot-input failsafe trips at FS_PILOT_TIMEOUT, 3 s), the same
-from murk's side, and the wall time. Goal: every run completes, every gap under FS_PILOT_TIMEOUT / 2.
+from murk's side, and the wall time. Goal: every run completes, every gap under FS_PILOT_TIMEOUT / 2. Beside
+them: whether the keepalive ran under real-time scheduling, and the most telemetry murk had left unread at a tick
+(Link.unread_bytes: how far its receive thread fell behind the vehicle's streams).
 
     python benchmarks/keepalive_load.py [--runs 20] [--speedup 20] [--cores 2]
 
@@ -41,7 +43,7 @@ def main() -> None:
                 run = fly_demo(os.path.join(tmp, str(i)), speedup=args.speedup, seed=i, timeout=args.timeout)
             runs.append(run)
             print(f"run {i}: {run.outcome}; vehicle gap {run.vehicle_gap_s} s, murk gap {run.logged_gap_s} s, "
-                  f"{run.wall_s:.0f} s wall", file=sys.stderr, flush=True)
+                  f"unread at most {run.unread_bytes_max} bytes, {run.wall_s:.0f} s wall", file=sys.stderr, flush=True)
     gaps = [r.vehicle_gap_s for r in runs if r.vehicle_gap_s is not None]
     ours = [r.logged_gap_s for r in runs if r.logged_gap_s is not None]
     print(json.dumps({
@@ -50,6 +52,8 @@ def main() -> None:
         "aborted": [r.outcome for r in runs if r.code != 0],
         "max_vehicle_gap_s": max(gaps, default=None), "max_murk_gap_s": round(max(ours), 3) if ours else None,
         "gap_limit_s": FS_PILOT_TIMEOUT_S / 2, "runs_over_limit": sum(g >= FS_PILOT_TIMEOUT_S / 2 for g in gaps),
+        "keepalive_realtime": all(r.keepalive_realtime for r in runs),
+        "max_unread_bytes": max((r.unread_bytes_max for r in runs if r.unread_bytes_max is not None), default=None),
         "wall_s": round(time.monotonic() - t0),
     }))
 

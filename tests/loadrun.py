@@ -48,6 +48,8 @@ class DemoRun:
     logged_gap_s: float | None  # largest gap between the MANUAL_CONTROL frames murk sent while armed (vehicle s)
     wall_s: float
     log: str | None
+    keepalive_realtime: bool | None = None  # whether murk's keepalive process ran under real-time scheduling
+    unread_bytes_max: int | None = None  # the most telemetry murk had not yet read at a tick (Link.unread_bytes)
 
 
 def fly_demo(log_dir: str, speedup: float = 20.0, seed: int = 0, timeout: float = 500.0) -> DemoRun:
@@ -61,6 +63,8 @@ def fly_demo(log_dir: str, speedup: float = 20.0, seed: int = 0, timeout: float 
     topics = read_all(logs[-1])
     finished = [d["detail"] for _, d in topics.get("/mission/events", []) if d["event"] == "finished"]
     outcome = finished[0]["outcome"] if finished else "no finished event"
+    connected = [d["detail"] for _, d in topics.get("/mission/events", []) if d["event"] == "connected"]
+    realtime = connected[0].get("keepalive_realtime") if connected else None
     vehicle_gap = None
     for _, d in topics.get("/log", []):
         m = SIM_LINE.search(d.get("message", ""))
@@ -74,4 +78,5 @@ def fly_demo(log_dir: str, speedup: float = 20.0, seed: int = 0, timeout: float 
     if armed and disarmed:
         sent = [t for t in sent if armed[0] <= t <= disarmed[0]]
     logged_gap = max((b - a for a, b in zip(sent, sent[1:], strict=False)), default=None)
-    return DemoRun(proc.returncode, outcome, vehicle_gap, logged_gap, wall, logs[-1])
+    return DemoRun(proc.returncode, outcome, vehicle_gap, logged_gap, wall, logs[-1], realtime,
+                   finished[0].get("unread_bytes_max") if finished else None)

@@ -209,17 +209,18 @@ class SPGPSarsa:
         inv_l = torch.exp(-lp[:-1])[torch.as_tensor(self.kernel.group_index)]
         kxn = sig2 * torch.exp(-0.5 * (((X - Xn) * inv_l) ** 2).sum(1))
         kxx = sig2 * (1.0 + g * g) - 2.0 * g * kxn
-        V = torch.linalg.solve_triangular(Lk, B.T, upper=False)  # (m, t)
+        V = torch.linalg.solve_triangular(Lk, B.T, upper=False)  # (m, t): Q = V^T V, whitened by K_ZZ's factor
         lam = torch.clamp(kxx - (V * V).sum(0), min=0.0) + torch.exp(2.0 * log_noise)
-        Bs = B / torch.sqrt(lam)[:, None]
-        M = Kmm + Bs.T @ Bs
-        M = M + 1e-10 * (torch.diagonal(M).mean().detach()) * torch.eye(self.m, dtype=torch.float64)
-        Lm = torch.linalg.cholesky(M)
-        w = B.T @ (r / lam)
-        a = torch.linalg.solve_triangular(Lm, w[:, None], upper=False)[:, 0]
+        # (Q + Lambda)^-1 and its log-determinant through A = I + V Lambda^-1 V^T (Woodbury; A >= I, so its factor
+        # is as good as Lambda's). The algebraically equal K_ZZ + B^T Lambda^-1 B form took log|M| - log|K_ZZ|: on
+        # near-duplicate pseudo inputs (cond K_ZZ ~1e18) that difference of two huge log-determinants was wrong
+        # (fig5_2's chain with every input as a pseudo input: -2.30 x the exact likelihood where it is 1).
+        Vs = V / torch.sqrt(lam)[None, :]
+        A = Vs @ Vs.T + torch.eye(self.m, dtype=torch.float64)
+        La = torch.linalg.cholesky(A)
+        a = torch.linalg.solve_triangular(La, (Vs @ (r / torch.sqrt(lam)))[:, None], upper=False)[:, 0]
         quad = (r * r / lam).sum() - a @ a
-        logdet = torch.log(lam).sum() + 2.0 * torch.log(torch.diagonal(Lm)).sum() \
-            - 2.0 * torch.log(torch.diagonal(Lk)).sum()
+        logdet = torch.log(lam).sum() + 2.0 * torch.log(torch.diagonal(La)).sum()
         L = -0.5 * (quad + logdet + t * math.log(2.0 * math.pi))
         if not grad:
             return float(L)

@@ -220,6 +220,25 @@ def test_marginal_likelihood_gradient_matches_finite_differences(data):
         assert grad[i] == pytest.approx(fd, rel=1e-5, abs=1e-6), i
 
 
+def test_the_sparse_likelihood_with_every_input_as_a_pseudo_input_is_the_exact_one():
+    """With Z = every input, Q = K and Lambda = the noise: (5.12) is exact GP-Sarsa's likelihood. On fig5_2's random
+    walk (101 inputs, many near-duplicates: cond K_ZZ ~9e18) the K_ZZ + B^T Lambda^-1 B form gave -2.30 x the exact
+    value; the whitened form I + V Lambda^-1 V^T gives it to 1e-6, and the gradient stays finite."""
+    from learning.experiments.fig5_2 import GAMMA, NOISE, T, dataset, exact_log_likelihood
+
+    x, trs = dataset(0)
+    exact = exact_log_likelihood(x, trs)
+    for idx in (np.arange(T + 1), np.random.default_rng(1040).choice(T + 1, size=40, replace=False)):
+        sp = SPGPSarsa(SEKernel([0], np.array([0.0, 0.0])), x[idx], gamma=GAMMA, noise_std=NOISE, capacity=T)
+        for tr in trs:
+            sp.update(tr)
+        if len(idx) == T + 1:
+            assert sp.log_marginal_likelihood() == pytest.approx(exact, rel=1e-6)
+        else:  # 40 of them along a walk at length scale 1: the sparse likelihood is the exact one to 0.1%
+            assert sp.log_marginal_likelihood() == pytest.approx(exact, rel=1e-3)
+        assert np.all(np.isfinite(sp.log_marginal_likelihood(grad=True)[1]))
+
+
 def test_fit_improves_the_objective_and_ends_at_a_stationary_point(data):
     trs, _ = data
     spgp = SPGPSarsa(kernel(ls=2.0), np.random.default_rng(3).normal(size=(5, 2)), gamma=0.9, noise_std=1.0)

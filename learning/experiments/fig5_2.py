@@ -3,8 +3,10 @@ before and after optimising their locations.
 
 A fixed synthetic set: 100 transitions along a 1-D random-walk chain, values drawn from the prior N(0, K_qq),
 rewards r = Gamma q + eps (gamma 0.9, sigma 0.1). For each m and each of S random subsets of the inputs used as
-pseudo inputs, the ratio L_sparse / L_exact of the log marginal likelihoods (5.12 vs the exact one); both are
-negative, so a ratio near 1 is a close approximation. Z is optimised alone (the covariance parameters fixed).
+pseudo inputs, the ratio L_sparse / L_exact of the log marginal likelihoods (5.12 vs the exact one): a ratio
+near 1 is a close approximation. Both are positive on the default chain (L_exact = +62 at seed 0: with sigma 0.1
+the densities exceed 1), so a ratio above 1 is a sparse likelihood above the exact one (FITC's is no bound on it).
+Z is optimised alone (the covariance parameters fixed).
 Tests (95%): more pseudo inputs bring the ratio closer to 1, Spearman's rank correlation of m with |ratio - 1|
 over every subset after optimisation (one-sided, negative); optimising helps, Wilcoxon's signed-rank test of
 |ratio - 1| before against after, paired by subset, at each m.
@@ -106,7 +108,8 @@ def main(argv: list[str] | None = None) -> list[Claim]:
         Claim("\"how optimizing their locations is additionally beneficial\" (Fig. 5.4 caption on Fig. 5.2)",
               "median |ratio - 1| before -> after, Wilcoxon p: " + ", ".join(
                   f"m={m}: {b_:.3f} -> {a_:.3f} (p={p:.2g}, {w})" for m, b_, a_, p, w in per_m)
-              + "; below 1 the sparse likelihood exceeds the exact one", helps == "holds", mode, helps)]
+              + "; above 1 the sparse likelihood exceeds the exact one (both positive on this chain)",
+              helps == "holds", mode, helps)]
     rows = [[m, b, a] for m, b, a in res]
     return finish("fig5_2", args.out, fig, ["m", "ratio_before", "ratio_after"], rows, claims, [report])
 

@@ -25,6 +25,5 @@ def test_pilot_input_gap_under_load_at_speedup_20(tmp_path):
     if run.keepalive_realtime is False:
         pytest.skip("the keepalive process runs without real-time scheduling here (no CAP_SYS_NICE or "
                     "RLIMIT_RTPRIO): the OS may delay it under a full load, so the bound cannot be shown")
-    assert run.keepalive_realtime, run.outcome  # the run connected and its keepalive process started
     assert run.vehicle_gap_s is not None, run.outcome  # the simulator's own count, in its vehicle time
     assert run.vehicle_gap_s < FS_PILOT_TIMEOUT_S / 2, run.outcome

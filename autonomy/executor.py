@@ -752,9 +752,9 @@ class Executor:
         unread = self.link.unread_bytes()
         if unread is None:
             return None
-        first = self.stats.unread_max is None or self.stats.unread_max <= UNREAD_WARN_BYTES
-        self.stats.unread_max = max(unread, self.stats.unread_max or 0)
-        if first and unread > UNREAD_WARN_BYTES:
+        before = self.stats.unread_max or 0
+        self.stats.unread_max = max(unread, before)
+        if unread > UNREAD_WARN_BYTES >= before:  # crossing the line for the first time
             self.rec.log(t, "warning", f"murk is reading the vehicle's telemetry late: {unread} bytes waited unread "
                          "at this tick (the receive thread cannot keep up with the streams: a busy machine, or a "
                          "speed-up too high for it); commands are answered as late", "executor")

@@ -1,7 +1,9 @@
 # Dissertation 5.5.4 on the simulator: SPGP-Sarsa learns to drive from the start ring to the goal ring at 1 Hz.
 # `make run` flies it, then flies the greedy policy from 20 perturbed starts (`evaluate`: "reached k of n") and saves
 # the learner; `learn: false` with `load:` flies a saved learner greedily.
-# `fit: true` also refits the hyperparameters and pseudo inputs in a separate process after each episode.
+# `fit: true` refits the hyperparameters and pseudo inputs in a separate process after each episode
+# (docs/results/vehicle.md: over five learning seeds it reaches the goal ring from 85 of 100 perturbed starts, `fit:
+# false` from 26).
 name: rings
 safety:
   geofence: {radius: 60}
@@ -22,7 +24,7 @@ tasks:
     heading_jitter_deg: 25
     seed: 0
     learn: true
-    fit: false
+    fit: true              # under the prior fit_prior_weight (default 1) centred on the initial guess
     evaluate: 20           # greedy episodes after learning, from the perturbed starts of evaluation_seed
     evaluation_seed: 123
     save: rings_spgp.npz   # under the log directory (logs/)

@@ -10,7 +10,19 @@ measurement time. Over the ~1 s between fixes DR's own error (DVL noise 0.015 m/
 Var(d_k) = sigma^2(x_k) + sigma^2(x_(k-1)) ~ 2 sigma^2(x) and d_k / sqrt(2) samples the per-axis fix noise. The
 GP's input is the fix's slant range to the beacon (eq. 6.11 and the linear vendor model are both functions of it);
 north and east residuals are two samples at the same input. The learned per-axis std is the GP's noise std,
-exp(g(r) / 2) (6.6), at the filter's range to the beacon.
+exp(g(r) / 2) (6.6), at the filter's range to the beacon, divided by the E-step's known bias (below).
+
+The E-step's bias. The analytic E-step (6.8) sets z = log(0.5 ((o - f)^2 + s^2)); where the noise dominates s^2
+(f is well known, s^2 ~ exp(g)) and the residual o - f is Gaussian with variance sigma^2, EM settles where
+exp(g) = v sigma^2 with log v = E[log(0.5 (u^2 + v))], u ~ N(0, 1): v = 0.655, so the learned std is
+sqrt(v) = 0.809 of the truth, whatever the range (murk's offline check: 0.77-0.81 at 10-40 m on residuals drawn
+from the true model; ERRATA). `e_step_std_bias()` computes sqrt(v) by quadrature and the learned sigma is divided
+by it. This corrects the fixed point of a Gaussian residual only.
+
+Where the model has no data. Beyond the largest slant range a fit was trained on, the noise GP reverts to its
+constant mean (the typical noise of the ranges flown so far, near the beacon early in a survey: 0.16 m where the
+truth at 60 m is 0.61 m), so a filter handed that value trusts far fixes far too much. There the filter is handed
+the configured fallback `constant_sigma` instead (the same as before the first fit), until a refit covers the range.
 
 When. A fit needs MIN_PAIRS residuals and is repeated every REFIT_EVERY new ones, on at most MAX_POINTS samples
 (thinned evenly over everything seen, so ranges flown early are not forgotten). It runs in the mission's
@@ -22,6 +34,7 @@ logged and the last model stays.
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from collections import deque
@@ -44,11 +57,28 @@ SIGMA_FLOOR_M = 0.02  # what the filter is handed at least
 CURVE_RANGES_M = (0.0, 10.0, 20.0, 40.0, 60.0, 80.0, 100.0)  # where each fit's curve is logged
 
 
+E_STEP_FIXED_POINT_SWEEPS = 60  # iterations of v <- exp(E[log(0.5 (u^2 + v))]) (converges to 1e-12 well before)
+
+
+@functools.cache
+def e_step_std_bias() -> float:
+    """sqrt(v), v the fixed point of the analytic E-step (6.8) for a Gaussian residual of unit variance:
+    log v = E[log(0.5 (u^2 + v))], u ~ N(0, 1) (the module's docstring). ~0.809."""
+    from scipy.integrate import quad
+
+    v = 1.0
+    for _ in range(E_STEP_FIXED_POINT_SWEEPS):
+        half, _err = quad(lambda u, v=v: math.log(0.5 * (u * u + v)) * math.exp(-0.5 * u * u), 0.0, math.inf)
+        v = math.exp(2.0 * half / math.sqrt(2.0 * math.pi))
+    return math.sqrt(v)
+
+
 @dataclass(frozen=True)
 class NoiseFit:
     """A fitted noise model and what it was fitted on (the background job's result)."""
 
     model: object  # learning.hetero_gp.HeteroscedasticGP
+    max_range_m: float  # the largest slant range among the training samples: the model speaks up to here
     samples: int
     pairs: int
     em_iterations: int
@@ -64,7 +94,7 @@ def fit_noise(payload: tuple[np.ndarray, np.ndarray, int]) -> NoiseFit:
     model = HeteroscedasticGP([0], 1, init_length=INIT_LENGTH_M, init_signal=0.1, init_noise=INIT_NOISE_M,
                               min_length=[MIN_LENGTH_M])
     diag = model.fit(X, Y)
-    return NoiseFit(model, len(X), pairs, diag.em_iterations, time.perf_counter() - t0)
+    return NoiseFit(model, float(np.max(X)), len(X), pairs, diag.em_iterations, time.perf_counter() - t0)
 
 
 class LearnedUsblNoise:
@@ -158,14 +188,20 @@ class LearnedUsblNoise:
         self.fits += 1
         beacon = np.asarray(self.est.cfg.beacon)
         model = fit.model
+        bias = e_step_std_bias()
+        reach, fallback = fit.max_range_m, float(self.est.cfg.constant_sigma)
 
         def learned_sigma(pos: np.ndarray) -> float:
             r = float(np.linalg.norm(np.asarray(pos, float) - beacon))
-            return max(float(model.noise_std(np.array([[r]]))[0, 0]), SIGMA_FLOOR_M)
+            if r > reach:
+                return fallback  # beyond the data the fit saw (the module's docstring)
+            return max(float(model.noise_std(np.array([[r]]))[0, 0]) / bias, SIGMA_FLOOR_M)
 
         self.est.learned_sigma = learned_sigma
         if self.record is not None:
-            curve = model.noise_std(np.array(CURVE_RANGES_M)[:, None])[:, 0]
+            raw = model.noise_std(np.array(CURVE_RANGES_M)[:, None])[:, 0]
             self.record({"t": t, "fit": self.fits, "pairs": fit.pairs, "samples": fit.samples,
                          "em_iterations": fit.em_iterations, "seconds": fit.seconds,
-                         "ranges_m": list(CURVE_RANGES_M), "sigma_m": [float(v) for v in curve]})
+                         "ranges_m": list(CURVE_RANGES_M), "sigma_m": [float(v) / bias for v in raw],
+                         "gp_noise_std_m": [float(v) for v in raw], "e_step_std_bias": bias,
+                         "max_range_m": reach})

@@ -9,7 +9,7 @@ import pytest
 
 from autonomy.estimator import Estimator, EstimatorConfig
 from autonomy.tasks.jobs import JobResult
-from autonomy.usbl_noise import COLLECT_AFTER_TICKS, MIN_PAIRS, LearnedUsblNoise
+from autonomy.usbl_noise import COLLECT_AFTER_TICKS, MIN_PAIRS, LearnedUsblNoise, e_step_std_bias
 
 
 class InlineJobs:
@@ -54,8 +54,9 @@ def test_residual_pairs_fit_the_range_dependence_and_reach_the_filter():
     assert stage.pairs >= 190 and jobs.submitted >= 2 and stage.fits >= 2
     assert est.learned_sigma is not None and len(curves) == stage.fits
     near, far = est.learned_sigma(np.array([5.0, 0.0, 2.0])), est.learned_sigma(np.array([60.0, 0.0, 2.0]))
-    # the truth is 0.11 m and 0.61 m (the last fit saw 0 .. 75 m): the GP has the growth with range, within 1.6x
-    assert 0.11 / 1.6 < near < 0.11 * 1.6 and 0.61 / 1.6 < far < 0.61 * 1.6, (near, far)
+    # the truth is 0.11 m and 0.61 m (the last fit saw 0 .. 75 m): the GP has the growth with range, within 1.3x
+    # (the GP's own noise std, before the E-step's bias is divided out, was 0.67x the truth at 60 m)
+    assert 0.11 / 1.3 < near < 0.11 * 1.3 and 0.61 / 1.3 < far < 0.61 * 1.3, (near, far)
     assert curves[-1]["pairs"] > curves[0]["pairs"]  # refitted as the pairs came in
 
 
@@ -106,3 +107,28 @@ def test_validation_refuses_learned_with_one_line_until_it_beats_a_misconfigured
     flown = tmp_path / "flown.yaml"
     flown.write_text("name: x\nestimator: {usbl_model: learned, experimental_learned: true}\n" + task)
     assert load_mission(str(flown)).estimator == {"usbl_model": "learned"}
+
+
+def test_the_e_step_bias_is_the_fixed_point_of_the_analytic_e_step_and_is_divided_out():
+    """(6.8) on a Gaussian residual of variance 1 with f known: z = log(0.5 (u^2 + exp(z))) settles at
+    exp(z) = v, sqrt(v) = e_step_std_bias(); iterated here on 10^6 seeded draws (Monte Carlo: 1e-3), and the sigma
+    the filter is handed is the GP's noise std over it."""
+    u2 = np.random.default_rng(0).standard_normal(1_000_000) ** 2
+    v = 1.0
+    for _ in range(60):
+        v = float(np.exp(np.mean(np.log(0.5 * (u2 + v)))))
+    assert abs(math.sqrt(v) - e_step_std_bias()) < 1e-3 and 0.80 < e_step_std_bias() < 0.82
+    est = Estimator(EstimatorConfig(usbl_model="learned"))
+    curves = []
+    stage = LearnedUsblNoise(est, InlineJobs(), record=curves.append)
+    fly_straight(stage, est, 40, np.random.default_rng(1))
+    assert stage.fits == 1
+    pos = np.array([12.0, 0.0, 2.0])
+    gp_std = float(stage.model.noise_std(np.array([[np.linalg.norm(pos)]]))[0, 0])
+    assert est.learned_sigma(pos) == pytest.approx(gp_std / e_step_std_bias(), rel=1e-12)
+    assert curves[0]["sigma_m"] == pytest.approx([g / e_step_std_bias() for g in curves[0]["gp_noise_std_m"]])
+    # beyond the largest range the fit was trained on (~20 m here) the filter gets the configured fallback, not the
+    # noise GP's reversion to the near ranges' typical noise
+    reach = curves[0]["max_range_m"]
+    assert 15.0 < reach < 25.0
+    assert est.learned_sigma(np.array([reach + 5.0, 0.0, 0.0])) == est.cfg.constant_sigma

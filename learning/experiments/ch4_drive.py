@@ -24,11 +24,10 @@ MEAN_TOL, STD_TOL, DIRAC_FRACTION = 0.05, 0.25, 0.1
 FULL_SEEDS = 50  # 4.3.1: "averaged over fifty seeds"
 DEFAULT_SEEDS = 3
 
-# fig4_4's picks (docs/results/chapter4.md): (learner, atoms) -> (alpha, init, halving interval in steps)
-# (the linear cells are not yet run: the linear learner keeps murk drive's defaults, continual.LINEAR_ALPHA and
-# ATOM_INIT, until they are)
+# fig4_4's picks (docs/results/chapter4.md): (learner, atoms) -> (alpha, init, halving interval in steps); the
+# linear picks from its cells at steps 0.25-32 (no linear cell converges: the forward branch's atoms never collapse)
 SETTINGS = {("tabular", 4): (4.0, 0.0, 10_000), ("tabular", 32): (2.0, 0.0, 20_000),
-            ("linear", 4): (0.5, 0.0, 10_000), ("linear", 32): (0.5, 0.0, 10_000)}
+            ("linear", 4): (4.0, 0.0, 10_000), ("linear", 32): (16.0, 0.0, 10_000)}
 
 
 LEARNERS = ("linear", "tabular")

@@ -35,7 +35,7 @@ from .ch4_drive import (
 from .ch4_trials import config
 from .common import Claim, finish, parse
 
-ALPHAS = {"tabular": (0.5, 1.0, 2.0, 4.0), "linear": (0.25, 1.0, 4.0)}
+ALPHAS = {"tabular": (0.5, 1.0, 2.0, 4.0), "linear": (0.25, 1.0, 4.0, 8.0, 16.0, 32.0)}
 HALVE = 10_000  # 4.3.1: "The step size is reduced by half every 10000 steps"
 # longer halving intervals, for 32 atoms (the extreme atoms' steps alpha tau_i are small: 1/64 of alpha):
 # (atoms, alpha, halving interval)

@@ -103,8 +103,9 @@ def main(argv: list[str] | None = None) -> list[Claim]:
         margin = MARGIN * TRUE_STD
         verdict = T.no_difference_verdict(comps, margin) if comps else T.TIE
         claims.append(Claim(f"3.8.1 (Fig. 3.4): \"no statistical difference between QR and WGF regression\" in the "
-                            f"{moment}", "by atoms " + "; ".join(parts) + f" (paired t, Holm; TOST margin "
-                            f"{margin:.2f})", verdict == T.HOLDS, mode, verdict))
+                            f"{moment}", "by atoms " + "; ".join(parts), verdict == T.HOLDS, mode, verdict,
+                            test=f"paired t on the trials' absolute errors, Holm over atom counts; TOST margin "
+                                 f"{margin:.2f}"))
     import os
 
     os.makedirs(args.out, exist_ok=True)

@@ -160,3 +160,20 @@ def test_replay_of_a_logged_run_reproduces_the_online_learner(tmp_path):
                             for a in range(5)) for e in data["east"]] for n in data["north"]])
     assert np.allclose(data["value_mean"], expect, rtol=1e-9, atol=1e-9)
     assert np.array_equal(data["Z"], online.Z)
+
+
+def test_the_rings_experiment_refuses_bad_options_with_one_line(tmp_path, capsys):
+    """`python -m autonomy.experiments.rings`: a learning seed that is not an integer and an unknown configuration
+    each stop it with one line naming the fault, before anything flies; every configuration can be named in
+    --configs (a comma in a name would split it)."""
+    import pytest
+
+    from autonomy.experiments import rings
+
+    assert all("," not in name for name in rings.CONFIGS)
+    for argv, said in ((["--learn-seeds", "0,x"], "--learn-seeds takes comma-separated integers"),
+                       (["--configs", "fit: maybe"], "unknown configuration 'fit: maybe'")):
+        with pytest.raises(SystemExit) as stop:
+            rings.main(["--out", str(tmp_path), *argv])
+        assert said in str(stop.value) and "\n" not in str(stop.value)
+    assert not list(tmp_path.glob("trials/*.json"))  # nothing flew

@@ -22,7 +22,8 @@ by it. This corrects the fixed point of a Gaussian residual only.
 Where the model has no data. Beyond the largest slant range a fit was trained on, the noise GP reverts to its
 constant mean (the typical noise of the ranges flown so far, near the beacon early in a survey: 0.16 m where the
 truth at 60 m is 0.61 m), so a filter handed that value trusts far fixes far too much. There the filter is handed
-the configured fallback `constant_sigma` instead (the same as before the first fit), until a refit covers the range.
+the configured fallback instead (`estimator.usbl_sigma`, `constant_sigma` for this model: the same as before the
+first fit), until a refit covers the range.
 
 When. A fit needs MIN_PAIRS residuals and is repeated every REFIT_EVERY new ones, on at most MAX_POINTS samples
 (thinned evenly over everything seen, so ranges flown early are not forgotten). It runs in the mission's
@@ -42,7 +43,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .estimator import IPSI, Estimator
+from .estimator import IPSI, Estimator, usbl_sigma
 
 MIN_PAIRS = 30  # residual pairs before the first fit
 REFIT_EVERY = 60  # new pairs between fits
@@ -189,12 +190,12 @@ class LearnedUsblNoise:
         beacon = np.asarray(self.est.cfg.beacon)
         model = fit.model
         bias = e_step_std_bias()
-        reach, fallback = fit.max_range_m, float(self.est.cfg.constant_sigma)
+        reach, cfg = fit.max_range_m, self.est.cfg
 
         def learned_sigma(pos: np.ndarray) -> float:
             r = float(np.linalg.norm(np.asarray(pos, float) - beacon))
-            if r > reach:
-                return fallback  # beyond the data the fit saw (the module's docstring)
+            if r > reach:  # beyond the data the fit saw: what the filter takes before a fit (the module's docstring)
+                return usbl_sigma(cfg, pos)
             return max(float(model.noise_std(np.array([[r]]))[0, 0]) / bias, SIGMA_FLOOR_M)
 
         self.est.learned_sigma = learned_sigma

@@ -3,7 +3,8 @@ probability 0.7, the target policy is greedy on the mean, 32 atoms, 131,073-dim 
 single-threaded. Three measurements in one run:
 
 - the update alone, over a pre-generated observation stream: the loop's path (LinearQTD.continual_update: one
-  gather of x2's rows for both actions, one scatter-add, x's atoms carried from the previous step) against the
+  sum of x2's rows for both actions and one step added to x's rows, the compiled loops of qtd_kernels.py, x's
+  atoms carried from the previous step; timed after WARMUP updates, the one-off import is `warmup_s`) against the
   plain numpy path (a gather per use, numpy's fancy-index scatter: LinearQTD.update_plain), same stream, same run;
 - `end_to_end_steps_per_s`: the loop murk drive runs (continual.run: the world's step with the real observe() and
   its dropout and clutter draws, the update and the target policy), the world's static scans built beforehand;
@@ -32,6 +33,7 @@ from learning.distributional.qtd import LinearQTD  # noqa: E402
 from learning.worlds.road_network import GAMMA, OBS_DIM, RoadNetwork  # noqa: E402
 
 STEPS, E2E_STEPS, OBS_CALLS, ATOMS = 3000, 10_000, 3000, 32
+WARMUP = 10  # updates before the clocks start, so the rates leave out the kernels' one-off import (warmup_s)
 
 
 def clocks() -> tuple[float, float]:
@@ -77,6 +79,9 @@ def main() -> None:
     rng = np.random.default_rng(0)
     data = stream(net, rng)
     active = float(np.mean([len(o) for o, *_ in data]))
+    t0 = clocks()  # the compiled row loops' import and load (compiled once, then from numba's disk cache)
+    run_update(continual.linear_learner(OBS_DIM, 2, ATOMS, GAMMA, active, 0.5, 0.0), data[:WARMUP], False, rng)
+    warmup_s = time.perf_counter() - t0[0]
     fast, fast_cpu = run_update(continual.linear_learner(OBS_DIM, 2, ATOMS, GAMMA, active, 0.5, 0.0), data, False,
                                 rng)
     plain, plain_cpu = run_update(continual.linear_learner(OBS_DIM, 2, ATOMS, GAMMA, active, 0.5, 0.0), data, True,
@@ -98,7 +103,8 @@ def main() -> None:
                       "speedup": round(fast / plain, 2), "end_to_end_steps_per_s": round(e2e, 1),
                       "obs_gen_us": round(1e6 / obs_per_s, 1), "cpu_steps_per_s": round(fast_cpu, 1),
                       "cpu_plain_steps_per_s": round(plain_cpu, 1), "cpu_speedup": round(fast_cpu / plain_cpu, 2),
-                      "cpu_end_to_end_steps_per_s": round(e2e_cpu, 1), "cpu_obs_gen_us": round(1e6 / obs_cpu, 1)}))
+                      "cpu_end_to_end_steps_per_s": round(e2e_cpu, 1), "cpu_obs_gen_us": round(1e6 / obs_cpu, 1),
+                      "warmup_s": round(warmup_s, 3)}))
 
 
 if __name__ == "__main__":

@@ -63,7 +63,7 @@ def chooser(policy: str, margin: float, rng: np.random.Generator) -> Callable[[n
     m = margin if policy == "tolerance" else 0.0
 
     def greedy(Z: np.ndarray) -> int:
-        means = Z.mean(1, dtype=float)
+        means = np.add.reduce(Z, axis=1, dtype=np.float64) / Z.shape[1]  # Z.mean(1, dtype=float), bit for bit
         if len(means) == 2:
             return int(means[1] > means[0]) if means[0] != means[1] else int(rng.integers(2))
         best = np.flatnonzero(means == means.max())

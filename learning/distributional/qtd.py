@@ -11,10 +11,11 @@ At a terminal transition the target is r alone. Features are sparse binary vecto
 (the bias is one more always-active index) or dense vectors; the learner sees nothing but these.
 
 Storage: one (dim, n_actions, n) float32 tensor, a row of every action's atoms per feature, so a sparse update
-touches only the active rows: torch index_select gathers them (all actions at once) and index_put_ adds the step
-into them (numpy's fancy-index gather and scatter are the slow path; `update_plain` keeps it, for the
-benchmark's comparison). Torch's intra-op threads cost more than they give on rows this small: run the learner
-with torch.set_num_threads(1) (murk drive, the experiments and the benchmark do).
+touches only the active rows. The continual loop's hot path (continual_update) sums and steps those rows with the
+compiled loops of qtd_kernels.py on the tensor's numpy view; the general update() gathers them with torch
+index_select and writes them back with index_put_; numpy's fancy-index gather and scatter are the slow path
+(`update_plain` keeps it, for the benchmark's comparison). Torch's intra-op threads cost more than they give on
+rows this small: run the learner with torch.set_num_threads(1) (murk drive, the experiments and the benchmark do).
 """
 
 from __future__ import annotations
@@ -55,6 +56,7 @@ class LinearQTD:
         self.W = W
         self._by_row = W.view(self.dim, self.n_actions * self.n_atoms)
         self._by_action_row = W.view(self.dim * self.n_actions, self.n_atoms)
+        self._by_row_np, self._by_action_row_np = self._by_row.numpy(), self._by_action_row.numpy()  # shared memory
         self._next = None  # continual_update's carried atoms: (x2, all atoms at x2), valid until W changes otherwise
         self._mark = np.zeros(self.dim, dtype=bool)
 
@@ -84,8 +86,10 @@ class LinearQTD:
 
         x = np.asarray(x)
         if x.dtype.kind in "iu":
-            idx = torch.from_numpy(x.astype(np.int64, copy=False))
-            return torch.index_select(self._by_row, 0, idx).sum(0).numpy().reshape(self.n_actions, self.n_atoms)
+            from .qtd_kernels import sum_rows
+
+            rows = np.ascontiguousarray(x, dtype=np.int64)
+            return sum_rows(self._by_row_np, rows).reshape(self.n_actions, self.n_atoms)
         if x.shape != (self.dim,):
             raise ValueError(f"a dense observation must have {self.dim} entries")
         return (torch.as_tensor(x, dtype=torch.float32) @ self._by_row).numpy().reshape(self.n_actions,
@@ -132,14 +136,15 @@ class LinearQTD:
         """One step of Algorithm 4's stream for sparse features (the hot path of murk drive and the chapter-4
         experiments): a' = choose(atoms of every action at x2) (the target policy), then update() towards
         r + gamma g(x2, a'), or towards r alone when `done` (the step arrived where the target's return ends).
-        Returns a'.
+        x and x2 are int64 active indices. Returns a'.
 
-        Cost: one gather of x2's rows for every action at once (the target policy needs them all) and one
-        scatter-add into x's rows of action a. The atoms at x are not gathered again: they are the atoms the
-        previous call gathered at its x2 (this call's x, the same array object), corrected for what the previous
-        update added (its step times the number of features the two observations share, counted through a mark
-        array). Any other change of W drops that carry."""
-        import torch
+        Cost: one sum of x2's rows for every action at once (the target policy needs them all) and one step added
+        to x's rows of action a (qtd_kernels: compiled loops over the rows, on the numpy view of W). The atoms at
+        x are not gathered again: they are the atoms the previous call gathered at its x2 (this call's x, the same
+        array object), corrected for what the previous update added (its step times the number of features the
+        two observations share, counted through a mark array as the step is added). Any other change of W drops
+        that carry."""
+        from .qtd_kernels import add_to_rows, quantile_step
 
         if not np.isfinite(r):
             raise ValueError("reward must be finite")
@@ -150,18 +155,8 @@ class LinearQTD:
             z = self._all_atoms32(x)[a]
         Z2 = self._all_atoms32(x2)
         a2 = int(choose(Z2))
-        if done:
-            below = (np.float32(r) < z).astype(np.float32)
-        else:
-            target = np.float32(r) + np.float32(self.gamma) * Z2[a2]
-            below = (target[None, :] < z[:, None]).mean(1, dtype=np.float32)
-        step = np.float32(self.alpha) * (self._tau32 - below)
-        rows = torch.from_numpy(x * self.n_actions + a)
-        self._by_action_row.index_put_((rows,), torch.from_numpy(step), accumulate=True)
-        mark = self._mark
-        mark[x] = True
-        shared = int(np.count_nonzero(mark[x2]))
-        mark[x] = False
+        step = quantile_step(z, Z2[a2], r, self.gamma, done, self._tau32, self.alpha)
+        shared = add_to_rows(self._by_action_row_np, x, self.n_actions, a, step, self._mark, x2)
         if shared:
             Z2[a] += np.float32(shared) * step
         self._next = (x2, Z2)

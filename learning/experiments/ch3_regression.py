@@ -3,7 +3,7 @@ atoms learned from a stream of samples of a five-component Gaussian mixture, by 
 WGF proximal steps (3.11), and their first two moments against the mixture's.
 
 The mixture: the seed lists six means and six stds for "five components"; murk takes the first five (ERRATA):
-means (-5, -3, 0, 5, 6), stds (1, 2, 1, 2, 1), equal weights; its mean 0.6 and std 4.42 are computed exactly
+means (-5, -3, 0, 5, 6), stds (1, 2, 1, 2, 1), equal weights; its mean 0.6 and std 4.57 are computed exactly
 (the seed used 10,000-sample estimates). The stream: ROUNDS rounds of N fresh samples (N = the atom count), the
 same stream for both methods in a trial (a paired design); both start from the same atoms, 1e-3 N(0, 1).
 - QR: one quantile step per sample, z_i += alpha (tau_i - 1{y < z_i}), alpha = step x the mixture's std (QR's

@@ -1,6 +1,6 @@
 """The wheel as a user installs it: built from a copy of the source, installed with --no-deps into a fresh venv that
-sees this test environment's packages (a .pth) but where importing torch, gymnasium, foxglove or ray fails, and then
-`murk --version`, `murk missions`, `murk run demo` (the shipped mission, from a folder without missions/),
+sees this test environment's packages (a .pth) but where importing torch, gymnasium, numba, foxglove or ray fails,
+and then `murk --version`, `murk missions`, `murk run demo` (the shipped mission, from a folder without missions/),
 `murk logs summary|topics`, `murk sim`, `murk bench` (one line: no benchmarks in a wheel) and `murk drive` (one
 line: the learning extra) run from it. The core needs no extra."""
 
@@ -22,7 +22,7 @@ from harness import ROOT
 from autonomy import DISTRIBUTION, __version__
 
 SOURCES = ("autonomy", "learning", "vehicle_sim", "missions", "foxglove", "pyproject.toml", "setup.py", "README.md")
-BLOCKED = ("torch", "gymnasium", "foxglove", "ray")  # every extra's big import: the core needs none
+BLOCKED = ("torch", "gymnasium", "foxglove", "ray", "numba")  # every extra's big import: the core needs none
 BLOCKER = f'''"""Installed by tests/test_packaging.py: the extras are absent here."""
 import sys
 

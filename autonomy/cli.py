@@ -342,6 +342,72 @@ def reproduce(ctx: click.Context, figure: str | None, list_figures: bool) -> Non
         ctx.exit(exc.code)
 
 
+@main.group(epilog=examples("murk trials list --cache docs/results/trials",
+                            "murk trials rekey ch4_drive --cache docs/results/trials --only learner=tabular",
+                            "murk trials rekey fig3_4 --cache docs/results/trials --verify 3 --dry-run"))
+def trials() -> None:
+    """The trial cache of `murk reproduce`: which folders are current, and carrying finished trials over an edit
+    that leaves their results alone (docs/sweeps.md)."""
+
+
+@trials.command("list", epilog=examples("murk trials list --cache docs/results/trials",
+                                        "murk trials list --cache docs/results/trials ch4_drive fig3_4"))
+@click.option("--cache", required=True, help="the trial cache's folder (murk reproduce --cache)")
+@click.argument("sweeps", nargs=-1)
+def trials_list(cache, sweeps) -> None:
+    """Each sweep's code-hash folders: trials held, and whether the folder is the current code's or stale."""
+    from learning.experiments.sweep import SweepError
+    from learning.experiments.sweep.rekey import folders
+
+    if not os.path.isdir(cache):
+        raise click.ClickException(f"no trial cache at {cache}")
+    for sweep in sweeps or sorted(n for n in os.listdir(cache) if os.path.isdir(os.path.join(cache, n))):
+        try:
+            found = folders(cache, sweep)
+        except SweepError as exc:
+            raise click.ClickException(str(exc)) from None
+        for f in found:
+            click.echo(f"{sweep:18s} {f.digest}  {len(f.records):5d} trials  {'stale' if f.stale else 'current'}")
+
+
+@trials.command("rekey", epilog=examples(
+    "murk trials rekey fig3_4 --cache docs/results/trials            every stratum's cheapest trial re-run",
+    "murk trials rekey ch4_drive --cache docs/results/trials --only learner=tabular --verify 2",
+    "murk trials rekey fig8_1 --cache docs/results/trials --dry-run  compare, move nothing"))
+@click.argument("sweep")
+@click.option("--cache", required=True, help="the trial cache's folder (murk reproduce --cache)")
+@click.option("--verify", default=1, show_default=True, type=int,
+              help="trials re-run per stratum (each combination of the config's text fields), cheapest first")
+@click.option("--only", "only", multiple=True, metavar="FIELD=VALUE",
+              help="carry only trials whose config has this value (repeatable); the rest stay stale")
+@click.option("--dry-run", is_flag=True, help="re-run and compare, move nothing")
+def trials_rekey(sweep, cache, verify, only, dry_run) -> None:
+    """Re-run the cheapest cached trials of every stratum under the current code; if every result is identical,
+    file the stale folders' trials under the current code hash (exit 1, nothing moved, when one differs)."""
+    import logging
+
+    from learning.experiments.sweep import SweepError
+    from learning.experiments.sweep.rekey import rekey
+
+    pairs = {}
+    for item in only:
+        field, sep, value = item.partition("=")
+        if not sep or not field:
+            raise click.ClickException(f"--only wants FIELD=VALUE, got {item!r}")
+        pairs[field] = value
+    logging.basicConfig(level=logging.INFO, format="%(message)s")
+    try:
+        report = rekey(cache, sweep, verify, pairs, dry_run)
+    except SweepError as exc:
+        raise click.ClickException(str(exc)) from None
+    for line in report.lines():
+        click.echo(line)
+    if dry_run and report.ok:
+        click.echo(f"{sweep}: --dry-run: nothing moved")
+    if not report.ok:
+        raise SystemExit(1)
+
+
 @main.command(short_help="Run the benchmarks (a source checkout).", epilog=examples(
     "murk bench                                 every benchmark (a source checkout)",
                               "murk bench --only sim_realtime --only log_read"))

@@ -1,0 +1,232 @@
+"""Carrying finished trials over an edit that leaves their results alone (a comment, a docstring, a constant no trial
+reads, a faster path that computes the same numbers): `murk trials rekey SWEEP` (docs/sweeps.md).
+
+An edit to a trial's code moves its sweep to a new cache folder (cache.py), so every trial would be computed again.
+Where the edit cannot change a result, that is hours of compute for nothing, and carrying the files over by hand is
+how a result of the old code ends up filed under the new one. This does it with evidence: for every stale folder
+(one whose code hash is not the trial function's current one), it runs again, under the current code, the cheapest
+`verify` cached trials of every *stratum* (the distinct combinations of the config's string-valued fields, such as
+learner, method or world: a code path each, usually) and compares each result with the cached one, exactly (the
+canonical JSON text). Only when every check is identical are the records written into the current folder (the code
+hash updated, `migrated_from` naming the old one; a trial the current folder already holds keeps its own file) and
+removed from the stale one. One different result and nothing moves: the report names the trial.
+`only` restricts the carried records to those whose config has the given values (say learner=tabular, when an edit
+changed the linear learner alone): the checks are then drawn from those, and the rest stay in the stale folder.
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+import logging
+import os
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+from .cache import canonical
+from .codehash import FORMAT, CodeHash, code_hash
+from .errors import SweepError
+from .worker import run_one
+
+log = logging.getLogger(__name__)
+CODE_FILE = "code.json"
+
+
+@dataclass(frozen=True)
+class Record:
+    path: str
+    key: str  # the trial key (the file's name)
+    data: dict  # the whole file: identity, result, seconds, host
+
+    @property
+    def function(self) -> str:
+        return self.data["function"]
+
+    @property
+    def config(self) -> Any:
+        return self.data["config"]
+
+    def stratum(self) -> tuple:
+        """The config's string-valued fields (a dict's by name; a list's by place): which code path it takes."""
+        cfg = self.config
+        items = cfg.items() if isinstance(cfg, dict) else enumerate(cfg) if isinstance(cfg, list) else ()
+        return (self.function, *sorted((str(k), v) for k, v in items if isinstance(v, str)))
+
+
+@dataclass(frozen=True)
+class Folder:
+    sweep: str
+    digest: str
+    records: tuple[Record, ...]
+    current: dict[str, str]  # trial function -> its current code hash
+
+    @property
+    def stale(self) -> bool:
+        return any(self.current[r.function] != self.digest for r in self.records)
+
+
+@dataclass
+class Check:
+    key: str
+    config: Any
+    identical: bool
+    seconds: float
+    detail: str = ""  # why not identical
+
+
+@dataclass
+class RekeyReport:
+    sweep: str
+    checks: list[Check] = field(default_factory=list)
+    carried: int = 0  # records written into a current folder
+    kept: int = 0  # records the current folder already held (its file kept)
+    left: int = 0  # records outside `only`, left in their stale folder
+    folders: list[str] = field(default_factory=list)  # stale folders read
+
+    @property
+    def ok(self) -> bool:
+        return all(c.identical for c in self.checks)
+
+    def lines(self) -> list[str]:
+        out = [f"{self.sweep}: {'checked' if self.ok else 'REFUSED'}: {sum(c.identical for c in self.checks)} of "
+               f"{len(self.checks)} re-run trials identical to their cached results "
+               f"({sum(c.seconds for c in self.checks):.1f} s)"]
+        out += [f"  different: trial {c.key} config {canonical(c.config)}: {c.detail}" for c in self.checks
+                if not c.identical]
+        if self.ok:
+            out.append(f"{self.sweep}: {self.carried} trials re-keyed from {', '.join(self.folders) or 'nothing'}, "
+                       f"{self.kept} already current, {self.left} left (outside --only)")
+        return out
+
+
+def _function(name: str) -> Callable:
+    module, _, attr = name.rpartition(".")
+    try:
+        return getattr(importlib.import_module(module), attr)
+    except (ImportError, AttributeError) as exc:
+        raise SweepError(f"cannot import the trial function {name}: {exc}") from None
+
+
+def folders(cache: str, sweep: str) -> list[Folder]:
+    """Every code-hash folder of one sweep in the cache, with its records and each function's current hash."""
+    root = os.path.join(cache, sweep)
+    if not os.path.isdir(cache):
+        raise SweepError(f"no trial cache at {cache}")
+    if not os.path.isdir(root):
+        held = ", ".join(sorted(os.listdir(cache))) or "nothing"
+        raise SweepError(f"no sweep {sweep!r} in {cache} (it holds: {held})")
+    hashes: dict[str, str] = {}
+    out = []
+    for digest in sorted(os.listdir(root)):
+        folder = os.path.join(root, digest)
+        if not os.path.isdir(folder):
+            continue
+        records = []
+        for name in sorted(os.listdir(folder)):
+            if not name.endswith(".json") or name == CODE_FILE:
+                continue
+            path = os.path.join(folder, name)
+            try:
+                with open(path) as fh:
+                    data = json.load(fh)
+            except (OSError, ValueError) as exc:
+                raise SweepError(f"{path}: unreadable ({exc})") from None
+            if data.get("format") != FORMAT or data.get("code_hash") != digest or "result" not in data:
+                raise SweepError(f"{path}: not a trial of this folder (format or code hash)")
+            records.append(Record(path, name[:-len(".json")], data))
+        for r in records:
+            if r.function not in hashes:
+                hashes[r.function] = code_hash(_function(r.function).__module__).digest
+        out.append(Folder(sweep, digest, tuple(records), {r.function: hashes[r.function] for r in records}))
+    return out
+
+
+def _matches(record: Record, only: dict[str, str]) -> bool:
+    cfg = record.config
+    return isinstance(cfg, dict) and all(str(cfg.get(k)) == v for k, v in only.items()) if only else True
+
+
+def _checks_for(records: list[Record], verify: int) -> list[Record]:
+    """The `verify` cheapest records (by their recorded seconds) of every stratum."""
+    by: dict[tuple, list[Record]] = {}
+    for r in records:
+        by.setdefault(r.stratum(), []).append(r)
+    return [r for group in by.values() for r in sorted(group, key=lambda r: r.data.get("seconds", 0.0))[:verify]]
+
+
+def _difference(new: Any, old: Any, where: str = "result") -> str:
+    if isinstance(new, dict) and isinstance(old, dict):
+        for k in sorted(set(new) | set(old)):
+            if canonical(new.get(k)) != canonical(old.get(k)):
+                return _difference(new.get(k), old.get(k), f"{where}[{k!r}]")
+    if isinstance(new, list) and isinstance(old, list) and len(new) == len(old):
+        for i, (a, b) in enumerate(zip(new, old, strict=True)):
+            if canonical(a) != canonical(b):
+                return _difference(a, b, f"{where}[{i}]")
+    return f"{where} is {str(canonical(new))[:80]} now, {str(canonical(old))[:80]} cached"
+
+
+def _write_whole(path: str, text: str) -> None:
+    tmp = f"{path}.{os.getpid()}.tmp"
+    with open(tmp, "w") as fh:
+        fh.write(text)
+    os.replace(tmp, path)
+
+
+def _code_file(folder: str, sweep: str, code: CodeHash) -> None:
+    path = os.path.join(folder, CODE_FILE)
+    if not os.path.exists(path):
+        _write_whole(path, json.dumps({"format": FORMAT, "figure": sweep, "code_hash": code.digest,
+                                       "modules": code.modules}, indent=1, sort_keys=True) + "\n")
+
+
+def rekey(cache: str, sweep: str, verify: int = 1, only: dict[str, str] | None = None,
+          dry_run: bool = False) -> RekeyReport:
+    """Check, then carry the stale folders' records of `sweep` into the current folders (module docstring)."""
+    if verify < 1:
+        raise SweepError("--verify must be at least 1: a re-key without a re-run is a guess")
+    only = dict(only or {})
+    report = RekeyReport(sweep)
+    stale = [f for f in folders(cache, sweep) if f.stale]
+    if only and any(not isinstance(r.config, dict) for f in stale for r in f.records):
+        raise SweepError(f"{sweep}: --only selects by config field, and this sweep's configs are not dicts")
+    carry = [(f, r) for f in stale for r in f.records if f.current[r.function] != f.digest and _matches(r, only)]
+    report.left = sum(len(f.records) for f in stale) - len(carry)
+    report.folders = [f.digest for f in stale if any(g is f for g, _ in carry)]
+    for r in _checks_for([r for _, r in carry], verify):
+        fn = _function(r.function)
+        out = run_one(fn, r.config, int(r.data.get("cpus", 1)))
+        if not out.ok:
+            report.checks.append(Check(r.key, r.config, False, out.seconds, "the trial failed: "
+                                       + out.error.strip().splitlines()[-1]))
+        else:
+            same = canonical(out.result) == canonical(r.data["result"])
+            report.checks.append(Check(r.key, r.config, same, out.seconds,
+                                       "" if same else _difference(out.result, r.data["result"])))
+        log.info("%s: trial %s re-run: %s", sweep, r.key, "identical" if report.checks[-1].identical else "DIFFERENT")
+    if not report.ok or dry_run:
+        return report
+    codes: dict[str, CodeHash] = {}
+    for folder, r in carry:
+        digest = folder.current[r.function]
+        if digest not in codes:
+            codes[digest] = code_hash(_function(r.function).__module__)
+        dst = os.path.join(cache, sweep, digest)
+        os.makedirs(dst, exist_ok=True)
+        _code_file(dst, sweep, codes[digest])
+        target = os.path.join(dst, r.key + ".json")
+        if os.path.exists(target):
+            report.kept += 1
+        else:
+            data = {**r.data, "code_hash": digest, "migrated_from": folder.digest}
+            _write_whole(target, json.dumps(data, allow_nan=True) + "\n")
+            report.carried += 1
+        os.remove(r.path)
+    for f in stale:
+        folder = os.path.join(cache, sweep, f.digest)
+        if not any(n.endswith(".json") and n != CODE_FILE for n in os.listdir(folder)):
+            for n in os.listdir(folder):
+                os.remove(os.path.join(folder, n))
+            os.rmdir(folder)
+    return report

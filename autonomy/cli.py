@@ -379,7 +379,8 @@ def trials_list(cache, sweeps) -> None:
 @click.option("--verify", default=1, show_default=True, type=int,
               help="trials re-run per stratum (each combination of the config's text fields), cheapest first")
 @click.option("--only", "only", multiple=True, metavar="FIELD=VALUE",
-              help="carry only trials whose config has this value (repeatable); the rest stay stale")
+              help="carry only trials whose config has this value (repeatable; a list config's by place: 0=qr); "
+                   "the rest stay stale")
 @click.option("--dry-run", is_flag=True, help="re-run and compare, move nothing")
 def trials_rekey(sweep, cache, verify, only, dry_run) -> None:
     """Re-run the cheapest cached trials of every stratum under the current code; if every result is identical,

@@ -106,3 +106,13 @@ def test_bad_requests_are_one_line(tmp_path):
         cmd = [MURK, "trials", "rekey", "nope" if not extra else "toy", "--cache", str(tmp_path / "cache"), *extra]
         proc = subprocess.run(cmd, capture_output=True, text=True, timeout=60, env=_env(tmp_path), cwd=tmp_path)
         assert proc.returncode == 1 and words in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
+
+
+def test_only_selects_a_list_configs_field_by_place():
+    from learning.experiments.sweep.rekey import Record, _matches
+
+    qr = Record("x.json", "k", {"function": "m.f", "config": ["qr", 5, 0.1]})
+    wgf = Record("y.json", "k", {"function": "m.f", "config": ["wgf", 5, 0.1]})
+    assert _matches(qr, {"0": "qr"}) and not _matches(wgf, {"0": "qr"})
+    assert _matches(qr, {"1": "5"}) and not _matches(qr, {"7": "qr"}) and not _matches(qr, {"method": "qr"})
+    assert qr.stratum() == ("m.f", ("0", "qr")) != wgf.stratum()

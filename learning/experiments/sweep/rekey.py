@@ -11,7 +11,8 @@ canonical JSON text). Only when every check is identical are the records written
 hash updated, `migrated_from` naming the old one; a trial the current folder already holds keeps its own file) and
 removed from the stale one. One different result and nothing moves: the report names the trial.
 `only` restricts the carried records to those whose config has the given values (say learner=tabular, when an edit
-changed the linear learner alone): the checks are then drawn from those, and the rest stay in the stale folder.
+changed the linear learner alone; a list config's fields by place, 0=qr): the checks are then drawn from those, and
+the rest stay in the stale folder.
 """
 
 from __future__ import annotations
@@ -142,9 +143,17 @@ def folders(cache: str, sweep: str) -> list[Folder]:
     return out
 
 
+def _field(cfg: Any, name: str) -> Any:
+    """A config's field: a dict's by name, a list's by place (FIELD an integer)."""
+    if isinstance(cfg, dict):
+        return cfg.get(name)
+    if isinstance(cfg, list) and name.lstrip("-").isdigit() and -len(cfg) <= int(name) < len(cfg):
+        return cfg[int(name)]
+    return None
+
+
 def _matches(record: Record, only: dict[str, str]) -> bool:
-    cfg = record.config
-    return isinstance(cfg, dict) and all(str(cfg.get(k)) == v for k, v in only.items()) if only else True
+    return all(str(_field(record.config, k)) == v for k, v in only.items())
 
 
 def _checks_for(records: list[Record], verify: int) -> list[Record]:
@@ -189,8 +198,9 @@ def rekey(cache: str, sweep: str, verify: int = 1, only: dict[str, str] | None =
     only = dict(only or {})
     report = RekeyReport(sweep)
     stale = [f for f in folders(cache, sweep) if f.stale]
-    if only and any(not isinstance(r.config, dict) for f in stale for r in f.records):
-        raise SweepError(f"{sweep}: --only selects by config field, and this sweep's configs are not dicts")
+    for k in only:
+        if any(isinstance(r.config, list) and not k.lstrip("-").isdigit() for f in stale for r in f.records):
+            raise SweepError(f"{sweep}: its configs are lists: --only selects by place (0=qr), not by name {k!r}")
     carry = [(f, r) for f in stale for r in f.records if f.current[r.function] != f.digest and _matches(r, only)]
     report.left = sum(len(f.records) for f in stale) - len(carry)
     report.folders = [f.digest for f in stale if any(g is f for g, _ in carry)]

@@ -381,8 +381,10 @@ def trials_list(cache, sweeps) -> None:
 @click.option("--only", "only", multiple=True, metavar="FIELD=VALUE",
               help="carry only trials whose config has this value (repeatable; a list config's by place: 0=qr); "
                    "the rest stay stale")
+@click.option("--from", "sources", multiple=True, metavar="HASH",
+              help="carry only these stale folders (repeatable; default: every stale folder, each checked)")
 @click.option("--dry-run", is_flag=True, help="re-run and compare, move nothing")
-def trials_rekey(sweep, cache, verify, only, dry_run) -> None:
+def trials_rekey(sweep, cache, verify, only, sources, dry_run) -> None:
     """Re-run the cheapest cached trials of every stratum under the current code; if every result is identical,
     file the stale folders' trials under the current code hash (exit 1, nothing moved, when one differs)."""
     import logging
@@ -398,7 +400,7 @@ def trials_rekey(sweep, cache, verify, only, dry_run) -> None:
         pairs[field] = value
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     try:
-        report = rekey(cache, sweep, verify, pairs, dry_run)
+        report = rekey(cache, sweep, verify, pairs, dry_run, list(sources))
     except SweepError as exc:
         raise click.ClickException(str(exc)) from None
     for line in report.lines():

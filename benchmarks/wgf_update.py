@@ -1,6 +1,6 @@
 """One WGF proximal update of 16 particles towards 16 bootstrapped target particles, the setting of the CliffWalk
-experiments (at most 50 gradient steps, tolerance 1e-8, h = 1): the numpy solver TabularWGF runs
-(learning/distributional/prox1d.py: envelope gradient, warm-started potentials) against the autograd solver
+experiments (at most 50 gradient steps, tolerance 1e-8, h = 1): the compiled solver TabularWGF runs
+(learning/distributional/prox1d.py, numba: envelope gradient, warm-started potentials) against the autograd solver
 (wgf.prox_step) as the reference measured in the same run, at the appendix's temperature 0.25 and at 0.01. Prints
 one JSON line.
 

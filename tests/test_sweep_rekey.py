@@ -86,7 +86,8 @@ def test_an_edit_that_changes_a_result_moves_nothing_and_only_carries_the_rest(t
     proc = _rekey(tmp_path, "--verify", "2")
     assert proc.returncode == 1
     assert "REFUSED: 2 of 4 re-run trials identical" in proc.stdout
-    assert "different: trial" in proc.stdout and '"kind":"b"' in proc.stdout and "result['y']" in proc.stdout
+    assert "different: folder" in proc.stdout and ", trial " in proc.stdout
+    assert '"kind":"b"' in proc.stdout and "result['y']" in proc.stdout
     assert _folders(tmp_path) == before  # nothing moved
     dry = _rekey(tmp_path, "--only", "kind=a", "--dry-run")
     assert dry.returncode == 0 and "nothing moved" in dry.stdout and _folders(tmp_path) == before
@@ -96,6 +97,28 @@ def test_an_edit_that_changes_a_result_moves_nothing_and_only_carries_the_rest(t
     after = _folders(tmp_path)
     assert sorted(after.values()) == [3, 3] and set(before) < set(after)
     assert _sweep(tmp_path) == (3, 3)  # kind b computed again under the new code
+
+
+def test_each_stale_folder_is_checked_on_its_own_trials(tmp_path):
+    """Two stale folders: one of an older code whose results differ, one of a neutral edit. Checking all trials
+    together could draw every check from the good folder and carry the old results; each folder is checked."""
+    _write_toy(tmp_path, offset="2.0")
+    assert _sweep(tmp_path) == (6, 0)  # the older code's results
+    (older,) = _folders(tmp_path)
+    _write_toy(tmp_path)
+    assert _sweep(tmp_path) == (6, 0)  # the newer code's, another folder
+    newer = next(d for d in _folders(tmp_path) if d != older)
+    _write_toy(tmp_path, comment="\n# a neutral edit\n")
+    proc = _rekey(tmp_path)
+    assert proc.returncode == 1 and f"different: folder {older}" in proc.stdout and newer not in proc.stdout
+    assert "--from" in proc.stdout and len(_folders(tmp_path)) == 2
+    proc = _rekey(tmp_path, "--from", newer)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert f"6 trials re-keyed from {newer}" in proc.stdout
+    assert set(_folders(tmp_path)) == {older, next(d for d in _folders(tmp_path) if d != older)}
+    assert _sweep(tmp_path) == (0, 6)
+    bad = _rekey(tmp_path, "--from", "0123456789abcdef")
+    assert bad.returncode == 1 and "is not a stale folder" in bad.stderr
 
 
 def test_bad_requests_are_one_line(tmp_path):

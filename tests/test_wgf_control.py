@@ -1,4 +1,4 @@
-"""Mechanisms under the chapter 3 reproductions (never their claims): the numpy proximal step agrees with the
+"""Mechanisms under the chapter 3 reproductions (never their claims): the compiled proximal step agrees with the
 autograd one; TabularWGF runs the control experiment; SSD and epsilon-greedy draw the same trial when no exact
 mean tie occurs; the multiple-solution events of Fig. 8.3; the envelope gradient of the network's proximal term;
 the claim tests' arithmetic; LunarLander steps from the project's own install."""

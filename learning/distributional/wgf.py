@@ -153,7 +153,7 @@ def qr_step(z: np.ndarray, tz: np.ndarray, tau: np.ndarray, alpha: float) -> np.
 
 class TabularWGF:
     """Algorithm 2 with tabular particles z(s, a) (N each), target a* greedy on the mean (line 4). Each update is
-    one proximal step (3.11) solved in numpy (prox1d.py: the same loss as prox_step, warm-started Sinkhorn
+    one proximal step (3.11) solved by prox1d.py (compiled: the same loss as prox_step, warm-started Sinkhorn
     potentials and their envelope gradient), annealing the temperature from eps_start (None: the cost's scale)
     down to eps by the factor `scaling`."""
 

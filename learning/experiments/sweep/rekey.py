@@ -4,8 +4,9 @@ reads, a faster path that computes the same numbers): `murk trials rekey SWEEP` 
 An edit to a trial's code moves its sweep to a new cache folder (cache.py), so every trial would be computed again.
 Where the edit cannot change a result, that is hours of compute for nothing, and carrying the files over by hand is
 how a result of the old code ends up filed under the new one. This does it with evidence: for every stale folder
-(one whose code hash is not the trial function's current one), it runs again, under the current code, the cheapest
-`verify` cached trials of every *stratum* (the distinct combinations of the config's string-valued fields, such as
+(one whose code hash is not the trial function's current one; each is another version of the code, so each is
+checked on its own trials), it runs again, under the current code, the cheapest `verify` cached trials of every
+*stratum* (the distinct combinations of the config's string-valued fields, such as
 learner, method or world: a code path each, usually) and compares each result with the cached one, exactly (the
 canonical JSON text). Only when every check is identical are the records written into the current folder (the code
 hash updated, `migrated_from` naming the old one; a trial the current folder already holds keeps its own file) and
@@ -74,6 +75,7 @@ class Check:
     identical: bool
     seconds: float
     detail: str = ""  # why not identical
+    folder: str = ""  # the stale folder (code hash) the trial was cached in
 
 
 @dataclass
@@ -93,8 +95,12 @@ class RekeyReport:
         out = [f"{self.sweep}: {'checked' if self.ok else 'REFUSED'}: {sum(c.identical for c in self.checks)} of "
                f"{len(self.checks)} re-run trials identical to their cached results "
                f"({sum(c.seconds for c in self.checks):.1f} s)"]
-        out += [f"  different: trial {c.key} config {canonical(c.config)}: {c.detail}" for c in self.checks
-                if not c.identical]
+        out += [f"  different: folder {c.folder}, trial {c.key} config {canonical(c.config)}: {c.detail}"
+                for c in self.checks if not c.identical]
+        if not self.ok:
+            bad = sorted({c.folder for c in self.checks if not c.identical})
+            out.append(f"{self.sweep}: nothing moved; a folder that holds another code's results ({', '.join(bad)}) "
+                       "can be left out with --from (the folders to carry) or deleted")
         if self.ok:
             out.append(f"{self.sweep}: {self.carried} trials re-keyed from {', '.join(self.folders) or 'nothing'}, "
                        f"{self.kept} already current, {self.left} left (outside --only)")
@@ -191,30 +197,40 @@ def _code_file(folder: str, sweep: str, code: CodeHash) -> None:
 
 
 def rekey(cache: str, sweep: str, verify: int = 1, only: dict[str, str] | None = None,
-          dry_run: bool = False) -> RekeyReport:
-    """Check, then carry the stale folders' records of `sweep` into the current folders (module docstring)."""
+          dry_run: bool = False, sources: list[str] | None = None) -> RekeyReport:
+    """Check, then carry the stale folders' records of `sweep` into the current folders (module docstring). Each
+    stale folder is another version of the code, so each is checked on its own trials; `sources` limits the
+    carrying to those folders (by code hash), for when one stale folder holds an older code's results."""
     if verify < 1:
         raise SweepError("--verify must be at least 1: a re-key without a re-run is a guess")
     only = dict(only or {})
     report = RekeyReport(sweep)
     stale = [f for f in folders(cache, sweep) if f.stale]
+    if sources:
+        unknown = sorted(set(sources) - {f.digest for f in stale})
+        if unknown:
+            raise SweepError(f"{sweep}: {', '.join(unknown)} is not a stale folder of this sweep (stale: "
+                             f"{', '.join(f.digest for f in stale) or 'none'})")
+        stale = [f for f in stale if f.digest in sources]
     for k in only:
         if any(isinstance(r.config, list) and not k.lstrip("-").isdigit() for f in stale for r in f.records):
             raise SweepError(f"{sweep}: its configs are lists: --only selects by place (0=qr), not by name {k!r}")
     carry = [(f, r) for f in stale for r in f.records if f.current[r.function] != f.digest and _matches(r, only)]
     report.left = sum(len(f.records) for f in stale) - len(carry)
     report.folders = [f.digest for f in stale if any(g is f for g, _ in carry)]
-    for r in _checks_for([r for _, r in carry], verify):
-        fn = _function(r.function)
-        out = run_one(fn, r.config, int(r.data.get("cpus", 1)))
-        if not out.ok:
-            report.checks.append(Check(r.key, r.config, False, out.seconds, "the trial failed: "
-                                       + out.error.strip().splitlines()[-1]))
-        else:
-            same = canonical(out.result) == canonical(r.data["result"])
-            report.checks.append(Check(r.key, r.config, same, out.seconds,
-                                       "" if same else _difference(out.result, r.data["result"])))
-        log.info("%s: trial %s re-run: %s", sweep, r.key, "identical" if report.checks[-1].identical else "DIFFERENT")
+    for f in stale:
+        for r in _checks_for([r for g, r in carry if g is f], verify):
+            out = run_one(_function(r.function), r.config, int(r.data.get("cpus", 1)))
+            if not out.ok:
+                check = Check(r.key, r.config, False, out.seconds, "the trial failed: "
+                              + out.error.strip().splitlines()[-1], f.digest)
+            else:
+                same = canonical(out.result) == canonical(r.data["result"])
+                check = Check(r.key, r.config, same, out.seconds,
+                              "" if same else _difference(out.result, r.data["result"]), f.digest)
+            report.checks.append(check)
+            log.info("%s: folder %s, trial %s re-run: %s", sweep, f.digest, r.key,
+                     "identical" if check.identical else "DIFFERENT")
     if not report.ok or dry_run:
         return report
     codes: dict[str, CodeHash] = {}
@@ -226,7 +242,7 @@ def rekey(cache: str, sweep: str, verify: int = 1, only: dict[str, str] | None =
         os.makedirs(dst, exist_ok=True)
         _code_file(dst, sweep, codes[digest])
         target = os.path.join(dst, r.key + ".json")
-        if os.path.exists(target):
+        if os.path.exists(target):  # computed by the current code (or carried from a folder checked as well)
             report.kept += 1
         else:
             data = {**r.data, "code_hash": digest, "migrated_from": folder.digest}

@@ -60,42 +60,32 @@ def temperatures(eps: float, eps_start: float, scaling: float) -> list[float]:
 # the shift f + c, g - c, which the step leaves alone), with plain Sinkhorn sweeps as the fallback: far below the
 # cost's scale Sinkhorn's contraction is near 1 and it needs hundreds of sweeps, Newton a few steps.
 @numba.njit(**_JIT)
+def _c_transform(p, C, t, l):
+    """-t log sum_j exp((p_j - C_ij) / t + l) for every row i of C (stabilised by the row's largest exponent): the
+    potential one half-sweep of log-domain Sinkhorn gives the other side."""
+    n, m = C.shape
+    out = np.empty(n)
+    for i in range(n):
+        mx = -np.inf
+        for j in range(m):
+            mx = max(mx, (p[j] - C[i, j]) / t + l)
+        acc = 0.0
+        for j in range(m):
+            acc += math.exp((p[j] - C[i, j]) / t + l - mx)
+        out[i] = -t * (mx + math.log(acc))
+    return out
+
+
+@numba.njit(**_JIT)
 def _sweeps(f, g, C, t, la, lb, k, symmetric):
     """k log-domain Sinkhorn sweeps at temperature t (symmetric: f = g at the optimum, the averaged update)."""
-    n, m = C.shape
     for _ in range(k):
         if symmetric:
-            new = np.empty(n)
-            for i in range(n):
-                mx = -np.inf
-                for j in range(m):
-                    mx = max(mx, (f[j] - C[i, j]) / t + lb)
-                acc = 0.0
-                for j in range(m):
-                    acc += math.exp((f[j] - C[i, j]) / t + lb - mx)
-                new[i] = 0.5 * (f[i] - t * (mx + math.log(acc)))
-            f = new
-            g = new
+            f = 0.5 * (f + _c_transform(f, C, t, lb))
+            g = f
         else:
-            g2 = np.empty(m)
-            for j in range(m):
-                mx = -np.inf
-                for i in range(n):
-                    mx = max(mx, (f[i] - C[i, j]) / t + la)
-                acc = 0.0
-                for i in range(n):
-                    acc += math.exp((f[i] - C[i, j]) / t + la - mx)
-                g2[j] = -t * (mx + math.log(acc))
-            f2 = np.empty(n)
-            for i in range(n):
-                mx = -np.inf
-                for j in range(m):
-                    mx = max(mx, (g2[j] - C[i, j]) / t + lb)
-                acc = 0.0
-                for j in range(m):
-                    acc += math.exp((g2[j] - C[i, j]) / t + lb - mx)
-                f2[i] = -t * (mx + math.log(acc))
-            f, g = f2, g2
+            g = _c_transform(f, C.T, t, la)
+            f = _c_transform(g, C, t, lb)
     return f, g
 
 

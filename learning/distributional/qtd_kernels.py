@@ -6,8 +6,9 @@ active features.
 A sparse observation is its active indices; with weights stored one row per feature, the atoms at an observation
 are the sum of its rows and the semi-gradient step adds the same vector to each of them. torch's index_select /
 index_put_(accumulate=True) and numpy's fancy indexing do this in several passes with temporaries (the scatter-add
-costs ~4x the gather), and a handful of numpy calls on 32 atoms cost more in dispatch than in arithmetic; these
-loops, compiled once by numba (eager signatures, cached on disk), touch each row once.
+costs ~2x the gather: 194-232 us against 104-112 us for ~1,010 rows, on a loaded VM), and a handful of numpy calls
+on 32 atoms cost more in dispatch than in arithmetic; these loops, compiled once by numba (eager signatures, cached
+on disk), touch each row once.
 Every index is checked against the table before any row is read or written: numba does not check bounds.
 The row sum accumulates in the table's float32, row by row (a float64 accumulator cost 1.6x the time: 84-97 us
 against 53-58 us for ~1,010 rows of 64); the quantile step is float32 arithmetic, operation for operation the

@@ -22,6 +22,21 @@ from .codehash import FORMAT, CodeHash
 log = logging.getLogger(__name__)
 KEY_HEX = 16  # hex digits of a trial key (64 bits); the file also holds the identity, which is checked on read
 MISSING = object()  # what read() returns for a trial that is not cached
+CODE_FILE = "code.json"  # in each folder: the hash of every module that went into its code hash
+
+
+def write_whole(path: str, text: str) -> None:
+    """Write a file whole: a temporary file, renamed (a killed writer leaves the old file or the new, never half)."""
+    tmp = f"{path}.{os.getpid()}.tmp"
+    with open(tmp, "w") as fh:
+        fh.write(text)
+    os.replace(tmp, path)
+
+
+def manifest(figure: str, code: CodeHash) -> str:
+    """The text of a folder's CODE_FILE."""
+    return json.dumps({"format": FORMAT, "figure": figure, "code_hash": code.digest, "modules": code.modules},
+                      indent=1, sort_keys=True) + "\n"
 
 
 def canonical(value: Any) -> str:
@@ -73,17 +88,9 @@ class TrialCache:
         """Store one finished trial; `result_json` is the result's JSON text (what the sweep hands the figure)."""
         os.makedirs(self.folder, exist_ok=True)
         if not self._manifest_written:
-            self._write_whole(os.path.join(self.folder, "code.json"),
-                              json.dumps({"format": FORMAT, "figure": self.figure, "code_hash": self.code.digest,
-                                          "modules": self.code.modules}, indent=1, sort_keys=True) + "\n")
+            write_whole(os.path.join(self.folder, CODE_FILE), manifest(self.figure, self.code))
             self._manifest_written = True
         head = json.dumps({"format": FORMAT, "figure": self.figure, "code_hash": self.code.digest,
                            **ident.as_dict(), "seconds": round(seconds, 3), "host": host}, allow_nan=True)
-        self._write_whole(self.path(ident), head[:-1] + ', "result": ' + result_json + "}\n")
+        write_whole(self.path(ident), head[:-1] + ', "result": ' + result_json + "}\n")
 
-    @staticmethod
-    def _write_whole(path: str, text: str) -> None:
-        tmp = f"{path}.{os.getpid()}.tmp"
-        with open(tmp, "w") as fh:
-            fh.write(text)
-        os.replace(tmp, path)

@@ -26,13 +26,12 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from .cache import canonical
+from .cache import CODE_FILE, canonical, manifest, write_whole
 from .codehash import FORMAT, CodeHash, code_hash
 from .errors import SweepError
 from .worker import run_one
 
 log = logging.getLogger(__name__)
-CODE_FILE = "code.json"
 
 
 @dataclass(frozen=True)
@@ -182,18 +181,10 @@ def _difference(new: Any, old: Any, where: str = "result") -> str:
     return f"{where} is {str(canonical(new))[:80]} now, {str(canonical(old))[:80]} cached"
 
 
-def _write_whole(path: str, text: str) -> None:
-    tmp = f"{path}.{os.getpid()}.tmp"
-    with open(tmp, "w") as fh:
-        fh.write(text)
-    os.replace(tmp, path)
-
-
 def _code_file(folder: str, sweep: str, code: CodeHash) -> None:
     path = os.path.join(folder, CODE_FILE)
     if not os.path.exists(path):
-        _write_whole(path, json.dumps({"format": FORMAT, "figure": sweep, "code_hash": code.digest,
-                                       "modules": code.modules}, indent=1, sort_keys=True) + "\n")
+        write_whole(path, manifest(sweep, code))
 
 
 def rekey(cache: str, sweep: str, verify: int = 1, only: dict[str, str] | None = None,
@@ -246,7 +237,7 @@ def rekey(cache: str, sweep: str, verify: int = 1, only: dict[str, str] | None =
             report.kept += 1
         else:
             data = {**r.data, "code_hash": digest, "migrated_from": folder.digest}
-            _write_whole(target, json.dumps(data, allow_nan=True) + "\n")
+            write_whole(target, json.dumps(data, allow_nan=True) + "\n")
             report.carried += 1
         os.remove(r.path)
     for f in stale:

@@ -2,8 +2,8 @@
 # `make run` flies it, then flies the greedy policy from 20 perturbed starts (`evaluate`: "reached k of n") and saves
 # the learner; `learn: false` with `load:` flies a saved learner greedily.
 # `fit: true` refits the hyperparameters and pseudo inputs in a separate process after each episode
-# (docs/results/vehicle.md: over five learning seeds it reaches the goal ring from 85 of 100 perturbed starts, `fit:
-# false` from 26).
+# (docs/results/vehicle.md: over five learning seeds it reaches the goal ring from 85 of 100 perturbed starts on an
+# Intel Xeon, 46 of 100 on an AMD EPYC; `fit: false` from 26 on the Xeon).
 name: rings
 safety:
   geofence: {radius: 60}

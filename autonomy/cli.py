@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import functools
 import os
 import sys
 
@@ -145,18 +146,51 @@ def missions(path_of) -> None:
 @main.group(epilog=examples("murk logs summary logs/*.mcap", "murk logs topics logs/RUN.mcap",
                             "murk logs export logs/RUN.mcap --topic /nav/estimate --format parquet"))
 def logs() -> None:
-    """Analyse MCAP logs of murk runs (docs/logs.md)."""
+    """Analyse MCAP logs of murk runs (docs/logs.md). A file that cannot be read is one line on stderr, exit 1; a
+    damaged chunk (its CRC does not match) is skipped, and every command says which and what it held."""
 
 
-def _open(path: str):
-    from .logs.read import LogError, open_log
+MAX_DAMAGE_NAMED = 3  # damaged stretches named in the one line a command says about them (the rest counted)
 
-    try:
-        log = open_log(path)
-    except LogError as exc:
-        click.echo(f"murk logs: {exc}", err=True)
-        raise SystemExit(1) from None
-    if log.truncated:
+
+def _log_command(fn):
+    """A log that cannot be read, or turns out unreadable midway (a message that is not JSON), is one line on
+    stderr and exit 1, never a traceback."""
+
+    @functools.wraps(fn)
+    def run(*args, **kwargs):
+        from .logs.read import LogError
+
+        try:
+            return fn(*args, **kwargs)
+        except LogError as exc:
+            _fail(str(exc))
+
+    return run
+
+
+def _fail(text: str):
+    click.echo(f"murk logs: {text}", err=True)
+    raise SystemExit(1)
+
+
+def _open(path: str, salvage: bool = False, to: str | None = None):
+    """The log at `path` (salvage: scanned chunk by chunk whatever its summary says, as recover wants), and one
+    line on stderr if it is truncated or damaged: what was skipped and what was lost. `to` (what the command
+    does with the messages): a log without any is refused in one line instead."""
+    from .logs.read import open_log, salvage_log
+
+    log = salvage_log(path) if salvage else open_log(path)
+    if to is not None and not log.counts:
+        why = " (it ends after its header)" if log.truncated and not log.damage else \
+            " that could be read" if log.damage else ""
+        _fail(f"{path} holds no messages{why}: nothing to {to}")
+    if log.damage:
+        named = "; ".join(d.describe() for d in log.damage[:MAX_DAMAGE_NAMED])
+        more = len(log.damage) - MAX_DAMAGE_NAMED
+        click.echo(f"murk logs: {path} is damaged: skipped {named}{f'; and {more} more' if more > 0 else ''} "
+                   f"({log.losses().describe()}; what follows is from the rest)", err=True)
+    elif log.truncated:
         n = sum(log.counts.values())
         click.echo(f"murk logs: {path} is truncated (no footer): read {n} messages up to the last whole record",
                    err=True)
@@ -166,8 +200,10 @@ def _open(path: str):
 @logs.command(epilog=examples("murk logs summary logs/20260101T120000Z_demo.mcap",
                               "murk logs summary logs/*_demo.mcap     several runs, one after the other"))
 @click.argument("files", nargs=-1, required=True)
+@_log_command
 def summary(files) -> None:
-    """Mission, outcome, events and failsafes, estimator error, tick latency, per-task summaries."""
+    """Mission, outcome, events and failsafes, estimator error, tick latency, per-task summaries. A damaged log's
+    figures are from its chunks that check, under a `damaged` line that names what was skipped."""
     from .logs.summary import summarize
 
     for i, f in enumerate(files):
@@ -182,11 +218,12 @@ def summary(files) -> None:
                               "murk logs plot logs/RUN.mcap --out figs"))
 @click.argument("file")
 @click.option("--out", "out_dir", default=None, help="folder for the PNGs (default: beside the log)")
+@_log_command
 def plot(file, out_dir) -> None:
     """PNG figures: top view, depth, estimator error, learning curves."""
     from .logs.plots import plot_all
 
-    log = _open(file)
+    log = _open(file, to="plot")
     out_dir = out_dir or os.path.splitext(file)[0] + "_plots"
     for name, path in plot_all(log, out_dir).items():
         click.echo(f"{name}: {path}")
@@ -198,24 +235,27 @@ def plot(file, out_dir) -> None:
 @click.argument("file")
 @click.option("--topic", "topics", multiple=True, default=("all",), show_default=True,
               help="topic to export (repeatable; `murk logs topics FILE` lists them), or all")
-@click.option("--format", "fmt", type=click.Choice(["csv", "parquet", "jsonl"]), default="csv", show_default=True)
+@click.option("--format", "fmt", type=click.Choice(["csv", "parquet", "jsonl"]), default="csv", show_default=True,
+              help="csv: nested objects as dotted columns (pose.position.x), each array one cell of JSON text; "
+                   "parquet: the same columns, arrays as lists; jsonl: each message as logged, plus vehicle_time")
 @click.option("--out", "out_dir", default=".", show_default=True, metavar="DIR")
+@_log_command
 def export(file, topics, fmt, out_dir) -> None:
     """Topics to CSV, Parquet or JSON lines (one file per topic)."""
     from .logs.export import export as do_export
 
-    log = _open(file)
+    log = _open(file, to="export")
     chosen = log.topics if "all" in topics else list(topics)
     missing = [t for t in chosen if t not in log.counts]
     if missing:
-        click.echo(f"murk logs: {file} has no topic {missing[0]!r} (`murk logs topics {file}` lists them)", err=True)
-        raise SystemExit(1)
+        _fail(f"{file} has no topic {missing[0]!r} (`murk logs topics {file}` lists them)")
     for path in do_export(log, chosen, fmt, out_dir):
         click.echo(path)
 
 
 @logs.command(epilog=examples("murk logs topics logs/RUN.mcap", "murk logs topics logs/RUN.mcap | grep learning"))
 @click.argument("file")
+@_log_command
 def topics(file) -> None:
     """Every topic of a log: message count, schema, topic (the names `murk logs export --topic` takes)."""
     log = _open(file)
@@ -230,19 +270,28 @@ def topics(file) -> None:
 @logs.command(epilog=examples("murk logs recover logs/RUN.mcap            writes logs/RUN.recovered.mcap"))
 @click.argument("file")
 @click.option("-o", "--out", "out_path", default=None, help="output file (default FILE with .recovered.mcap)")
+@_log_command
 def recover(file, out_path) -> None:
-    """Rewrite a truncated log into a whole, indexed MCAP."""
+    """Rewrite a killed or damaged log into a whole, indexed MCAP: every chunk whose CRC checks, before and after
+    any damage (the file is scanned for chunks, its summary not trusted); says how many messages it kept and
+    dropped, and the new file's metadata says so too."""
     from .logs.export import recover as do_recover
+    from .logs.export import recovered_losses
 
-    log = _open(file)
+    log = _open(file, salvage=True, to="recover")
     out_path = out_path or os.path.splitext(file)[0] + ".recovered.mcap"
-    n = do_recover(log, out_path)
-    click.echo(f"{out_path}: {n} messages")
+    if os.path.abspath(out_path) == os.path.abspath(file):
+        _fail(f"{file}: recover writes a new file; give -o another path than the log itself")
+    written = do_recover(log, out_path)
+    not_json = len(log.records) - written
+    click.echo(f"{out_path}: {recovered_losses(log, written).describe()}"
+               + (f" ({not_json} of them not JSON: damage where the log has no CRC)" if not_json else ""))
 
 
 @logs.command(epilog=examples("murk logs compare logs/A.mcap logs/B.mcap"))
 @click.argument("a")
 @click.argument("b")
+@_log_command
 def compare(a, b) -> None:
     """Two runs side by side."""
     from .logs.summary import summarize
@@ -258,7 +307,8 @@ def compare(a, b) -> None:
             ("estimator max [m]", sa.estimator_max_m, sb.estimator_max_m), ("ticks", sa.ticks, sb.ticks),
             ("tick p50 [ms]", sa.tick_p50_ms, sb.tick_p50_ms), ("tick p99 [ms]", sa.tick_p99_ms, sb.tick_p99_ms),
             ("deadline misses", sa.deadline_misses, sb.deadline_misses),
-            ("link loss [%]", sa.link_loss_percent, sb.link_loss_percent), ("tasks", len(sa.tasks), len(sb.tasks))]
+            ("link loss [%]", sa.link_loss_percent, sb.link_loss_percent), ("tasks", len(sa.tasks), len(sb.tasks)),
+            ("damaged stretches", len(sa.damage), len(sb.damage))]
     click.echo(f"{'':22s} {os.path.basename(a)[:30]:>30s} {os.path.basename(b)[:30]:>30s}")
     for name, x, y in rows:
         click.echo(f"{name:22s} {fmt(x)[:30]:>30s} {fmt(y)[:30]:>30s}")
@@ -452,6 +502,7 @@ def bench(only) -> None:
 @click.option("--learn/--no-learn", default=True, show_default=True, help="update the learner with the transitions")
 @click.option("--save", "save_path", default=None, help="save the learner after the replay (.npz)")
 @click.option("--out", "out_csv", default=None, help="CSV of each transition's value mean, variance and reward")
+@_log_command
 def replay(file, task, load_path, learn, save_path, out_csv) -> None:
     """Feed a run's logged transitions to a learner offline."""
     import numpy as np
@@ -462,9 +513,8 @@ def replay(file, task, load_path, learn, save_path, out_csv) -> None:
     log = _open(file)
     try:
         res = do_replay(log, task, load_path, learn)
-    except (ReplayError, ValueError, OSError) as exc:
-        click.echo(f"murk logs: {exc}", err=True)
-        raise SystemExit(1) from None
+    except (ReplayError, ValueError, OSError) as exc:  # a learner file that does not fit; a message not JSON
+        _fail(str(exc))
     click.echo(f"replayed {res.transitions} transitions of {task}; learner now holds {res.learner.t}")
     if len(res.rewards):
         err = res.predictions[:, 0] - res.rewards

@@ -104,6 +104,7 @@ class Estimate:
 class EstimatorStats:
     usbl_used: int = 0
     usbl_gated: int = 0
+    gated_in_a_row: int = 0  # USBL fixes gated since the last one used (many: the estimate has left the fixes)
     late_replays: int = 0
     refused: int = 0  # measurements whose update would have made the state non-finite (state kept)
     dvl_used: int = 0
@@ -196,9 +197,11 @@ class Estimator:
             if m.kind == "usbl":
                 if cfg.gate and self._positioned and nis > CHI2_3DOF_999:
                     self.stats.usbl_gated += 1
+                    self.stats.gated_in_a_row += 1
                     return
                 self.stats.nis.append(nis)
                 self.stats.usbl_used += 1
+                self.stats.gated_in_a_row = 0
             else:
                 self.stats.fallback_used += 1
             self._linear_update(POSITION_ROWS, m.z, m.sigma)

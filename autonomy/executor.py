@@ -15,11 +15,14 @@ finished.
 
 from __future__ import annotations
 
+import contextlib
 import math
+import sys
 import threading
 import time
 import traceback
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -27,11 +30,13 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from .estimator import HISTORY_S, Estimator, EstimatorConfig
 from .identity import IdentityRefused, check_identity, describe
-from .link import Link, LinkError, Received
+from .lease import Lease, freeze_plan
+from .link import Link, LinkError, Received, VehicleChange
 from .logs import plan
 from .logs.write import Recorder, stamp
-from .mission import Mission, MissionError, check_targets
+from .mission import Mission, MissionError, auto_capacity_problem, check_targets
 from .nav_feed import NavFeed
+from .strangers import Change, StrangerWatch
 from .tasks import build_task
 from .tasks.api import (
     NEUTRAL_STICKS,
@@ -45,6 +50,7 @@ from .tasks.api import (
     auto_layout,
 )
 from .tasks.jobs import JobRunner
+from .tick_watchdog import TickInterrupted, TickOverrun, TickWatchdog
 from .usbl_noise import LearnedUsblNoise
 
 TICK_S = 1.0
@@ -54,12 +60,16 @@ AXIS_RANGES = ((-1000, 1000), (-1000, 1000), (0, 1000), (-1000, 1000))
 SURFACED_DEPTH = 0.3  # m
 KILLED = "killed"  # stop_requested after a second signal: the finish skips its waits
 LINK_SILENT_S = 3.0
+VEHICLE_CHECK_TICKS = 2  # ticks a reopened connection may take to show whose vehicle answers (SYSTEM_TIME, 3 Hz)
 RESTORE_GRACE_S = 4.0  # after the link comes back, the vehicle's pilot/GCS failsafes take a moment to clear
 PREFLIGHT_TIMEOUT_S = 120.0
 FAILSAFE_PARAMS = ("FS_GCS_ENABLE", "FS_GCS_TIMEOUT", "FS_PILOT_INPUT", "FS_PILOT_TIMEOUT")  # read and logged
 GCS_FS_NO_ACTION = (0, 1)  # ArduSub's FS_GCS_ENABLE: 0 off, 1 warn only (2 disarm, 3 depth hold, 4 surface)
 PILOT_FS_NO_ACTION = (0, 1)  # FS_PILOT_INPUT: 0 off, 1 warn only (2 disarm)
 FINISH_SURFACE_S = 90.0
+TASK_CLOSE_WALL_S = 30.0  # wall s a task's close (a learner's save) or the jobs' stop may take in the finish
+LATE_TICK_S = TICK_S  # vehicle s a tick may start after it was due before it counts as a deadline miss
+DIVERGED_GATED_FIXES = 10  # USBL fixes gated in a row at the end of a mission: the estimate has left them
 UNREAD_WARN_BYTES = 32768  # unread at a tick before the log warns: ~10 vehicle s of ArduSub's default streams
 _M = mavlink
 SPEED_TYPE_GROUND = _M.SPEED_TYPE_GROUNDSPEED  # DO_CHANGE_SPEED param1 (ArduSub sets its horizontal WPNAV speed)
@@ -108,11 +118,18 @@ class TickStats:
 
 
 class Executor:
-    def __init__(self, mission: Mission, link: Link, recorder: Recorder, progress=None):
+    def __init__(self, mission: Mission, link: Link, recorder: Recorder, progress=None,
+                 say: Callable[[str], None] | None = None, relay_commands: bool = False):
         self.m = mission
         self.link = link
         self.rec = recorder
         self.progress = progress  # callable(status dict) or None
+        self.say = say or (lambda text: None)  # a line for the person running murk (murk run prints it)
+        self.relay_commands = relay_commands  # a ground station's commands reach the vehicle (--gcs-udp-commands)
+        self.lease: Lease | None = None  # taken once connected: the keepalive speaks only while we make progress
+        self.strangers: StrangerWatch | None = None  # watching once preflight has set the mission's parameters
+        self._stranger_abort: str | None = None
+        self.watchdog: TickWatchdog | None = None
         self.estimator = Estimator(EstimatorConfig(**mission.estimator))
         self.feed = NavFeed(self.estimator, boot_offset=lambda: link.clock.offset,
                             plausible_time=lambda t: link.clock.plausible_time(t, HISTORY_S))
@@ -207,7 +224,13 @@ class Executor:
             self._inbox.clear()
         for rec in batch:
             msg, kind = rec.msg, rec.msg.get_type()
-            if kind.startswith("UNKNOWN") or msg.get_srcSystem() != self.link.target_system:
+            if kind.startswith("UNKNOWN"):
+                continue
+            if self.strangers is not None:
+                change = self.strangers.see(msg, rec.vehicle_time)
+                if change is not None:
+                    self._stranger(change)
+            if msg.get_srcSystem() != self.link.target_system:
                 continue
             t = self._msg_time(rec)
             try:
@@ -303,17 +326,55 @@ class Executor:
     def wait_tick(self, due: float) -> None:
         """Wait for vehicle time `due` (the clock steps or sleeps). A stop request cuts the wait short while flying
         (the safe stop starts at once); the finish itself waits at the tick rate."""
+        self._renew()
         self.link.clock.advance_to(self.link, due, lambda: self._finishing or self.stop_requested is None)
 
     def next_tick(self, due: float) -> Observation:
-        """Wait for the tick due at vehicle time `due`, take in what arrived, observe and record the estimate."""
+        """Wait for the tick due at vehicle time `due`, take in what arrived, observe and record the estimate. A
+        keepalive that went silent while we were stuck ends the mission here (the finish resumes it)."""
         self.wait_tick(due)
+        self._renew()
+        if not self._finishing:
+            self._check_silence()
         self.drain()
         if self.usbl_noise is not None and not self._finishing:
             self.usbl_noise.tick(self.link.clock.now())
         obs = self.observe()
         self.record_estimate(obs)
         return obs
+
+    # ------------------------------------------------------------------ liveness (autonomy/lease.py)
+    def _renew(self, blocking_wall_s: float = 0.0) -> None:
+        if self.lease is not None:
+            self.lease.renew(blocking_wall_s)
+
+    def _check_silence(self) -> None:
+        """Our lease ran out while this thread was stuck and the keepalive has gone silent: the vehicle's own
+        failsafes have had their say. Logged, and the mission ends with the safe stop (never the task's sticks)."""
+        silence = self.link.keepalive_silence
+        if silence is None:
+            return
+        now = self.link.clock.now()
+        self.event("keepalive_silenced", expired_at=silence.expired_at, silent_at=silence.silent_at,
+                   neutral_window=silence.neutral_window, resumed_at=now, stuck_s=now - silence.expired_at)
+        raise Abort(f"murk stopped making progress (its lease ran out at t = {silence.expired_at:.1f} s): neutral "
+                    f"sticks, then silence from t = {silence.silent_at:.1f} s so the vehicle's failsafes could act; "
+                    f"resumed at t = {now:.1f} s")
+
+    def _task_guard(self, what: str):
+        """A task's call (start, tick, on_event) under the tick watchdog: bounded by the lease's span, where wall
+        time means something for the vehicle (a lockstep vehicle waits for us; a learner may wait for its fit)."""
+        if self.watchdog is None or not self.watchdog.armed or not self.link.clock.measures_deadlines \
+                or self.lease is None:
+            return contextlib.nullcontext()
+        return self.watchdog.guard(self.lease.span()[1], what)
+
+    def on_signal(self, name: str) -> None:
+        """SIGINT / SIGTERM / SIGHUP / SIGQUIT (from run.py's handler, in the main thread): the first starts the safe
+        stop, a second skips its waits (it still disarms); a task's call in progress is interrupted at once."""
+        self.stop_requested = KILLED if self.stop_requested else f"interrupted by {name}"
+        if self.watchdog is not None:
+            self.watchdog.interrupt(self.stop_requested)
 
     # ------------------------------------------------------------------ commands
     def send_command(self, cmd: Command, obs: Observation) -> None:
@@ -421,7 +482,14 @@ class Executor:
             items.append(mavlink.MAVLink_mission_item_int_message(
                 ts, tc, seq, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, cmd, 0, 1, leg.hold, 0, 0, 0,
                 int(round(lat * 1e7)), int(round(lon * 1e7)), -leg.depth, 0))
-        self.link.upload_mission(items)
+        started = self.link.clock.now()
+        if self.strangers is not None:
+            self.strangers.own_upload(started, None)
+        try:
+            self.link.upload_mission(items)
+        finally:
+            if self.strangers is not None:
+                self.strangers.own_upload(started, self.link.clock.now())
         self.event("auto_uploaded", items=len(legs), shift_n=off[0], shift_e=off[1])
 
     # ------------------------------------------------------------------ phases
@@ -461,7 +529,15 @@ class Executor:
             check_targets(self.m, self.feed.origin)
         except MissionError as exc:
             raise PreflightError(f"{exc} (checked at preflight, about the vehicle's own EKF origin)") from None
+        # last, so nothing refuses after the probe: a log still being written, room for the largest AUTO mission
+        refused = self.rec.problem or auto_capacity_problem(self.m, link.probe_mission_capacity)
+        if refused:
+            raise PreflightError(refused)
         self.event("preflight_ok", position=[n, e], std=self.estimator.position_std())
+        link = self.link
+        self.strangers = StrangerWatch((link.sysid, link.compid), (link.target_system, link.target_component),
+                                       self.m.params)
+        self.strangers.start()
 
     def _check_failsafes(self) -> None:
         """Read (never write) the vehicle's GCS and pilot-input failsafes and log them. Should murk die, they are
@@ -470,6 +546,7 @@ class Executor:
         link = self.link
         values = {name: link.get_param(name) for name in FAILSAFE_PARAMS}
         self.event("vehicle_failsafes", **values)
+        self._say_freeze_plan(values)
         gcs, pilot = values["FS_GCS_ENABLE"], values["FS_PILOT_INPUT"]
         if gcs is None or pilot is None:
             self.rec.log(link.clock.now(), "warning", "preflight: the vehicle did not report FS_GCS_ENABLE / "
@@ -480,6 +557,28 @@ class Executor:
                                  f"should murk die (FS_GCS_ENABLE {gcs:g}, FS_PILOT_INPUT {pilot:g}): set "
                                  "FS_PILOT_INPUT 2 (disarm) or FS_GCS_ENABLE 2 (disarm) / 4 (surface) on the vehicle "
                                  "or in the mission's params")
+
+    def _say_freeze_plan(self, failsafes: dict[str, float | None]) -> None:
+        """What a freeze of murk will do with these failsafes (autonomy/lease.py), said and logged; and a warning
+        where another station sending as the vehicle's GCS sysid would keep those failsafes quiet."""
+        if self.lease is None:
+            return
+        text = freeze_plan(self.lease.span()[0], self.lease.expiry_vehicle_s(), failsafes)
+        self.event("freeze_plan", text=text)
+        self.say(text)
+        link = self.link
+        others = sorted({f"{s}/{c}" for s, c in link.stats.last_heard if s == link.sysid and c != link.compid})
+        why = []
+        if others:
+            why.append(f"another station as sysid {link.sysid} is on the link ({', '.join(others)}: QGroundControl, "
+                       "a BlueOS router's client)")
+        if self.relay_commands:
+            why.append("--gcs-udp-commands relays a ground station's frames to the vehicle")
+        if why:
+            warning = (f"warning: {'; '.join(why)}: its heartbeats and sticks would keep the vehicle's failsafes "
+                       "quiet should murk freeze")
+            self.rec.log(link.clock.now(), "warning", warning, "executor")
+            self.say(warning)
 
     def run(self) -> int:
         """Fly the mission. Returns the exit code: 0 completed, 1 failed or aborted, 130 interrupted."""
@@ -498,6 +597,7 @@ class Executor:
             except LinkError as exc:
                 raise NeverConnected(str(exc)) from None
             self._t0 = self.link.clock.now()
+            self._take_lease()
             child = self.link.keepalive_process
             self.event("connected", mode=self.link.mode, vehicle=describe(hb),
                        keepalive="thread" if child is None else "process",
@@ -507,7 +607,7 @@ class Executor:
             self.link.arm()
             self.event("armed")
             self.fly_tasks()
-            self.outcome = "completed"
+            self.outcome = "completed" + self._estimate_doubt()
             code = 0
         except NeverConnected as exc:
             self.outcome = f"{NEVER_CONNECTED}: {exc}"
@@ -521,12 +621,26 @@ class Executor:
             code = 130 if str(exc).startswith("interrupted") else 1
         except (PreflightError, LinkError, TaskFailed) as exc:
             self.outcome = f"aborted: {exc}"
+        except (TickOverrun, TickInterrupted) as exc:  # outside a task's call (a signal's race): the same stop
+            self.outcome = f"aborted: {exc}"
+            code = 130 if isinstance(exc, TickInterrupted) else 1
         except Exception as exc:  # a bug in a task or in murk: safe stop, the traceback goes to the log
             self.outcome = f"aborted: {type(exc).__name__}: {exc}"
             self.rec.log(self.link.clock.now(), "error", traceback.format_exc(), "executor")
         finally:
             self.finish()
         return code
+
+    def _take_lease(self) -> None:
+        """From here on the keepalive speaks for the vehicle only while this thread renews the lease, and a task's
+        call that overruns is interrupted (autonomy/lease.py, autonomy/tick_watchdog.py)."""
+        self.lease = Lease(self.link.clock, TICK_S, self.link.grant_lease, self.link.resume_keepalive)
+        self.link.before_blocking = self.lease.renew
+        self.lease.renew()
+        self.watchdog = TickWatchdog()
+        if not self.watchdog.armed:
+            self.rec.log(self.link.clock.now(), "warning", "the executor runs outside the main thread: a task's tick "
+                         "that overruns cannot be interrupted (the lease still silences the keepalive)", "executor")
 
     def fly_tasks(self) -> None:
         safety = self.m.safety
@@ -538,7 +652,7 @@ class Executor:
         for i, task in enumerate(tasks):
             self._task = task
             obs = self.observe()
-            task.start(obs)
+            self._call_task(task, "start", task.start, obs)
             self.event("task_start", index=i, kind=task.kind)
             while not task.done:
                 due += TICK_S
@@ -546,6 +660,9 @@ class Executor:
                 tick_wall = time.monotonic()
                 obs = self.next_tick(due)
                 self._check_safety(obs, safety)
+                if self._stranger_abort:
+                    raise Abort(self._stranger_abort)
+                due = self._late_tick(obs, due, task)
                 if obs.link_silent_s > LINK_SILENT_S:
                     due = self._ride_out_link_loss(due)
                     continue
@@ -564,10 +681,10 @@ class Executor:
                                hold_s=self.m.safety.pilot_override.hold,
                                released_at=round(released if released is not None else obs.t, 3))
                 for kind, data in self._vehicle_events:
-                    task.on_event(kind, data)
+                    self._call_task(task, "on_event", task.on_event, kind, data)
                 self._vehicle_events.clear()
                 t_task = time.perf_counter()
-                cmd = task.tick(obs)
+                cmd = self._call_task(task, "tick", task.tick, obs)
                 task_ms = (time.perf_counter() - t_task) * 1000.0
                 budget_ms = self.link.clock.wall_for(TICK_S) * 1000.0
                 if self.link.clock.measures_deadlines and task_ms > budget_ms:
@@ -595,6 +712,45 @@ class Executor:
                                    "loss": obs.loss_percent, "silent": obs.link_silent_s})
             self._restore_speed()
             self.event("task_done", index=i, kind=task.kind, summary=_jsonable(task.summary()))
+
+    def _call_task(self, task: Task, name: str, fn, *args):
+        """A task's own code, under the tick watchdog: an overrun or a signal ends the mission with the safe stop."""
+        try:
+            with self._task_guard(f"task {task.kind}: {name}()"):
+                return fn(*args)
+        except TickOverrun as exc:
+            self.event("tick_overrun", task=task.kind, call=name, why=str(exc))
+            raise Abort(f"{exc}: interrupted by the tick watchdog") from None
+        except TickInterrupted as exc:
+            raise Abort(str(exc)) from None
+
+    def _estimate_doubt(self) -> str:
+        """What a completed mission must add when the filter ended refusing every USBL fix (after a stall, a
+        wrong sensor): its estimate, and so where the tasks believed the vehicle was, may have diverged."""
+        gated = self.estimator.stats.gated_in_a_row
+        if gated < DIVERGED_GATED_FIXES:
+            return ""
+        self.event("estimate_doubtful", usbl_gated_in_a_row=gated)
+        return (f", but the filter gated the last {gated} USBL fixes in a row: its estimate may have diverged "
+                "from the vehicle's position")
+
+    def _stranger(self, change: Change) -> None:
+        """A change someone else made to the vehicle (autonomy/strangers.py): an event, then the mission's
+        safety.strangers.action (abort: the safe stop at the next tick; warn: the mission goes on)."""
+        action = self.m.safety.strangers.action
+        self.event("stranger_change", change=change.what, text=change.text, action=action, **change.detail)
+        if action == "abort" and not self._finishing and self._stranger_abort is None:
+            self._stranger_abort = f"{change.text} (safety.strangers.action: abort)"
+
+    def _late_tick(self, obs: Observation, due: float, task: Task) -> float:
+        """A tick that starts more than LATE_TICK_S after it was due (murk was stopped, or starved) is a deadline miss
+        too, logged with how late it was; the ticks go on from now rather than catching up in a burst."""
+        late = obs.t - due
+        if not (self.link.clock.measures_deadlines and late > LATE_TICK_S):
+            return due
+        self.stats.deadline_misses += 1
+        self.event("deadline_miss", task=task.kind, late_s=late)
+        return obs.t
 
     def _override_too_long(self, obs: Observation) -> None:
         """A pilot override that outlasts safety.pilot_override.timeout ends the mission as it says: abort (the
@@ -629,6 +785,8 @@ class Executor:
     def _check_safety(self, obs: Observation, safety) -> None:
         if self.stop_requested:
             raise Abort(self.stop_requested)
+        if self.rec.problem:  # the log is failing (disk full or nearly, file removed): stop while the finish can run
+            raise Abort(f"the log: {self.rec.problem}")
         dead = self.link.dead_threads()
         if dead:  # the watchdog: a link thread that died leaves us deaf or silent
             raise Abort(f"link thread {', '.join(dead)} died")
@@ -642,20 +800,28 @@ class Executor:
         if safety.min_battery and obs.battery_volts is not None and obs.battery_volts < safety.min_battery:
             raise Abort(f"battery {obs.battery_volts:.1f} V below min_battery {safety.min_battery:g} V")
         if obs.link_silent_s <= LINK_SILENT_S and obs.t >= self._grace_until:
-            if not obs.armed:
+            if not obs.armed:  # neither murk's, nor (it would have said CRITICAL) a failsafe of the vehicle's
+                self.event("stranger_change", change="disarmed", text="the vehicle disarmed underneath us",
+                           action="abort")
                 raise Abort("the vehicle disarmed underneath us")
             if self.link.system_status == mavlink.MAV_STATE_CRITICAL:
                 why = self.link.last_critical_text or "system_status CRITICAL"
                 raise Abort(f"the vehicle reports a failsafe: {why}")
             if self._expected_mode and obs.mode != self._expected_mode and not obs.pilot_override:
+                self.event("stranger_change", change="mode", text=f"the vehicle changed mode to {obs.mode} "
+                           f"(murk had set {self._expected_mode})", action="abort", mode=obs.mode,
+                           expected=self._expected_mode)
                 raise Abort(f"the vehicle changed mode to {obs.mode} underneath us")
 
     def _ride_out_link_loss(self, due: float) -> float:
-        """Neutral sticks, heartbeats go on, wait for the vehicle; continue or abort as the mission says."""
+        """Neutral sticks, heartbeats go on, wait for the vehicle; continue or abort as the mission says. A
+        connection that dropped is reopened by the link meanwhile (a failed try is more silence); a vehicle that
+        answers but is not the one murk armed (rebooted, a new process on the port) ends the mission."""
         link, ll = self.link, self.m.safety.link_loss
         link.manual_axes = NEUTRAL_AXES
         lost_at = link.clock.now()
         self.event("link_lost", silent_s=LINK_SILENT_S)
+        checks = 0  # ticks waited on a reopened connection for the vehicle's boot time and heartbeat
         while True:
             due += TICK_S
             obs = self.next_tick(due)
@@ -664,7 +830,14 @@ class Executor:
             dead = self.link.dead_threads()
             if dead:
                 raise Abort(f"link thread {', '.join(dead)} died")
+            replaced = self._vehicle_replaced()
+            if replaced is not None:
+                raise Abort(f"the vehicle answering after the link loss is not the one murk armed: "
+                            f"{replaced.describe()}")
             if obs.link_silent_s < TICK_S:
+                if link.checking_vehicle and checks < VEHICLE_CHECK_TICKS:
+                    checks += 1  # heard, but whether it is our vehicle is known only once its boot time comes
+                    continue
                 self.event("link_restored", after_s=obs.t - lost_at)
                 if ll.action == "abort":
                     raise Abort("link lost (link_loss.action: abort)")
@@ -672,36 +845,80 @@ class Executor:
                 self._expected_mode = None  # the task's next command sets its mode again
                 return due
             if obs.t - lost_at > ll.timeout:
-                raise Abort(f"link lost for more than {ll.timeout:g} s")
+                raise Abort(f"the vehicle was silent for more than {ll.timeout:g} s (link_loss.timeout)")
+
+    _replaced: VehicleChange | None = None  # set once the vehicle_replaced event is recorded
+
+    def _vehicle_replaced(self) -> VehicleChange | None:
+        """The link's evidence that a new vehicle answers (Link.vehicle_change: its boot time went back, or its
+        identity changed); the first time, the `vehicle_replaced` event names the evidence. None: no new vehicle."""
+        if self._replaced is None:
+            change = self.link.vehicle_change
+            if change is None or not change.new_vehicle:
+                return None
+            self._replaced = change
+            self.event("vehicle_replaced", evidence=change.evidence, since=change.vehicle_time,
+                       text=f"the vehicle answering is not the one murk armed: {change.describe()}")
+        return self._replaced
 
     def finish(self) -> None:
-        """The safe stop. Each step runs on its own and the next still runs after a failure: the tasks close
-        (learners save), neutral sticks, SURFACE (or POSHOLD for `finish: hold` after a completed mission), the
-        surfacing wait (bounded; skipped when killed or the vehicle cannot be heard), disarm, the final event."""
+        """The safe stop. Each step runs on its own and the next still runs after a failure: neutral sticks (and
+        the keepalive back, should it have gone silent), SURFACE (or POSHOLD for `finish: hold` after a completed
+        mission), the tasks' and jobs' close (learners save; bounded, so a slow save never keeps the vehicle
+        waiting), the surfacing wait (bounded; skipped when killed or the vehicle cannot be heard), disarm, the
+        final event. A hand-over to a pilot: no sticks from murk at all, no SURFACE, no disarm."""
         self._finishing = True
-        for task in self._tasks:
-            self._finish_step(f"{task.kind}.close", task.close)
-        self._finish_step("background jobs", self.jobs.close)
         self._finish_step("neutral sticks", self._neutral)
         if self.outcome.startswith(YIELDED):  # the pilot has the vehicle: murk neither surfaces nor disarms it
+            self._finish_step("hand-over", self.link.hand_over)
+            self._close_tasks()
             self.event("finish", action="yield")
         else:
-            if self._finish_step("surface", self._surface_or_hold) == "surface":
+            surfacing = self._finish_step("surface", self._surface_or_hold) == "surface"
+            self._close_tasks()
+            if surfacing:
                 self._finish_step("surfacing wait", self._wait_surfaced)
             self._finish_step("disarm", self._disarm)
         self._finish_step("final event", self._final_event)
+        if self.watchdog is not None:
+            self.watchdog.close()
+
+    def _close_tasks(self) -> None:
+        """Each task's close, then the background jobs', each within TASK_CLOSE_WALL_S (the watchdog interrupts
+        one that overruns; a second signal interrupts it at once)."""
+        steps = [(f"{task.kind}.close", task.close) for task in self._tasks] + [("background jobs", self.jobs.close)]
+        for name, step in steps:
+            self._renew(TASK_CLOSE_WALL_S)
+            guard = self.watchdog.guard(TASK_CLOSE_WALL_S, f"finish: {name}") \
+                if self.watchdog is not None and self.watchdog.armed else contextlib.nullcontext()
+            try:
+                with guard:
+                    self._finish_step(name, step)
+            except (TickOverrun, TickInterrupted) as exc:
+                self._finish_step(f"{name} (log)", lambda exc=exc, name=name: self.rec.log(
+                    self.link.clock.now(), "error", f"finish: {name}: {exc}: given up", "executor"))
 
     def _finish_step(self, name: str, step):
         try:
             return step()
         except Exception as exc:  # noqa: BLE001 - the vehicle must still get the next step: log it and go on
-            self.rec.log(self.link.clock.now(), "error", f"finish: {name}: {type(exc).__name__}: {exc}\n"
-                         f"{traceback.format_exc()}", "executor")
+            what = f"finish: {name}: {type(exc).__name__}: {exc}"
+            try:  # this handler must never raise itself, or the steps after it (the disarm) never run
+                self.rec.log(self.link.clock.now(), "error", f"{what}\n{traceback.format_exc()}", "executor")
+            except Exception as also:  # noqa: BLE001 - said on stderr below instead
+                what += f" (not logged: {type(also).__name__}: {also})"
+            with contextlib.suppress(OSError, ValueError):  # stderr closed or broken: nowhere left to say it
+                print(f"murk: {what}", file=sys.stderr, flush=True)
             return None
 
     def _neutral(self) -> None:
+        """Neutral sticks; a keepalive that went silent on an expired lease speaks again (with them)."""
         self.link.manual_axes = NEUTRAL_AXES
         self._expected_mode = None
+        silence = self.link.keepalive_silence
+        if silence is not None and self.lease is not None:
+            self.event("keepalive_resumed", silent_at=silence.silent_at, purpose="the safe stop")
+            self.lease.resume()
 
     def _surface_or_hold(self) -> str | None:
         link = self.link
@@ -723,6 +940,8 @@ class Executor:
             return  # a second signal, or a deaf link: nothing to wait for
         end = link.clock.now() + FINISH_SURFACE_S
         due = link.clock.now()
+        if self.lease is not None:  # SURFACE is confirmed: should we freeze now, the keepalive lets it finish
+            self.lease.hold(FINISH_SURFACE_S)
         while link.clock.now() < end and self.stop_requested != KILLED:
             due += TICK_S
             obs = self.next_tick(due)
@@ -730,8 +949,13 @@ class Executor:
                 return
 
     def _disarm(self) -> None:
-        """Disarm; should that fail (no ACK, not confirmed, an error), once more with ArduPilot's force."""
+        """Disarm; should that fail (no ACK, not confirmed, an error), once more with ArduPilot's force. A vehicle
+        that is not the one murk armed (_vehicle_replaced) is disarmed only if it says it is armed, and the events
+        say whose it was (never `disarmed`, which is murk's own vehicle)."""
         link = self.link
+        if self._vehicle_replaced() is not None:
+            self._disarm_replaced()
+            return
         if not (link.armed or self._arm_attempted or link.dead_threads()):
             return
         try:
@@ -745,6 +969,28 @@ class Executor:
                 self.event("disarm_unconfirmed", why=str(forced))
                 raise
         self.event("disarmed")
+
+    def _disarm_replaced(self) -> None:
+        """The finish's disarm when the vehicle on the link is not the one murk armed: nothing is sent to a heard,
+        disarmed one; an armed (or unheard) one gets the disarm, and the event says it was not murk's."""
+        link, replaced = self.link, self._replaced
+        heard = link.stats.last_heard.get((link.target_system, link.target_component), -math.inf)
+        whose = f"the vehicle on the link is not the one murk armed ({replaced.describe()})"
+        if not link.armed and link.clock.now() - heard <= LINK_SILENT_S:
+            self.event("disarm_not_sent", why=f"{whose}; it is disarmed, so nothing was sent to it")
+            return
+        self.rec.log(link.clock.now(), "warning", f"finish: disarming a vehicle murk did not arm: {whose}",
+                     "executor")
+        try:
+            link.disarm()
+        except LinkError as exc:  # unanswered or unconfirmed: once more with force, as for murk's own
+            self.rec.log(link.clock.now(), "error", f"finish: disarm: {exc}; forcing it", "executor")
+            try:
+                link.disarm(force=True)
+            except LinkError as forced:
+                self.event("disarm_unconfirmed", why=f"{forced} ({whose})")
+                raise
+        self.event("replaced_vehicle_disarmed", why=f"{whose}: murk disarmed a vehicle it did not arm")
 
     def _unread(self, t: float) -> int | None:
         """What the vehicle has sent that the link has not read yet (Link.unread_bytes), kept for the finished
@@ -772,7 +1018,9 @@ class Executor:
                    link=link.stats.counts(), time_fields_refused=self.time_fields_refused,
                    measurements_refused=self.feed.refused, origins_refused=self.feed.origins_refused,
                    clock_implausible=link.clock.implausible,
-                   recorder_bad_times=self.rec.bad_times, unread_bytes_max=self.stats.unread_max)
+                   recorder_bad_times=self.rec.bad_times, unread_bytes_max=self.stats.unread_max,
+                   recorder_write_failures=self.rec.write_failures, recorder_dropped=self.rec.messages_dropped,
+                   recorder_problem=self.rec.problem)
 
 
 def manual_axes(axes) -> tuple[int, int, int, int]:

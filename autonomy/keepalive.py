@@ -44,6 +44,8 @@ from typing import TYPE_CHECKING
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from .lease import KeepaliveState, LeaseTerms
+
 if TYPE_CHECKING:
     from .link import Link
 
@@ -334,6 +336,7 @@ def _child_main(link: Link, sock: socket.socket, kind: str, parent_pid: int, clo
     link._ka_child = None
     report(("ready", realtime))
     manual_s = 1.0 / MANUAL_HZ
+    told_silence = False
     while True:
         period_wall = clock.manual_period_wall(manual_s)
         try:
@@ -347,8 +350,15 @@ def _child_main(link: Link, sock: socket.socket, kind: str, parent_pid: int, clo
             # the vehicle may be running faster than measured (a starved simulator catching up): the sticks go
             # out at least every 1/MANUAL_HZ of vehicle time at its fastest rate, not only by the measured clock
             link._next_manual = min(link._next_manual, clock.now())
+        state = link.lease_guard.step(clock.now(), time.monotonic(), link.holds_sticks)
+        if state is KeepaliveState.SILENT:  # the executor stopped renewing its lease: nothing from murk's sysid
+            if not told_silence:
+                s = link.lease_guard.silence
+                told_silence = _send_record(sock, ("silenced", s.expired_at, s.silent_at, s.neutral_window))
+            continue
+        told_silence = False
         try:
-            link.keepalive()
+            link.keepalive(neutral=state is KeepaliveState.NEUTRAL)
         except Exception as exc:  # noqa: BLE001 - a failed send is reported and retried; the child never stops
             report(("trouble", "sending heartbeat / MANUAL_CONTROL", f"{type(exc).__name__}: {exc}",
                     "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))[-2000:]))
@@ -382,5 +392,11 @@ def _child_commands(link: Link, sock: socket.socket, clock: ChildClock, writer: 
         elif what == "udp":
             for k, v in rec[1].items():
                 setattr(link.conn, k, v)
+        elif what == "lease":
+            link.lease_guard.renew(LeaseTerms(rec[1], rec[2]), rec[3])
+        elif what == "resume":
+            link.lease_guard.resume(LeaseTerms(rec[1], rec[2]))
+        elif what == "hands_off":
+            link.hands_off = rec[1]
         elif what == "fd" and fds:
             writer.sock = socket.socket(fileno=fds[0])

@@ -15,10 +15,13 @@ field is stamped at receipt.
 
 from __future__ import annotations
 
+import contextlib
+import errno
 import fcntl
 import logging
 import math
 import os
+import select
 import socket
 import struct
 import sys
@@ -27,7 +30,7 @@ import threading
 import time
 import traceback
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 
 os.environ.setdefault("MAVLINK20", "1")
@@ -35,9 +38,11 @@ from pymavlink import mavutil  # noqa: E402
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
 from . import signed_receive  # noqa: E402
+from .identity import AUTOPILOT_NAMES, TYPE_NAMES, describe  # noqa: E402
 from .keepalive import KEEPALIVE_LINK_ID, MANUAL_HZ, KeepaliveProcess  # noqa: E402, F401
+from .lease import KeepaliveState, LeaseGuard, LeaseTerms, Silence  # noqa: E402
 from .tasks.api import NEUTRAL_STICKS  # noqa: E402
-from .vehicle_time import ClockEvent, FreeTime, VehicleTime  # noqa: E402
+from .vehicle_time import REBOOT_JUMP_S, ClockEvent, FreeTime, VehicleTime  # noqa: E402
 
 HEARTBEAT_HZ = 1.0
 LOCKSTEP_SUB_STEP_MS = 250.0  # vehicle ms of one lockstep step: heartbeats and sticks go out between steps
@@ -71,7 +76,14 @@ PYMAVLINK_LOG = logging.getLogger("pymavlink")
 PYMAVLINK_LOG.setLevel(logging.INFO)
 PYMAVLINK_LOG.propagate = False
 SAID_KEPT = 64  # pymavlink's last lines a Link keeps
-RECONNECT_RETRIES = 3  # TCP connects tried after a connection drops (one a second); the first connect: connect_timeout
+RECONNECT_RETRIES = 3  # connects pymavlink tries after a Unix-socket connection drops (TCP: the schedule below)
+# A dropped TCP connection is reopened by the receive thread alone (ReconnectingTcp), on this schedule, for as long
+# as the link runs: how long murk waits for the vehicle is the mission's safety.link_loss.timeout, not the link's.
+RECONNECT_FIRST_WAIT_S = 0.25  # wall s from the drop to the first try (a restarting peer listens within ms)
+RECONNECT_MAX_WAIT_S = 2.0  # wall s between tries at most (the wait doubles from the first up to this)
+RECONNECT_CONNECT_S = 1.0  # wall s one connect may take (loopback refuses at once; a routed peer may not answer)
+CLOSE_JOIN_S = 2.0  # wall s close() waits for each link thread (a reconnect try takes at most RECONNECT_CONNECT_S)
+RECONNECT_POLL_S = 0.05  # wall s the receive thread sleeps at a time while waiting for the next try (close() joins)
 
 
 def _pymavlink_print(*args, sep: str | None = " ", end: str | None = "\n", file=None, flush: bool = False) -> None:
@@ -82,6 +94,99 @@ def _pymavlink_print(*args, sep: str | None = " ", end: str | None = "\n", file=
 
 
 mavutil.print = _pymavlink_print  # a module global shadows the builtin for mavutil's own calls
+
+DROP_ERRNOS = (errno.ECONNRESET, errno.EPIPE, errno.ENOTCONN, errno.ECONNABORTED, errno.ETIMEDOUT, errno.EBADF)
+
+
+class ReconnectingTcp(mavutil.mavtcp):
+    """pymavlink's TCP connection (`tcp:HOST:PORT`) with its reconnects taken away from whichever thread happens to
+    read or write. pymavlink's own (autoreconnect) reconnects inside recv() and write() of any thread: two threads
+    reconnecting at once set `port` to None under each other (AttributeError: 'NoneType' object has no attribute
+    'connect' in do_connect, a dead receive thread, and close() raising the same). Here a dropped socket is closed
+    and marked (`dropped`), reads return nothing and writes are dropped (counted) until the link's receive thread
+    reopens it (`reopen`), one try at a time; `select` and `close` work without a socket. The first connect is
+    pymavlink's (its `retries`, one a second)."""
+
+    def __init__(self, device: str, **kw):
+        self._port_lock = threading.Lock()
+        self.dropped: str | None = None  # why the connection dropped, until reopen() succeeds
+        self.dropped_at: float | None = None  # monotonic s of the drop
+        self.writes_dropped = 0  # writes that found no socket or failed on a dead one (frames never sent)
+        super().__init__(device, autoreconnect=False, **kw)
+
+    def drop(self, port: socket.socket | None, why: str) -> None:
+        """The socket `port` is dead: close it and mark the connection dropped, unless it was replaced already
+        (a writer that failed on the old socket must not drop the one the receive thread just opened)."""
+        with self._port_lock:
+            if port is None or self.port is not port:
+                return
+            self.port = None
+            if self.dropped is None:
+                self.dropped, self.dropped_at = why, time.monotonic()
+        port.close()
+
+    def reconnect(self) -> None:
+        """What pymavlink calls on EOF or a reset (handle_eof, handle_disconnect): drop, never connect here."""
+        self.drop(self.port, "closed by the vehicle")
+
+    def recv(self, n: int | None = None) -> bytes:
+        port = self.port
+        if port is None:
+            return b""
+        if n is None:
+            n = self.mav.bytes_needed()
+        try:
+            data = port.recv(n)
+        except (BlockingIOError, InterruptedError):
+            return b""
+        except OSError as exc:  # a reset, or the socket closed under us: the receive thread logs it and reopens
+            self.drop(port, f"{type(exc).__name__}: {exc}")
+            raise
+        if not data:
+            self.drop(port, "EOF: the vehicle closed the connection")
+        return data
+
+    def write(self, buf) -> None:
+        port = self.port
+        if port is None:
+            self.writes_dropped += 1
+            return
+        try:
+            port.send(buf)  # a partial send on a full socket is pymavlink's behaviour too
+        except (BlockingIOError, InterruptedError):
+            self.writes_dropped += 1
+        except OSError as exc:
+            self.writes_dropped += 1
+            if exc.errno in DROP_ERRNOS:
+                self.drop(port, f"{type(exc).__name__}: {exc}")
+
+    def select(self, timeout: float) -> bool:
+        port = self.port
+        if port is None:
+            time.sleep(min(timeout, RECONNECT_POLL_S))
+            return False
+        try:
+            readable, _, _ = select.select([port], [], [], timeout)
+        except (OSError, ValueError):  # closed under us (fileno -1)
+            return False
+        return bool(readable)
+
+    def close(self) -> None:
+        with self._port_lock:
+            port, self.port = self.port, None
+        if port is not None:
+            port.close()
+
+    def reopen(self, timeout: float) -> None:
+        """One connect to the same address (OSError when it fails); the parser starts afresh on the new stream."""
+        sock = socket.create_connection(self.destination_addr, timeout=timeout)
+        sock.setblocking(False)
+        sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        mav = self.mav
+        mav.buf, mav.buf_index, mav.expected_length = bytearray(), 0, mavlink.HEADER_LEN_V1 + 2
+        with self._port_lock:
+            self.port, self.fd = sock, sock.fileno()
+            self.dropped = self.dropped_at = None
 
 
 class _Said(logging.Handler):
@@ -120,6 +225,10 @@ class LinkStats:
     handler_errors: int = 0  # murk's own handling of a message raised (a bug: logged with its traceback)
     keepalive_errors: int = 0  # a heartbeat / MANUAL_CONTROL send failed
     keepalive_reports_dropped: int = 0  # what the keepalive process sent but could not report (not logged)
+    connection_drops: int = 0  # the TCP connection dropped (EOF, a reset): the receive thread reopens it
+    reconnects: int = 0  # ... and reopened it
+    reconnect_failures: int = 0  # tries to reopen it that failed (each logged as a trouble)
+    writes_dropped: int = 0  # frames murk could not write while the connection was down (not sent)
     last_heard: dict[tuple[int, int], float] = field(default_factory=dict)  # (sys, comp) -> vehicle time
 
     @property
@@ -139,6 +248,32 @@ class LinkTrouble:
     error: str
     traceback: str
     vehicle_time: float
+
+
+@dataclass(frozen=True)
+class VehicleChange:
+    """Evidence that the vehicle answering now is not the one murk connected to and armed: what was seen, by kind.
+    "boot": its time_boot_ms went back (a reboot, or a new process on the same port); "identity": its heartbeat's
+    sysid, type or autopilot changed; both mean a new vehicle. "disarmed" (it answers disarmed where murk had armed
+    ours) and "reconnected" (the connection was reopened) are told with them, and alone prove nothing (a failsafe
+    disarms the same vehicle; a router restart keeps it)."""
+
+    evidence: dict[str, str]
+    vehicle_time: float  # murk vehicle s of the first evidence
+
+    @property
+    def new_vehicle(self) -> bool:
+        return "boot" in self.evidence or "identity" in self.evidence
+
+    def describe(self) -> str:
+        return "; ".join(self.evidence.values())
+
+
+def _describe_identity(identity: tuple[int, int, int]) -> str:
+    """(sysid, type, autopilot) as identity.describe says a heartbeat."""
+    sysid, vtype, autopilot = identity
+    return (f"sysid {sysid} ({TYPE_NAMES.get(vtype, f'MAV_TYPE {vtype}')}, "
+            f"{AUTOPILOT_NAMES.get(autopilot, f'MAV_AUTOPILOT {autopilot}')})")
 
 
 def probably_vehicle(msg) -> bool:
@@ -163,6 +298,23 @@ def finite_fields(msg) -> bool:
         if isinstance(v, list) and any(isinstance(x, float) and not math.isfinite(x) for x in v):
             return False
     return True
+
+
+@dataclass(frozen=True)
+class MissionProbe:
+    """The vehicle's answer to a MISSION_COUNT of the size murk would upload (Link.probe_mission_capacity)."""
+
+    count: int  # the items asked for
+    result: int  # MAV_MISSION_RESULT: ACCEPTED when the vehicle asked for the first item
+
+    @property
+    def accepted(self) -> bool:
+        return self.result == mavlink.MAV_MISSION_ACCEPTED
+
+    @property
+    def result_name(self) -> str:
+        entry = mavlink.enums["MAV_MISSION_RESULT"].get(self.result)
+        return entry.name if entry is not None else f"MAV_MISSION_RESULT {self.result}"
 
 
 class _Waiter:
@@ -196,6 +348,10 @@ class Link:
         self.override_released_at: float | None = None  # vehicle s at which the last override's hold ran out
         self.pilot_hold_s = PILOT_RELEASE_S  # set before start(): the keepalive process inherits it
         self._ka_child: KeepaliveProcess | None = None  # the keepalive process, while it runs
+        self.lease_guard = LeaseGuard()  # the executor's lease (autonomy/lease.py), as the keepalive thread holds it
+        self.keepalive_silence: Silence | None = None  # set when a keepalive went silent on an expired lease
+        self.hands_off = False  # handed over to an operator: no MANUAL_CONTROL from murk at all
+        self.before_blocking: Callable[[float], None] | None = None  # told a blocking call's wall bound (the lease)
         self._ka_parser = mavlink.MAVLink(None)  # decodes what the keepalive process reports it sent
         self._send_lock = threading.Lock()
         self._waiters: list[_Waiter] = []
@@ -214,6 +370,20 @@ class Link:
         self._step_seq = 0
         self.events: deque[ClockEvent] = deque()  # reboots and clock corrections, for the executor to log
         self.last_critical_text = ""  # the vehicle's last CRITICAL-or-worse STATUSTEXT (which failsafe)
+        # which vehicle murk flies, and the evidence that another one answers now (vehicle_change)
+        self.identity: tuple[int, int, int] | None = None  # (sysid, type, autopilot) of the heartbeat start() took
+        self.armed_by_murk = False  # arm() was confirmed and no disarm() since
+        self._change: dict[str, str] = {}
+        self._change_at: float | None = None
+        self._boot_s: float | None = None  # our vehicle's newest time_boot_ms (s) the clock took
+        self._boot_before_drop: float | None = None  # ... when the connection last dropped
+        self._armed_before_drop = False  # murk's vehicle was armed (by murk) when the connection dropped
+        self._check_boot = False  # on a reopened connection: our vehicle's first SYSTEM_TIME not seen yet
+        self._check_heartbeat = False  # ... nor its first heartbeat
+        self._dropped_at = 0.0  # monotonic s the connection last dropped
+        self._retry_at: float | None = None  # monotonic s of the next reconnect try (None: not dropped)
+        self._retry_wait = RECONNECT_FIRST_WAIT_S
+        self._tries = 0  # reconnect tries since the drop
         device = connection
         if "," in connection and not connection.startswith(("udp", "tcp")):
             device, _, rate = connection.rpartition(",")  # serial as DEVICE,BAUD (MAVProxy's spelling)
@@ -221,10 +391,16 @@ class Link:
                 baud = int(rate)
             else:
                 device = connection
+        retries = max(1, math.ceil(connect_timeout))
         try:
-            self.conn = mavutil.mavlink_connection(device, baud=baud, source_system=sysid,
-                                                   source_component=compid, dialect="ardupilotmega",
-                                                   autoreconnect=True, retries=max(1, math.ceil(connect_timeout)))
+            if device.startswith("tcp:"):  # reconnects by the receive thread alone (ReconnectingTcp)
+                mavutil.set_dialect("ardupilotmega")
+                self.conn = ReconnectingTcp(device[4:], source_system=sysid, source_component=compid,
+                                            retries=retries)
+            else:
+                self.conn = mavutil.mavlink_connection(device, baud=baud, source_system=sysid,
+                                                       source_component=compid, dialect="ardupilotmega",
+                                                       autoreconnect=True, retries=retries)
         except ModuleNotFoundError as exc:  # pymavlink imports pyserial only for a serial port
             PYMAVLINK_LOG.removeHandler(self._said)
             raise LinkError(f"cannot open {connection!r}: a serial link needs pyserial (no module {exc.name!r}): "
@@ -232,7 +408,7 @@ class Link:
         except Exception as exc:  # pymavlink raises OSError, ValueError, serial errors...
             PYMAVLINK_LOG.removeHandler(self._said)
             raise LinkError(f"cannot open {connection!r}: {exc}") from None
-        if hasattr(self.conn, "retries"):  # TCP: later reconnects (autoreconnect) try as pymavlink does by default
+        if isinstance(self.conn, mavutil.mavuds):  # later reconnects (autoreconnect) as pymavlink tries by default
             self.conn.retries = RECONNECT_RETRIES
         self.signed = signing_key is not None
         if signing_key is not None:  # MAVLink 2 signing: everything we send is signed, unsigned answers refused
@@ -276,6 +452,7 @@ class Link:
         if check is not None:
             check(hb)
         self.target_component = hb.get_srcComponent()
+        self.identity = (hb.get_srcSystem(), hb.type, hb.autopilot)
         self._to_keepalive("target", self.target_system, self.target_component)
         speedup = self.get_param("SIM_SPEEDUP", timeout=2.0)
         if speedup is not None and speedup > 0:
@@ -303,21 +480,31 @@ class Link:
         return self._ka_child
 
     def close(self) -> None:
+        """Stop the threads and the keepalive process and close the connection; never raises for a connection
+        that died (what went wrong is a trouble), so the run's log is still finished."""
         self._running = False
-        for t in self._threads:
-            t.join(timeout=2)
-        child, self._ka_child = self._ka_child, None
-        if child is not None:
-            child.stop()
         try:
-            self.conn.close()
-        except OSError as exc:  # closing a socket the vehicle already dropped
-            self._trouble("closing the connection", exc)
-        PYMAVLINK_LOG.removeHandler(self._said)
+            for t in self._threads:
+                t.join(timeout=CLOSE_JOIN_S)
+            child, self._ka_child = self._ka_child, None
+            if child is not None:
+                try:
+                    child.stop()
+                except OSError as exc:  # its socket pair or its pid already gone
+                    self._trouble("stopping the keepalive process", exc)
+            try:
+                self.conn.close()
+            except OSError as exc:  # closing a socket (or serial port) the vehicle already dropped
+                self._trouble("closing the connection", exc)
+        finally:
+            PYMAVLINK_LOG.removeHandler(self._said)
 
     # ------------------------------------------------------------------ receiving
     def _receive_loop(self) -> None:
         while self._running:
+            if getattr(self.conn, "dropped", None) is not None:  # a TCP connection that dropped (ReconnectingTcp)
+                self._reconnect_step()
+                continue
             try:
                 msg = self.conn.recv_msg()
             except DECODE_ERRORS as exc:  # pymavlink on bytes it could not decode: counted, the loop goes on
@@ -337,6 +524,99 @@ class Link:
                     time.sleep(0.05)
                 continue
             self._handle(msg)
+
+    def _reconnect_step(self) -> None:
+        """The receive thread's part while the TCP connection is down: note the drop, then try to reopen it on the
+        schedule (RECONNECT_FIRST_WAIT_S doubling to RECONNECT_MAX_WAIT_S), each failure a trouble. Giving up is not
+        the link's call: to the executor the vehicle is silent (safety.link_loss.timeout)."""
+        conn = self.conn
+        now = time.monotonic()
+        self.stats.writes_dropped = conn.writes_dropped
+        if self._retry_at is None:  # the drop itself
+            self.stats.connection_drops += 1
+            self._retry_wait, self._tries = RECONNECT_FIRST_WAIT_S, 0
+            self._retry_at = now + self._retry_wait
+            self._boot_before_drop, self._armed_before_drop = self._boot_s, self.armed_by_murk and self.armed
+            self._dropped_at = conn.dropped_at if conn.dropped_at is not None else now
+            self._record_trouble("reading the connection", "dropped", f"the connection to {self.connection} "
+                                 f"dropped ({conn.dropped}): reopening it, a try at most every "
+                                 f"{RECONNECT_MAX_WAIT_S:g} s", lambda: "")
+            return
+        if now < self._retry_at:
+            time.sleep(min(RECONNECT_POLL_S, self._retry_at - now))
+            return
+        self._tries += 1
+        try:
+            conn.reopen(RECONNECT_CONNECT_S)
+        except OSError as exc:  # refused, unreachable, timed out: the vehicle is still gone
+            self.stats.reconnect_failures += 1
+            self._trouble(f"reopening the connection to {self.connection}", exc)
+            self._retry_wait = min(2.0 * self._retry_wait, RECONNECT_MAX_WAIT_S)
+            self._retry_at = time.monotonic() + self._retry_wait
+            return
+        down_s = time.monotonic() - self._dropped_at
+        self.stats.reconnects += 1
+        self._retry_at = None
+        self._forget_streams()
+        self._check_boot = self._check_heartbeat = True
+        tries = f"{self._tries} {'try' if self._tries == 1 else 'tries'}"
+        self._note_change("reconnected", f"the connection was reopened {down_s:.1f} s after it dropped ({tries})")
+        self._record_trouble("reading the connection", "reconnected", f"the connection to {self.connection} "
+                             f"was reopened {down_s:.1f} s after it dropped ({tries}); whoever answers is checked "
+                             "against the vehicle murk connected to (boot time, identity, armed)", lambda: "")
+
+    def _forget_streams(self) -> None:
+        """A new connection is a new stream: sequence numbers, exact repeats and a stalled partial frame of the old
+        one say nothing about it."""
+        self._recent.clear()
+        self._recent_set.clear()
+        self._last_seq.clear()
+        self._pending_seq.clear()
+        self._stall = (0, 0.0)
+
+    def _note_change(self, kind: str, text: str) -> None:
+        """Evidence (of `kind`, see VehicleChange) that the vehicle answering may not be the one murk armed."""
+        if kind not in self._change:
+            self._change[kind] = text
+            if self._change_at is None:
+                self._change_at = self.clock.now()
+
+    @property
+    def checking_vehicle(self) -> bool:
+        """A reopened connection whose vehicle's first SYSTEM_TIME or heartbeat has not come yet: whether it is
+        the vehicle murk connected to is not known yet."""
+        return self._check_boot or self._check_heartbeat
+
+    @property
+    def vehicle_change(self) -> VehicleChange | None:
+        """What says that another vehicle answers now than the one murk connected to (None: nothing)."""
+        change = dict(self._change)
+        if not change:
+            return None
+        return VehicleChange(change, self._change_at if self._change_at is not None else self.clock.now())
+
+    def _check_vehicle(self, msg, kind: str, ours: bool) -> None:
+        """On a reopened connection: whether the vehicle speaking is still the one murk connected to. Its first
+        SYSTEM_TIME against the boot time before the drop, its heartbeat's identity, and whether it is disarmed
+        where murk had armed its vehicle. (A reboot on a connection that stayed up is the clock's ClockEvent.)"""
+        if kind == "SYSTEM_TIME" and ours and self._check_boot:
+            self._check_boot = False
+            boot, before = msg.time_boot_ms / 1000.0, self._boot_before_drop
+            if before is not None and boot < before - REBOOT_JUMP_S:  # one stamp on a new connection suffices
+                self._note_change("boot", f"time_boot_ms on the reopened connection is {boot:.1f} s, it was "
+                                  f"{before:.1f} s before the connection dropped (a reboot or a new process)")
+        if kind != "HEARTBEAT" or not probably_vehicle(msg) or self.identity is None:
+            return
+        if ours and (msg.get_srcSystem(), msg.type, msg.autopilot) != self.identity:
+            self._note_change("identity", f"its heartbeat says {describe(msg)}, murk connected to "
+                              f"{_describe_identity(self.identity)}")
+        elif not ours and self._check_heartbeat and msg.get_srcSystem() != self.identity[0]:
+            self._note_change("identity", f"on the reopened connection {describe(msg)} answers, murk connected "
+                              f"to {_describe_identity(self.identity)}")
+        if ours and self._check_heartbeat:
+            self._check_heartbeat = False
+            if self._armed_before_drop and not msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED:
+                self._note_change("disarmed", "it answers disarmed; murk had armed its vehicle")
 
     def _handle(self, msg) -> None:
         try:
@@ -436,12 +716,20 @@ class Link:
             return
         self.stats.received += 1
         time_ok = True
-        if src == (self.target_system, self.target_component) and getattr(msg, "time_boot_ms", 0):
+        ours = src == (self.target_system, self.target_component)
+        if ours and getattr(msg, "time_boot_ms", 0):
             time_ok, clock_event = self.clock.observe(msg.time_boot_ms / 1000.0, kind)
             if not time_ok:
                 self.stats.implausible_time += 1
+            else:
+                self._boot_s = msg.time_boot_ms / 1000.0
             if clock_event is not None:
                 self.events.append(clock_event)
+                if clock_event.kind == "reboot":  # the vehicle murk armed is not the one answering any more
+                    self._note_change("boot", clock_event.text)
+                    if self.armed_by_murk and not self.armed:
+                        self._note_change("disarmed", "it answers disarmed; murk had armed its vehicle")
+        self._check_vehicle(msg, kind, ours)
         now = self.clock.now()
         if not (kind == "COMMAND_ACK" and msg.command == LOCKSTEP_CMD):
             self.stats.last_heard[src] = now  # the simulator's clock machinery is not the vehicle speaking
@@ -501,6 +789,10 @@ class Link:
         """Send msg and wait for the answer pred picks, re-sending up to `retries` times. Before a re-send the
         clock may let vehicle time pass (`advance`: in lockstep an answer held back by latency comes only when the
         vehicle runs; the step command itself does not advance)."""
+        with self._blocking(timeout * retries):
+            return self._request(msg, pred, timeout, retries, advance)
+
+    def _request(self, msg, pred, timeout: float, retries: int, advance: bool):
         w = _Waiter(pred)
         with self._waiters_lock:
             self._waiters.append(w)
@@ -579,16 +871,17 @@ class Link:
         self._pilot_seen_at = self.clock.now()
         self._set_override(True)
 
-    def keepalive(self) -> None:
-        """Heartbeat at 1 Hz and MANUAL_CONTROL at MANUAL_HZ of vehicle time, whatever the vehicle is doing."""
+    def keepalive(self, neutral: bool = False) -> None:
+        """Heartbeat at 1 Hz and MANUAL_CONTROL at MANUAL_HZ of vehicle time, whatever the vehicle is doing
+        (`neutral`: neutral sticks instead of murk's, for an overdue lease)."""
         now = self.clock.now()
         if now >= self._next_hb:
             self._next_hb = max(self._next_hb + 1.0 / HEARTBEAT_HZ, now)
             self.send(mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
                                                         mavlink.MAV_STATE_ACTIVE, 3))
-        if now >= self._next_manual and not self.pilot_override:
+        if now >= self._next_manual and self.holds_sticks:
             self._next_manual = max(self._next_manual + 1.0 / MANUAL_HZ, now)
-            x, y, z, r = self.manual_axes
+            x, y, z, r = NEUTRAL_STICKS if neutral else self.manual_axes
             self.send(mavlink.MAVLink_manual_control_message(self.target_system, x, y, z, r, 0))
 
     def _keepalive_loop(self) -> None:
@@ -611,7 +904,7 @@ class Link:
                 self._record_trouble("the keepalive process", "exit", f"exited with code {child.exit_code}: "
                                      "heartbeats and MANUAL_CONTROL go on from the keepalive thread", lambda: "")
             try:
-                self.keepalive()
+                self._lease_allows()
             except Exception as exc:  # noqa: BLE001 - a dead socket reconnects (autoreconnect): keep trying, loudly
                 self.stats.keepalive_errors += 1
                 self._trouble("sending heartbeat / MANUAL_CONTROL", exc)
@@ -632,6 +925,56 @@ class Link:
         elif rec[0] == "trouble":
             self.stats.keepalive_errors += 1
             self._record_trouble(rec[1], rec[2].split(":")[0], rec[2], lambda: rec[3])
+        elif rec[0] == "silenced":  # ("silenced", Silence fields): the process let the lease run out
+            silence = Silence(*rec[1:])
+            self.lease_guard.latch(silence)  # should the process die now, the thread stays silent too
+            self.keepalive_silence = silence
+
+    # ------------------------------------------------------------------ the executor's lease (autonomy/lease.py)
+    @property
+    def holds_sticks(self) -> bool:
+        """murk's MANUAL_CONTROL is the vehicle's: no other pilot has the sticks and nobody was handed them."""
+        return not self.hands_off and not self.pilot_override
+
+    @contextlib.contextmanager
+    def _blocking(self, wall_s: float) -> Iterator[None]:
+        """A bounded blocking call of up to `wall_s`: the executor's lease is renewed for it, and back to its usual
+        span once it returns (a frozen murk is not covered by a call it has finished)."""
+        self._blocking_on(wall_s)
+        try:
+            yield
+        finally:
+            self._blocking_on(0.0)
+
+    def _blocking_on(self, wall_s: float) -> None:
+        if self.before_blocking is not None:
+            self.before_blocking(wall_s)
+
+    def grant_lease(self, terms: LeaseTerms, hold: bool = False) -> None:
+        """The executor's renewal (only its main thread calls this: autonomy/lease.py Lease), to the keepalive."""
+        self.lease_guard.renew(terms, hold)
+        self._to_keepalive("lease", terms.vehicle_until, terms.wall_until, hold)
+
+    def resume_keepalive(self, terms: LeaseTerms) -> None:
+        """After a silence: heartbeats and (neutral) sticks again, for the safe stop. The sticks go first."""
+        self.manual_axes = NEUTRAL_STICKS
+        self.lease_guard.resume(terms)
+        self._to_keepalive("resume", terms.vehicle_until, terms.wall_until)
+        self.keepalive_silence = None
+
+    def hand_over(self) -> None:
+        """The vehicle is an operator's from now on: murk sends no MANUAL_CONTROL at all (heartbeats go on)."""
+        self.hands_off = True
+        self._to_keepalive("hands_off", True)
+
+    def _lease_allows(self) -> bool:
+        """The keepalive thread's send, as the lease allows (the process has its own look, keepalive.py)."""
+        state = self.lease_guard.step(self.clock.now(), time.monotonic(), self.holds_sticks)
+        if state is KeepaliveState.SILENT:
+            self.keepalive_silence = self.lease_guard.silence
+            return False
+        self.keepalive(neutral=state is KeepaliveState.NEUTRAL)
+        return True
 
     def sync(self) -> None:
         """Lockstep: a zero-length step. Its ACK comes after everything the vehicle sent before it, so what our
@@ -682,12 +1025,13 @@ class Link:
         return ack.result
 
     def _confirm(self, check: Callable[[], bool], what: str, timeout: float) -> None:
-        deadline = time.monotonic() + timeout
-        self.clock.settle(self)
-        while time.monotonic() < deadline:
-            if check():
-                return
-            self.clock.poll(self)
+        with self._blocking(timeout):
+            deadline = time.monotonic() + timeout
+            self.clock.settle(self)
+            while time.monotonic() < deadline:
+                if check():
+                    return
+                self.clock.poll(self)
         raise LinkError(f"{what} not confirmed by the vehicle's heartbeat")
 
     def arm(self, force: bool = False, timeout: float = 5.0) -> None:
@@ -696,11 +1040,13 @@ class Link:
         if result != mavlink.MAV_RESULT_ACCEPTED:
             raise LinkError(f"arming refused{self._text_since(asked)}")
         self._confirm(lambda: self.armed, "arming", timeout)
+        self.armed_by_murk = True
 
     def disarm(self, force: bool = False, timeout: float = 5.0) -> None:
         """Disarm; `force` sends ArduPilot's force-disarm magic (disarms even where a check would refuse)."""
         self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, FORCE_DISARM_MAGIC if force else 0)
         self._confirm(lambda: not self.armed, "disarming", timeout)
+        self.armed_by_murk = False
 
     def set_mode(self, name: str, timeout: float = 5.0) -> None:
         number = MODES[name]
@@ -780,6 +1126,7 @@ class Link:
         with self._waiters_lock:
             self._waiters.append(w)
         try:
+            self._blocking_on(timeout)
             self.send(mavlink.MAVLink_mission_count_message(self.target_system, self.target_component, len(items), 0))
             deadline = time.monotonic() + timeout
             while time.monotonic() < deadline:
@@ -794,8 +1141,36 @@ class Link:
                 self.clock.poll(self)
             raise LinkError("mission upload timed out")
         finally:
+            self._blocking_on(0.0)
             with self._waiters_lock:
                 self._waiters.remove(w)
+
+    def probe_mission_capacity(self, count: int, timeout: float = 1.5, retries: int = 3) -> MissionProbe:
+        """Whether the vehicle would take a mission of `count` items, without sending one: MISSION_COUNT, then its
+        answer. A MISSION_REQUEST(_INT) for seq 0 says it would: the transfer is cancelled at once (MISSION_ACK
+        OPERATION_CANCELLED); a MISSION_ACK says it would not (MAV_MISSION_NO_SPACE: more than it holds). ArduPilot
+        ignores a ground station's cancel and gives the transfer up itself after 8 s, asking for seq 0 again
+        meanwhile (our next MISSION_COUNT restarts it); its stored mission stays, cut to `count` items if longer.
+        LinkError when the vehicle does not answer."""
+        def answer(m) -> bool:
+            if getattr(m, "mission_type", mavlink.MAV_MISSION_TYPE_MISSION) != mavlink.MAV_MISSION_TYPE_MISSION:
+                return False
+            if self.answer_to_us(m, "MISSION_ACK"):
+                return True
+            return m.get_type() in ("MISSION_REQUEST", "MISSION_REQUEST_INT") and self.answer_to_us(m, m.get_type()) \
+                and m.seq == 0
+
+        msg = mavlink.MAVLink_mission_count_message(self.target_system, self.target_component, count,
+                                                    mavlink.MAV_MISSION_TYPE_MISSION)
+        got = self.request(msg, answer, timeout, retries)
+        if got is None:
+            raise LinkError(f"no answer to MISSION_COUNT {count} after {retries} tries")
+        if got.get_type() == "MISSION_ACK":
+            return MissionProbe(count, got.type)
+        self.send(mavlink.MAVLink_mission_ack_message(self.target_system, self.target_component,
+                                                      mavlink.MAV_MISSION_OPERATION_CANCELLED,
+                                                      mavlink.MAV_MISSION_TYPE_MISSION))
+        return MissionProbe(count, mavlink.MAV_MISSION_ACCEPTED)
 
     def download_mission(self, timeout: float = 1.5) -> list:
         cnt = self.request(mavlink.MAVLink_mission_request_list_message(self.target_system, self.target_component, 0),

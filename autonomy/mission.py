@@ -36,8 +36,9 @@ from __future__ import annotations
 import difflib
 import math
 import os
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import yaml
 
@@ -45,12 +46,16 @@ from .geodesy import Origin
 from .geofence import Geofence
 from .identity import AUTOPILOTS, MAV_TYPES
 from .tasks import registry
+from .tasks.api import auto_item_count
 from .tasks.places import Source, Target, with_source
 from .tasks.registry import NUMBERS, POINTS, RECORDS, CheckEnv, TaskKind
 from .yaml_check import BOOL, FLOAT32_MAX, INT, NUM, STR, Checker, MissionError, compose, read_text, shown
 
-__all__ = ["Geofence", "Mission", "MissionError", "Safety", "TaskSpec", "VehicleSpec", "check_targets",
-           "load_mission"]
+if TYPE_CHECKING:
+    from .link import MissionProbe
+
+__all__ = ["AutoMission", "Geofence", "Mission", "MissionError", "Safety", "TaskSpec", "VehicleSpec",
+           "auto_capacity_problem", "auto_missions", "check_targets", "load_mission"]
 
 MAX_MISSION_BYTES = 2 ** 20
 PARAM_ID_CHARS = 16  # MAVLink's param_id
@@ -70,6 +75,11 @@ class PilotOverride:
 
 
 @dataclass
+class Strangers:
+    action: str = "abort"  # what a stranger's change to the vehicle does (autonomy/strangers.py): abort | warn
+
+
+@dataclass
 class Safety:
     geofence: Geofence = field(default_factory=Geofence)
     max_depth: float = 50.0
@@ -77,6 +87,7 @@ class Safety:
     min_battery: float = 0.0
     link_loss: LinkLoss = field(default_factory=LinkLoss)
     pilot_override: PilotOverride = field(default_factory=PilotOverride)
+    strangers: Strangers = field(default_factory=Strangers)
 
 
 @dataclass
@@ -117,10 +128,11 @@ TOP_KEYS = {"name": STR, "vehicle": dict, "safety": dict, "estimator": dict, "fi
             "tasks": list}
 VEHICLE_KEYS = {"connection": STR, "sysid": INT, "compid": INT, "target_system": INT, "type": STR, "autopilot": STR}
 SAFETY_KEYS = {"geofence": dict, "max_depth": NUM, "max_duration": NUM, "min_battery": NUM, "link_loss": dict,
-               "pilot_override": dict}
+               "pilot_override": dict, "strangers": dict}
 GEOFENCE_KEYS = {"radius": NUM, "polygon": list}
 LINK_LOSS_KEYS = {"action": STR, "timeout": NUM}
 PILOT_OVERRIDE_KEYS = {"hold": NUM, "timeout": NUM, "action": STR}
+STRANGERS_KEYS = {"action": STR}
 ESTIMATOR_KEYS = {"usbl_model": STR, "alpha_a": NUM, "alpha_x": NUM, "floor": NUM, "k": NUM, "constant_sigma": NUM,
                   "beacon": list, "processing_delay": NUM, "dvl_sigma": NUM, "heading_sigma_deg": NUM,
                   "depth_sigma": NUM, "converged_std": NUM, "initial_std": NUM, "gate": BOOL,
@@ -213,6 +225,10 @@ def load_mission(path: str, origin: Origin | None = None) -> Mission:
                 _positive(ck, po, key, "safety.pilot_override")
                 if key in po:
                     setattr(safety.pilot_override, key, po[key][0])
+        if "strangers" in s:
+            st = ck.mapping(s["strangers"][0], "safety.strangers", STRANGERS_KEYS)
+            if "action" in st:
+                safety.strangers.action = _action(ck, st, "safety.strangers", ("abort", "warn"))
 
     estimator: dict[str, Any] = {}
     if "estimator" in top:
@@ -361,3 +377,33 @@ def _target_problem(t: Target, origin: Origin, fence: Geofence, max_depth: float
         return (f"target ({t.n:.4g}, {t.e:.4g}) m from the origin ({origin.lat:g}, {origin.lon:g}) is off the "
                 "globe (latitude beyond +-90 or longitude beyond +-180 degrees)")
     return None
+
+
+# ----------------------------------------------------------------------- what the vehicle must hold
+@dataclass(frozen=True)
+class AutoMission:
+    """An AUTO mission a task will upload: where the mission file plans it, and its size in items (home included,
+    as tasks/api.py: auto_item_count counts what the executor uploads)."""
+
+    where: str  # file:line: tasks[i]
+    items: int
+
+
+def auto_missions(mission: Mission) -> list[AutoMission]:
+    """The AUTO missions of the mission's tasks: each task flown `via: auto` uploads its waypoints as one."""
+    return [AutoMission(f"{mission.path}:{spec.line}: tasks[{spec.index}]", auto_item_count(spec.options["waypoints"]))
+            for spec in mission.tasks if spec.options.get("via") == "auto" and spec.options.get("waypoints")]
+
+
+def auto_capacity_problem(mission: Mission, probe: Callable[[int], MissionProbe]) -> str | None:
+    """Whether the vehicle has room for the largest of the mission's AUTO missions, asked with `probe`
+    (Link.probe_mission_capacity: a MISSION_COUNT of that size, cancelled once it is accepted); a refusal as one
+    line. The largest alone is asked: a vehicle that takes it takes the smaller ones."""
+    largest = max(auto_missions(mission), key=lambda a: a.items, default=None)
+    if largest is None:
+        return None
+    answer = probe(largest.items)
+    if answer.accepted:
+        return None
+    return (f"{largest.where}: the vehicle refused an AUTO mission of {largest.items} items (MISSION_COUNT "
+            f"{largest.items} answered {answer.result_name}): it holds fewer; split the survey or fly it via: guided")

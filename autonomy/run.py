@@ -5,6 +5,10 @@ dies with us even on kill -9 (Linux PR_SET_PDEATHSIG), and is stopped afterwards
 else the home of the mission's first plan, else EMBEDDED_ORIGIN; every target is checked about that origin before
 it starts (with --connect: about `--origin` or the plan's home when given, and at preflight about the vehicle's).
 A learner's `save:` is a file under the log directory, unless `--save` names another path.
+
+The log directory is checked before anything is sent: it must be a writable directory (else one line, exit 2) with
+room for the longest run the mission allows (`logs.write.required_log_bytes`; else one line, exit 1). A run whose
+log was lost or damaged on the way exits 1 and says so, and names no log file that is not there.
 """
 
 from __future__ import annotations
@@ -12,6 +16,7 @@ from __future__ import annotations
 import ctypes
 import dataclasses
 import datetime as dt
+import errno
 import hashlib
 import ipaddress
 import os
@@ -20,6 +25,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from dataclasses import dataclass
@@ -27,7 +33,7 @@ from importlib import metadata
 
 from . import DISTRIBUTION, __version__
 from .connect_help import message as connection_message
-from .executor import KILLED, REFUSED, YIELDED, Executor
+from .executor import REFUSED, YIELDED, Executor
 from .gcs_udp import GcsUdp, GcsUdpError
 from .gcs_udp import parse_endpoint as parse_gcs_endpoint
 from .geodesy import Origin
@@ -35,13 +41,20 @@ from .keys import KeyError_, read_key
 from .link import Link, LinkError
 from .logs.live import LiveError, LiveView
 from .logs.live import parse_endpoint as parse_live_endpoint
-from .logs.write import Recorder
+from .logs.write import (
+    LOG_BYTES_PER_VEHICLE_HOUR,
+    LOG_SPACE_MARGIN_BYTES,
+    Recorder,
+    free_bytes,
+    required_log_bytes,
+)
 from .mission import Mission, MissionError, check_targets, load_mission
 from .tasks import registry
 from .vehicle_time import FreeTime, LockstepTime
 
 PR_SET_PDEATHSIG = 1
 EMBEDDED_ORIGIN = (-35.363261, 149.165230, 584.0)  # lat, lon, m AMSL: the simulator's default (vehicle_sim CMAC)
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP, signal.SIGQUIT)  # each ends the run with the safe stop
 LOG_NAME_CHARS = 64  # of the mission's name in a log's file name (longer: cut, with a hash of the whole)
 
 
@@ -188,6 +201,31 @@ def log_path(log_dir: str, name: str) -> str:
     return path
 
 
+def log_dir_problem(log_dir: str) -> str | None:
+    """Why murk cannot keep its log in `log_dir` (made if missing), as one line, or None. A file is made and
+    removed there, since permissions alone do not tell (root, a read-only mount)."""
+    try:
+        os.makedirs(log_dir, exist_ok=True)
+        with tempfile.TemporaryFile(dir=log_dir):
+            pass
+    except (FileExistsError, NotADirectoryError):
+        return f"--log-dir {log_dir}: is a file, not a directory (or lies under a file)"
+    except OSError as exc:
+        name = errno.errorcode.get(exc.errno, "") if exc.errno is not None else ""
+        return f"--log-dir {log_dir}: cannot write there: {exc.strerror or exc}{f' ({name})' if name else ''}"
+    return None
+
+
+def log_space_problem(log_dir: str, max_duration_s: float) -> str | None:
+    """Whether the log's filesystem has room for a run of up to `max_duration_s` vehicle seconds, as one line."""
+    need, free = required_log_bytes(max_duration_s), free_bytes(log_dir)
+    if free >= need:
+        return None
+    return (f"--log-dir {log_dir}: {free / 1e6:.1f} MB free, but a run of up to {max_duration_s:g} s (safety."
+            f"max_duration) needs {need / 1e6:.0f} MB for its log ({LOG_BYTES_PER_VEHICLE_HOUR / 1e6:g} MB per "
+            f"vehicle hour and a {LOG_SPACE_MARGIN_BYTES / 1e6:g} MB margin)")
+
+
 def _version(pkg: str) -> str:
     try:
         return metadata.version(pkg)
@@ -208,6 +246,14 @@ def run_mission(opts: RunOptions, out=print, err=None) -> RunResult:
     except MissionError as exc:
         err(str(exc))
         return RunResult(2, str(exc))
+    bad_dir = log_dir_problem(opts.log_dir)
+    if bad_dir:
+        err(f"murk run: {bad_dir}: nothing was sent")
+        return RunResult(2, bad_dir)
+    no_room = log_space_problem(opts.log_dir, mission.safety.max_duration)
+    if no_room:
+        err(f"murk run: {no_room}: nothing was sent")
+        return RunResult(1, no_room)
     key = None
     if opts.signing_key:
         try:
@@ -265,8 +311,16 @@ def run_mission(opts: RunOptions, out=print, err=None) -> RunResult:
             "murk": __version__, "distribution": f"{DISTRIBUTION} {_version(DISTRIBUTION)}",
             "pymavlink": _version("pymavlink"), "mcap": _version("mcap"),
             "python": sys.version.split()[0]}
-    rec = Recorder(path, meta, {os.path.basename(mission.path): mission.text.encode()}, wall_start=wall_start,
-                   live=live)
+    try:
+        rec = Recorder(path, meta, {os.path.basename(mission.path): mission.text.encode()}, wall_start=wall_start,
+                       live=live)
+    except OSError as exc:  # the directory passed its check a moment ago: gone or made read-only since
+        err(f"murk run: cannot open the log {path}: {exc.strerror or exc}: nothing was sent")
+        if sim:
+            sim.kill()
+        if live:
+            live.close()
+        return RunResult(2, str(exc))
     try:
         clock = LockstepTime() if lockstep else FreeTime()
         link = Link(connection, sysid=mission.vehicle.sysid, compid=mission.vehicle.compid, clock=clock,
@@ -274,7 +328,8 @@ def run_mission(opts: RunOptions, out=print, err=None) -> RunResult:
                     signing_key=key)
     except (LinkError, KeyboardInterrupt) as exc:  # the port would not open: nothing happened, so no log
         rec.close()
-        os.remove(path)
+        if not rec.gone:
+            os.remove(path)
         if sim:
             sim.kill()
         if live:
@@ -287,15 +342,15 @@ def run_mission(opts: RunOptions, out=print, err=None) -> RunResult:
         return RunResult(1, f"never connected: {exc}")
     gcs = GcsUdp(link, *gcs_endpoint, commands=opts.gcs_udp_commands) if gcs_endpoint else None
     progress = None if opts.quiet else _progress_printer(out)
-    ex = Executor(mission, link, rec, progress=progress)
+    ex = Executor(mission, link, rec, progress=progress, say=out, relay_commands=bool(gcs and opts.gcs_udp_commands))
     if sim_errors is not None:
         sim_errors.listen(lambda line: rec.log(link.clock.now(), "warning", line, "sim"))
 
     def on_signal(signum, frame):
         # the first signal starts the safe stop; a second one skips its waits (it still disarms)
-        ex.stop_requested = KILLED if ex.stop_requested else f"interrupted by {signal.Signals(signum).name}"
+        ex.on_signal(signal.Signals(signum).name)
 
-    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    old = {s: signal.signal(s, on_signal) for s in STOP_SIGNALS}
     try:
         code = ex.run()
     finally:
@@ -321,25 +376,43 @@ def run_mission(opts: RunOptions, out=print, err=None) -> RunResult:
             live.close()
     if progress:
         progress.end()
+    outcome, kept = ex.outcome, None if rec.gone else path
+    if rec.problem and (rec.gone or rec.damaged):  # the log itself failed: never a completed run
+        code = code or 1
+        if outcome.startswith("completed"):
+            outcome = f"failed: {rec.problem} (the tasks ran to their end)"
     if not ex.connected:
         said = [text for _, text in link.said]
         err(connection_message(connection, ex.outcome.partition(": ")[2], said, opts.connect_timeout))
         out(f"{mission.name}: never connected; nothing was sent but heartbeats")
-        out(f"log: {path} (what the link heard while it waited)")
-        return RunResult(code, ex.outcome, path, ex.stats)
-    out(f"{mission.name}: {ex.outcome}; ticks {ex.stats.ticks}, tick latency p50 {ex.stats.percentile(50):.1f} ms "
+        _say_log(out, err, rec, "(what the link heard while it waited)")
+        return RunResult(code, outcome, kept, ex.stats)
+    out(f"{mission.name}: {outcome}; ticks {ex.stats.ticks}, tick latency p50 {ex.stats.percentile(50):.1f} ms "
         f"p99 {ex.stats.percentile(99):.1f} ms, deadline misses {ex.stats.deadline_misses}")
     for task in ex.tasks:
         line = task.headline()
         if line:
             out(f"{task.kind}: {line}")
-    out(f"log: {path}")
-    for curve in _learning_curves(path, rec.topics):
-        out(f"learning curve: {curve}")
-    out(f"next: murk logs summary {path}")
-    if code != 0 and ex.outcome.startswith(("aborted", REFUSED, YIELDED)):
-        err(f"murk run: {ex.outcome}")
-    return RunResult(code, ex.outcome, path, ex.stats)
+    _say_log(out, err, rec)
+    if kept is not None and not rec.damaged:
+        for curve in _learning_curves(path, rec.topics):
+            out(f"learning curve: {curve}")
+        out(f"next: murk logs summary {path}")
+    if code != 0 and outcome.startswith(("aborted", "failed", REFUSED, YIELDED)):
+        err(f"murk run: {outcome}")
+    return RunResult(code, outcome, kept, ex.stats)
+
+
+def _say_log(out, err, rec: Recorder, note: str = "") -> None:
+    """Where the log is, or what became of it: `log: PATH` only for a file that is there."""
+    if rec.gone:
+        err(f"murk run: the log is lost: {rec.gone}")
+    elif rec.damaged:
+        out(f"log: {rec.path} (damaged: {rec.problem}; {rec.write_failures} write failures, "
+            f"{rec.messages_dropped} messages not recorded)")
+        out(f"next: murk logs recover {rec.path}")
+    else:
+        out(f"log: {rec.path}{' ' + note if note else ''}")
 
 
 def _learning_curves(path: str, topics: frozenset[str]) -> list[str]:

@@ -94,3 +94,28 @@ def test_the_shipped_missions_validate():
     for f in os.listdir(root):
         if f.endswith(".yaml"):
             load_mission(os.path.join(root, f))
+
+
+def _auto_survey(tmp_path, points: int) -> str:
+    m = tmp_path / "big.yaml"
+    m.write_text("name: big\nsafety: {geofence: {radius: 100}, max_depth: 10}\ntasks:\n"
+                 "  - {kind: survey, via: auto, depth: 2, waypoints: ["
+                 + ",".join(f"[{i % 7}, 0]" for i in range(points)) + "]}\n")
+    return str(m)
+
+
+def test_an_auto_survey_beyond_mission_count_is_refused_at_load(tmp_path):
+    """MISSION_COUNT is a uint16: 70,000 points (70,001 items with home) cannot be one AUTO mission."""
+    with pytest.raises(MissionError) as info:
+        load_mission(_auto_survey(tmp_path, 70_000))
+    msg = str(info.value)
+    assert "big.yaml:4: tasks[0].waypoints" in msg and "70001 items" in msg and "65535" in msg, msg
+
+
+def test_the_auto_item_count_is_the_executors_layout():
+    """Home, a DO_CHANGE_SPEED where the speed changes, an item per leg: what MISSION_COUNT will carry."""
+    from autonomy.tasks.api import MISSION_COUNT_MAX, Leg, auto_item_count, auto_layout
+
+    legs = [Leg(0, 0, 1, speed=s) for s in (None, 1.0, 1.0, 2.0, None, 2.0)]
+    assert auto_item_count(legs) == 1 + len(auto_layout(legs)) == 1 + 6 + 2
+    assert MISSION_COUNT_MAX == 65535

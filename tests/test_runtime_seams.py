@@ -63,11 +63,11 @@ def test_a_failing_keepalive_is_logged_and_the_mission_goes_on(tmp_path, monkeyp
     real = Link.keepalive
     calls = [0]
 
-    def flaky(self):
+    def flaky(self, *args, **kw):
         calls[0] += 1
         if calls[0] % 7 == 0:
             raise OSError("injected: the socket refused a write")
-        real(self)
+        real(self, *args, **kw)
 
     monkeypatch.setattr(Link, "keepalive", flaky)
     m = tmp_path / "m.yaml"

@@ -476,8 +476,11 @@ class GcsMavlink:
             self.ap.mission = [self._home_item()]
             self.reply(mavlink.MAVLink_mission_ack_message(*peer, mavlink.MAV_MISSION_ACCEPTED, 0))
             return
-        if msg.count > 700:
+        capacity = int(self.v.p["SIM_MIS_MAX"])
+        if msg.count > capacity:  # as ArduPilot's MissionItemProtocol: refused, the stored mission untouched
             self.reply(mavlink.MAVLink_mission_ack_message(*peer, mavlink.MAV_MISSION_NO_SPACE, 0))
+            self.broadcast(mavlink.MAVLink_statustext_message(SEV_WARNING, f"Only {capacity} items are supported"
+                                                              .encode(), 0, 0))
             return
         self.upload = Transfer(count=msg.count, peer=peer, items=[], route=self._route, last_activity=self.v.time)
         self._request_item(self.upload, self.v.time)

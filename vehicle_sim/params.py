@@ -78,6 +78,8 @@ _SPECS: list[ParamSpec] = [
     ParamSpec("SR0_EXTRA2", 10, "VFR_HUD rate, Hz", 0, 50),
     ParamSpec("SR0_EXTRA3", 3, "SYSTEM_TIME, BATTERY_STATUS rate, Hz", 0, 50),
     ParamSpec("SIM_TRUTH_RATE", 10, "SIMSTATE and SIM_STATE (ground truth) rate, Hz", 0, 50),
+    ParamSpec("SIM_MIS_MAX", 700, "mission items the vehicle stores, home included (ArduPilot: its storage / 15-byte "
+              "commands, ~700 on a Pixhawk); a longer upload is refused with MAV_MISSION_NO_SPACE", 1, 65535, True),
     # --- pilot input and navigation (ArduSub names) ----------------------------------------------------------
     ParamSpec("JS_GAIN_DEFAULT", 0.5, "joystick gain at boot", 0.1, 1.0),
     ParamSpec("JS_GAIN_MIN", 0.25, "lowest joystick gain", 0.1, 1.0),

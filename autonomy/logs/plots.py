@@ -295,7 +295,7 @@ def plot_all(log: RunLog, out_dir: str) -> dict[str, str]:
     for name, fn, size in figures:
         fig, ax = plt.subplots(figsize=size)
         data = fn(log, ax)
-        if any(len(v) for v in data.values()):
+        if any(np.size(v) if np.ndim(v) else v for v in data.values()):  # arrays drawn, or a count (markers)
             path = os.path.join(out_dir, f"{name}.png")
             fig.tight_layout()
             fig.savefig(path, dpi=100)

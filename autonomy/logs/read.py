@@ -1,18 +1,24 @@
 """Reading murk's MCAP runs: `open_log(path)` -> RunLog with the metadata, topics and counts, `frame(topic)` as a
 pandas DataFrame (flattened fields plus `vehicle_time` and `wall_time` columns, seconds), iteration in time order.
 
-A file without its footer (a killed run) is read up to its last whole record and `RunLog.truncated` says so.
-JSON is decoded with orjson (the standard json module is the bottleneck on small messages).
+Nothing damaged is used silently. Every chunk's CRC is checked where the file has one (MCAP's uncompressed_crc; 0
+means none); a chunk that fails it, or will not decompress or parse, is skipped and named in `RunLog.damage` (its
+byte offset, how many messages it held when the file says). A finished file is read through its summary (whose own
+CRC is checked); a file without one (a killed run) is scanned record by record, and past a damaged stretch the scan
+goes on at the next chunk whose CRC checks. `salvage_log` scans any file that way, summary or not (`murk logs
+recover`). JSON is decoded with orjson (the standard json module is the bottleneck on small messages).
 """
 
 from __future__ import annotations
 
 import gc
 import io
+import mmap
 import os
 import struct
+import zlib
 from collections import Counter
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -20,13 +26,88 @@ import orjson
 import pandas as pd
 import pyarrow as pa
 import pyarrow.json as pa_json
+import zstandard
+from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
+from mcap.opcode import Opcode
 from mcap.reader import make_reader
-from mcap.stream_reader import StreamReader
+from mcap.records import (
+    Attachment,
+    Chunk,
+    DataEnd,
+    Footer,
+    Header,
+    McapRecord,
+    Message,
+    MessageIndex,
+    Metadata,
+    Schema,
+    Statistics,
+)
+from mcap.records import Channel as McapChannel
+from mcap.stream_reader import MAGIC_SIZE, breakup_chunk, get_chunk_data_stream
+from mcap.writer import MCAP0_MAGIC as MAGIC
+
+MAX_CHUNK_BYTES = 1 << 30  # B: a chunk that claims to decompress to more than this is damage, not a log
+MAX_COMPRESSION_NAME = 16  # B: the longest compression name a plausible chunk header carries ("zstd", "lz4", "")
+COMPRESSIONS = ("", "zstd", "lz4")
+RECOVERED_METADATA = "murk_recovered"  # the metadata record `murk logs recover` adds: the source, what it lost
+_FRAME = struct.Struct("<BQ")  # every MCAP record: opcode, then the length of what follows (bytes)
+_CHUNK_HEAD = struct.Struct("<QQQII")  # start time, end time, uncompressed size, uncompressed crc, name length
+_FOOTER_SIZE = _FRAME.size + 20  # the footer record: frame + summary start, summary offset start, summary crc
+_MSG = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
+_MSG_HEAD = _FRAME.size + _MSG.size  # B from a message record's start to its data
+_Q = struct.Struct("<Q")
+_OPCODES = frozenset(int(op) for op in Opcode)
 
 
 class LogError(ValueError):
-    """One line for a person: the file is missing, empty or not an MCAP log."""
+    """One line for a person: the file is missing, empty, not an MCAP log, or damaged beyond reading."""
+
+
+class _Unusable(Exception):
+    """A record (or a stretch of bytes) that cannot be used, and why; `cut` when it runs past the end of the
+    file (a killed run's last record), rather than being damaged in place."""
+
+    def __init__(self, reason: str, cut: bool = False):
+        super().__init__(reason)
+        self.reason = reason
+        self.cut = cut
+
+
+@dataclass(frozen=True)
+class Damage:
+    """A stretch of the file that was skipped: where (byte offset), how long (bytes), why, whether it was a chunk,
+    and how many messages it held where the file says (its message index records), else None."""
+
+    offset: int
+    length: int
+    reason: str
+    chunk: bool
+    messages: int | None = None
+
+    def describe(self) -> str:
+        held = "" if self.messages is None else f", {self.messages} messages"
+        what = "the chunk" if self.chunk else "damaged bytes"
+        return f"{what} at byte {self.offset} ({self.length} bytes{held}): {self.reason}"
+
+
+@dataclass(frozen=True)
+class Losses:
+    """What reading kept and lost: messages read, messages known lost, and whether that loss is the whole of it
+    (False: some damage or a cut-off tail held an unknown number more)."""
+
+    kept: int
+    dropped: int
+    exact: bool
+
+    def describe(self) -> str:
+        if self.exact:
+            return f"kept {self.kept} messages, dropped {self.dropped}"
+        if self.dropped == 0:
+            return f"kept {self.kept} messages, dropped an unknown number (what the damaged or cut-off part held)"
+        return (f"kept {self.kept} messages, dropped at least {self.dropped} (and what the damaged or cut-off part "
+                "held)")
 
 
 @dataclass
@@ -60,6 +141,9 @@ class RunLog:
     attachments: dict[str, bytes]
     channels: dict[int, Channel]
     truncated: bool = False
+    damage: list[Damage] = field(default_factory=list)  # what was skipped, in file order
+    expected_messages: int | None = None  # the file's own message count (its Statistics record), when read
+    orphans: int = 0  # messages whose channel's definition was lost to damage (not in `channels`)
     _frames: dict[str, pd.DataFrame] = field(default_factory=dict, repr=False)
     _records: list[Record] | None = field(default=None, repr=False)
 
@@ -96,11 +180,30 @@ class RunLog:
                 out[c.topic] += len(c.datas)
         return dict(out)
 
+    def losses(self) -> Losses:
+        """Messages kept and lost: exact where the file counted its own messages, else what the damage says."""
+        kept = sum(len(c.datas) for c in self.channels.values())
+        if self.expected_messages is not None:
+            return Losses(kept, max(self.expected_messages - kept, 0), exact=True)
+        known = sum(d.messages or 0 for d in self.damage) + self.orphans
+        exact = not self.truncated and all(d.messages is not None for d in self.damage)
+        return Losses(kept, known, exact)
+
     def __iter__(self) -> Iterator[tuple[str, float, dict]]:
         """(topic, vehicle_time, decoded message) in log-time order."""
         t0 = self.wall_start
         for r in self.records:
-            yield r.topic, r.log_time / 1e9 - t0, orjson.loads(r.data)
+            try:
+                data = orjson.loads(r.data)
+            except orjson.JSONDecodeError:
+                raise self._not_json(r.topic, [r.log_time], [r.data]) from None
+            yield r.topic, r.log_time / 1e9 - t0, data
+
+    def _not_json(self, topic: str, lts: list[int], datas: list[bytes]) -> LogError:
+        """The error for a message that is not JSON: damage inside a chunk that carries no CRC to show it."""
+        bad = next((i for i, d in enumerate(datas) if not is_json(d)), 0)
+        return LogError(f"{self.path}: the message at {lts[bad] / 1e9 - self.wall_start:.3f} s on {topic} is not "
+                        "JSON: the log is damaged where it has no CRC to show it")
 
     def _columns(self, topic: str) -> tuple[list[int], list[int], list[bytes]]:
         chans = self._of(topic)
@@ -115,7 +218,10 @@ class RunLog:
         t0 = self.wall_start
         lts, _, datas = self._columns(topic)
         order = sorted(range(len(lts)), key=lts.__getitem__)
-        return [(lts[i] / 1e9 - t0, orjson.loads(datas[i])) for i in order]
+        try:
+            return [(lts[i] / 1e9 - t0, orjson.loads(datas[i])) for i in order]
+        except orjson.JSONDecodeError:
+            raise self._not_json(topic, lts, datas) from None
 
     def frame(self, topic: str) -> pd.DataFrame:
         """Every message on `topic`, one row each, flattened; columns vehicle_time and wall_time in seconds."""
@@ -123,8 +229,11 @@ class RunLog:
             return self._frames[topic]
         gc_was = gc.isenabled()
         gc.disable()  # tens of thousands of fresh dicts would trigger collections that find nothing to free
+        lts, pts, datas = self._columns(topic)
         try:
-            df = self._build_frame(*self._columns(topic), self.wall_start)
+            df = self._build_frame(lts, pts, datas, self.wall_start)
+        except orjson.JSONDecodeError:
+            raise self._not_json(topic, lts, datas) from None
         finally:
             if gc_was:
                 gc.enable()
@@ -143,6 +252,15 @@ class RunLog:
         if not df["vehicle_time"].is_monotonic_increasing:
             df = df.sort_values("vehicle_time", kind="stable").reset_index(drop=True)
         return df
+
+
+def is_json(data: bytes) -> bool:
+    """Whether a message's bytes decode as JSON (orjson: valid UTF-8 too)."""
+    try:
+        orjson.loads(data)
+    except orjson.JSONDecodeError:
+        return False
+    return True
 
 
 def _arrow_frame(datas: list[bytes]) -> pd.DataFrame:
@@ -182,55 +300,89 @@ def flatten(d: dict, prefix: str = "", out: dict | None = None) -> dict:
     return out
 
 
-def open_log(path: str) -> RunLog:
+# ---------------------------------------------------------------------------------------------------- opening
+
+
+def _check_file(path: str) -> None:
+    """Refuse, in one line, what is not a file beginning with the MCAP magic."""
     if not os.path.exists(path):
         raise LogError(f"{path}: no such file")
-    if os.path.getsize(path) == 0:
-        raise LogError(f"{path}: the file is empty")
-    with open(path, "rb") as fh:
-        if fh.read(8) != b"\x89MCAP0\r\n":
-            raise LogError(f"{path}: not an MCAP file (no MCAP magic at the start)")
-    # the strategy comes from the file, as the mcap reader chooses its own: a finished log ends with a footer that
-    # points at a summary (indexed reading), a killed run's does not (read record by record to the damage)
-    if not _has_summary(path):
-        return _read_stream(path)
-    import zstandard
-
+    if os.path.isdir(path):
+        raise LogError(f"{path}: a directory, not a log file")
     try:
-        return _read_indexed(path)
+        with open(path, "rb") as fh:
+            head = fh.read(MAGIC_SIZE)
+    except OSError as exc:
+        raise LogError(f"{path}: cannot be read ({exc.strerror or exc})") from None
+    if not head:
+        raise LogError(f"{path}: the file is empty")
+    if head != MAGIC:
+        raise LogError(f"{path}: not an MCAP file (no MCAP magic at the start)")
+
+
+def open_log(path: str) -> RunLog:
+    """The log at `path`, read as its file allows: through the summary when it has one (a damaged summary is a
+    LogError), else record by record. Chunks that fail their CRC are skipped and listed in `damage`."""
+    _check_file(path)
+    # the strategy comes from the file, as the mcap reader chooses its own: a finished log ends with a footer that
+    # points at a summary (indexed reading), a killed run's does not (scanned record by record)
+    footer = _footer(path)
+    if footer is None or footer.summary_start == 0:
+        return _scan(path)
+    try:
+        return _read_indexed(path, footer)
     except (McapError, ValueError, struct.error, KeyError, OSError, zstandard.ZstdError) as exc:  # damage: loud
         raise LogError(f"{path}: the log has a summary but it cannot be read ({type(exc).__name__}: {exc}); "
-                       "`murk logs recover` reads what comes before the damage") from None
+                       f"`murk logs recover {path}` salvages the chunks that check") from None
 
 
-MAGIC = b"\x89MCAP0\r\n"
-_FOOTER = struct.Struct("<BQQQI")  # opcode 0x02, record length 20, summary start, summary offset start, crc
+def salvage_log(path: str) -> RunLog:
+    """The log at `path` scanned record by record whatever its summary says: every chunk whose CRC checks, the
+    damaged stretches skipped and listed in `damage` (what `murk logs recover` writes out whole)."""
+    _check_file(path)
+    return _scan(path)
 
 
-def _has_summary(path: str) -> bool:
-    """Whether the file ends with MCAP's footer record and magic, and the footer points at a summary section."""
+def _footer(path: str) -> Footer | None:
+    """The file's footer record, if it ends with one and the magic."""
     size = os.path.getsize(path)
-    if size < len(MAGIC) * 2 + _FOOTER.size:
-        return False
+    if size < MAGIC_SIZE * 2 + _FOOTER_SIZE:
+        return None
     with open(path, "rb") as fh:
-        fh.seek(size - len(MAGIC) - _FOOTER.size)
+        fh.seek(size - MAGIC_SIZE - _FOOTER_SIZE)
         tail = fh.read()
-    if tail[-len(MAGIC):] != MAGIC:
-        return False
-    opcode, length, summary_start, _, _ = _FOOTER.unpack_from(tail)
-    return opcode == 0x02 and length == 20 and 0 < summary_start < size
+    opcode, length = _FRAME.unpack_from(tail)
+    if tail[-MAGIC_SIZE:] != MAGIC or opcode != Opcode.FOOTER or length != _FOOTER_SIZE - _FRAME.size:
+        return None
+    footer = Footer.read(ReadDataStream(io.BytesIO(tail[_FRAME.size:_FOOTER_SIZE])))
+    return footer if footer.summary_start < size else None
 
 
-_MSG = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
-_OP_MESSAGE = 0x05
+def _check_summary_crc(fh, footer: Footer, size: int) -> None:
+    """The summary section and the footer's first fields against the footer's CRC (0: none written)."""
+    if footer.summary_crc == 0:
+        return
+    footer_at = size - MAGIC_SIZE - _FOOTER_SIZE
+    fh.seek(footer.summary_start)
+    crc = zlib.crc32(fh.read(footer_at - footer.summary_start))
+    fh.seek(footer_at)
+    crc = zlib.crc32(fh.read(_FOOTER_SIZE - 4), crc)
+    if crc != footer.summary_crc:
+        raise ValueError("the summary's CRC does not match: the summary is damaged")
 
 
-def _read_indexed(path: str) -> RunLog:
-    """A complete file: the summary gives schemas, channels and chunk offsets; each chunk is decompressed once and
-    its message records are cut out with struct (the mcap library's per-record parsing is the slow part)."""
-    import zstandard
+# ---------------------------------------------------------------------------------------------------- indexed
 
+
+def _read_indexed(path: str, footer: Footer) -> RunLog:
+    """A complete file: the summary gives schemas, channels and chunk offsets; each chunk is decompressed once, its
+    CRC checked, and its message records cut out with struct (the mcap library's per-record parsing is the slow
+    part). A chunk that fails is skipped whole and named."""
+    zstd = zstandard.ZstdDecompressor()
+    damage: list[Damage] = []
     with open(path, "rb") as fh:
+        _check_summary_crc(fh, footer, os.path.getsize(path))
+        fh.seek(0)
         reader = make_reader(fh)
         summary = reader.get_summary()
         if summary is None:
@@ -239,77 +391,301 @@ def _read_indexed(path: str) -> RunLog:
         for cid, ch in summary.channels.items():
             sc = summary.schemas.get(ch.schema_id)
             channels[cid] = Channel(ch.topic, sc.name if sc else "", sc.data if sc else b"", dict(ch.metadata))
-        zstd = zstandard.ZstdDecompressor()
-        unpack, q = _MSG.unpack_from, struct.Struct("<Q").unpack_from
         for ci in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
             fh.seek(ci.chunk_start_offset)
-            buf = _chunk_records(fh.read(ci.chunk_length), zstd)
-            i, end = 0, len(buf)
-            while i < end:
-                (ln,) = q(buf, i + 1)
-                if buf[i] == _OP_MESSAGE:
-                    cid, _seq, lt, pt = unpack(buf, i + 9)
-                    c = channels[cid]
-                    c.log_times.append(lt)
-                    c.publish_times.append(pt)
-                    c.datas.append(bytes(buf[i + 31:i + 9 + ln]))
-                i += 9 + ln
+            raw = fh.read(ci.chunk_length)
+            try:
+                _cut_messages(_chunk_records(raw, zstd), channels)
+            except _Unusable as why:
+                fh.seek(ci.chunk_start_offset + ci.chunk_length)
+                damage.append(Damage(ci.chunk_start_offset, ci.chunk_length, why.reason, chunk=True,
+                                     messages=_indexed_count(fh.read(ci.message_index_length))))
         metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
         attachments = {a.name: a.data for a in reader.iter_attachments()}
-    return RunLog(path, metadata, attachments, channels, truncated=False)
+    expected = summary.statistics.message_count if summary.statistics else None
+    return RunLog(path, metadata, attachments, channels, truncated=False, damage=damage, expected_messages=expected)
 
 
 def _chunk_records(raw: bytes, zstd) -> memoryview:
-    """A Chunk record (opcode, length, start, end, uncompressed size, crc, compression, records) -> its records."""
-    if raw[0] != 0x06:
-        raise ValueError("not a chunk")
-    pos = 9 + 8 + 8
-    (usize,) = struct.unpack_from("<Q", raw, pos)
-    pos += 8 + 4
-    (clen,) = struct.unpack_from("<I", raw, pos)
-    compression = raw[pos + 4:pos + 4 + clen].decode()
-    pos += 4 + clen
-    (rlen,) = struct.unpack_from("<Q", raw, pos)
-    data = raw[pos + 8:pos + 8 + rlen]
-    if compression == "":
-        return memoryview(data)
-    if compression == "zstd":
-        return memoryview(zstd.decompress(data, max_output_size=usize))
-    if compression == "lz4":
-        import lz4.frame
-
-        return memoryview(lz4.frame.decompress(data))
-    raise ValueError(f"unknown chunk compression {compression!r}")
+    """A Chunk record (frame, then mcap's Chunk fields) -> its records, decompressed and checked against the
+    chunk's CRC. Damage raises _Unusable; anything else is a bug and propagates."""
+    if len(raw) < _FRAME.size or raw[0] != Opcode.CHUNK:
+        raise _Unusable("no chunk record at the offset the summary gives")
+    (length,) = _Q.unpack_from(raw, 1)
+    if _FRAME.size + length != len(raw):
+        raise _Unusable("the chunk's length disagrees with the summary's")
+    chunk = _parse(Opcode.CHUNK, raw[_FRAME.size:], length)
+    return memoryview(_chunk_data(chunk, zstd))
 
 
-def _read_stream(path: str) -> RunLog:
-    """Read record by record up to the first damage: a killed run has no footer and maybe half a chunk. The
-    damage is what the mcap stream reader raises at a cut (EndOfFile, a short struct); anything else is a bug."""
-    schemas: dict[int, tuple[str, bytes]] = {}
-    channels: dict[int, Channel] = {}
-    metadata: dict[str, dict[str, str]] = {}
-    attachments: dict[str, bytes] = {}
-    complete = False
-    with open(path, "rb") as fh:
+def _chunk_data(chunk: Chunk, zstd) -> bytes:
+    """A chunk's records, decompressed; its CRC checked where it has one (0: none)."""
+    if chunk.uncompressed_size > MAX_CHUNK_BYTES:
+        raise _Unusable(f"the chunk claims {chunk.uncompressed_size} bytes uncompressed")
+    try:
+        if chunk.compression == "zstd":
+            data = zstd.decompress(chunk.data, max_output_size=chunk.uncompressed_size)
+        elif chunk.compression == "":
+            data = chunk.data
+        else:  # lz4 and anything newer: mcap's own decompression (and its error for what it cannot)
+            stream, n = get_chunk_data_stream(chunk, validate_crc=False)
+            data = stream.read(n)
+    except zstandard.ZstdError as exc:
+        raise _Unusable(f"it does not decompress ({exc})") from None
+    except McapError as exc:
+        raise _Unusable(f"it cannot be decompressed here ({exc})") from None
+    if len(data) != chunk.uncompressed_size:
+        raise _Unusable(f"it decompresses to {len(data)} bytes, not the {chunk.uncompressed_size} it claims")
+    if chunk.uncompressed_crc and zlib.crc32(data) != chunk.uncompressed_crc:
+        raise _Unusable("CRC mismatch")
+    return data
+
+
+def _cut_messages(buf: memoryview, channels: dict[int, Channel]) -> None:
+    """Append the chunk's message records to their channels, all or none: a record that overruns the chunk or
+    names a channel the summary lacks undoes the chunk's appends and raises _Unusable (possible only where the
+    chunk has no CRC)."""
+    marks = {cid: len(c.datas) for cid, c in channels.items()}
+    unpack, q = _MSG.unpack_from, _Q.unpack_from
+    frame, head, message = _FRAME.size, _MSG_HEAD, int(Opcode.MESSAGE)  # locals: this loop is the read's hot path
+    i, end = 0, len(buf)
+    reason = ""
+    try:
+        while i < end:
+            (ln,) = q(buf, i + 1)
+            if buf[i] == message:
+                cid, _seq, lt, pt = unpack(buf, i + frame)
+                c = channels[cid]
+                c.log_times.append(lt)
+                c.publish_times.append(pt)
+                c.datas.append(bytes(buf[i + head:i + frame + ln]))
+            i += frame + ln
+        if i != end:
+            reason = "its last record runs past the chunk's end"
+    except struct.error:
+        reason = "a record cut short inside it"
+    except KeyError as exc:
+        reason = f"a message on channel {exc.args[0]}, which the summary lacks"
+    if reason:
+        for cid, n in marks.items():
+            c = channels[cid]
+            del c.log_times[n:], c.publish_times[n:], c.datas[n:]
+        raise _Unusable(reason)
+
+
+def _indexed_count(raw: bytes) -> int | None:
+    """How many messages a chunk held, from the message index records after it (None: they do not parse)."""
+    total, i = 0, 0
+    while i < len(raw):
+        if len(raw) - i < _FRAME.size:
+            return None
+        opcode, length = _FRAME.unpack_from(raw, i)
+        if opcode != Opcode.MESSAGE_INDEX or i + _FRAME.size + length > len(raw):
+            return None
         try:
-            for rec in StreamReader(fh, skip_magic=False, emit_chunks=False).records:
-                kind = type(rec).__name__
-                if kind == "Schema":
-                    schemas[rec.id] = (rec.name, rec.data)
-                elif kind == "Channel" and rec.id not in channels:
-                    name, sdata = schemas.get(rec.schema_id, ("", b""))
-                    channels[rec.id] = Channel(rec.topic, name, sdata, dict(rec.metadata))
-                elif kind == "Message" and rec.channel_id in channels:
-                    c = channels[rec.channel_id]
-                    c.log_times.append(rec.log_time)
-                    c.publish_times.append(rec.publish_time)
-                    c.datas.append(rec.data)
-                elif kind == "Metadata":
-                    metadata[rec.name] = dict(rec.metadata)
-                elif kind == "Attachment":
-                    attachments[rec.name] = rec.data
-                elif kind == "Footer":
-                    complete = True
-        except (McapError, struct.error):
-            complete = False  # the file ends mid-record: everything before the cut has been read
-    return RunLog(path, metadata, attachments, channels, truncated=not complete)
+            index = _parse(Opcode.MESSAGE_INDEX, raw[i + _FRAME.size:i + _FRAME.size + length], length)
+        except _Unusable:
+            return None
+        total += len(index.records)
+        i += _FRAME.size + length
+    return total
+
+
+# ---------------------------------------------------------------------------------------------------- scanning
+
+# the records a scan reads, by mcap's own parsers (the rest are index and summary records it skips by length)
+_PARSERS: dict[int, Callable[[ReadDataStream, int], McapRecord]] = {
+    Opcode.HEADER: lambda s, n: Header.read(s), Opcode.FOOTER: lambda s, n: Footer.read(s),
+    Opcode.SCHEMA: lambda s, n: Schema.read(s), Opcode.CHANNEL: lambda s, n: McapChannel.read(s),
+    Opcode.MESSAGE: Message.read, Opcode.CHUNK: lambda s, n: Chunk.read(s),
+    Opcode.MESSAGE_INDEX: lambda s, n: MessageIndex.read(s), Opcode.METADATA: lambda s, n: Metadata.read(s),
+    Opcode.ATTACHMENT: lambda s, n: Attachment.read(s), Opcode.STATISTICS: lambda s, n: Statistics.read(s),
+    Opcode.DATA_END: lambda s, n: DataEnd.read(s),
+}
+
+
+def _parse(opcode: int, body: bytes, length: int) -> McapRecord:
+    """One record's body through mcap's parser for its opcode; a body that does not parse raises _Unusable."""
+    try:
+        return _PARSERS[opcode](ReadDataStream(io.BytesIO(body)), length)
+    except (McapError, struct.error, UnicodeDecodeError) as exc:  # EndOfFile, short fields, text that is not UTF-8
+        raise _Unusable(f"a {Opcode(opcode).name} record that does not parse ({type(exc).__name__})") from None
+
+
+def _record_at(mm, pos: int, size: int) -> tuple[int, McapRecord | None, int]:
+    """(opcode, the record or None for one a scan skips, the offset after it) of the record framed at `pos`."""
+    if size - pos < _FRAME.size:
+        raise _Unusable("a record frame cut short", cut=True)
+    opcode, length = _FRAME.unpack_from(mm, pos)
+    if opcode not in _OPCODES:  # murk's writer writes no private or future records: a stray opcode is damage
+        raise _Unusable(f"no MCAP record there (opcode 0x{opcode:02x})")
+    end = pos + _FRAME.size + length
+    if end > size:
+        raise _Unusable(f"a {Opcode(opcode).name} record that runs past the end of the file", cut=True)
+    if opcode not in _PARSERS:
+        return opcode, None, end
+    return opcode, _parse(opcode, mm[pos + _FRAME.size:end], length), end
+
+
+def _is_chunk_at(mm, pos: int, size: int, zstd) -> bool:
+    """Whether a whole chunk with a CRC that checks starts at `pos`: where a scan picks up after damage (a chunk
+    without a CRC cannot be told from noise, so it is never a place to pick up at)."""
+    head_end = pos + _FRAME.size + _CHUNK_HEAD.size
+    if head_end > size:
+        return False
+    _, length = _FRAME.unpack_from(mm, pos)
+    _, _, usize, crc, name_len = _CHUNK_HEAD.unpack_from(mm, pos + _FRAME.size)
+    if crc == 0 or usize > MAX_CHUNK_BYTES or name_len > MAX_COMPRESSION_NAME or head_end + name_len + _Q.size > size:
+        return False
+    if bytes(mm[head_end:head_end + name_len]) not in (c.encode() for c in COMPRESSIONS):
+        return False
+    (data_len,) = _Q.unpack_from(mm, head_end + name_len)
+    if _CHUNK_HEAD.size + name_len + _Q.size + data_len != length or pos + _FRAME.size + length > size:
+        return False
+    try:
+        _chunk_data(_parse(Opcode.CHUNK, mm[pos + _FRAME.size:pos + _FRAME.size + length], length), zstd)
+    except _Unusable:
+        return False
+    return True
+
+
+def _next_chunk(mm, start: int, size: int, zstd) -> int | None:
+    """The offset of the first checked chunk at or after `start` (a chunk opcode 0x06, a length that fits, a
+    header that is consistent, a CRC that matches), or None."""
+    marker = bytes([Opcode.CHUNK])
+    i = mm.find(marker, start)
+    while i != -1:
+        if _is_chunk_at(mm, i, size, zstd):
+            return i
+        i = mm.find(marker, i + 1)
+    return None
+
+
+@dataclass
+class _ScanState:
+    """What a scan has gathered. Messages wait by channel id: a channel's record may come after them (the summary
+    section repeats every channel), or never (lost to damage: those messages are orphans)."""
+
+    schemas: dict[int, tuple[str, bytes]] = field(default_factory=dict)
+    channel_records: dict[int, McapChannel] = field(default_factory=dict)
+    messages: dict[int, tuple[list[int], list[int], list[bytes]]] = field(default_factory=dict)
+    metadata: dict[str, dict[str, str]] = field(default_factory=dict)
+    attachments: dict[str, bytes] = field(default_factory=dict)
+    damage: list[Damage] = field(default_factory=list)
+    expected: int | None = None
+    complete: bool = False
+    bad_chunk_messages: int | None = None  # message index records after a damaged chunk count what it held
+
+    def take(self, rec: McapRecord) -> None:
+        if isinstance(rec, Schema):
+            self.schemas.setdefault(rec.id, (rec.name, rec.data))
+        elif isinstance(rec, McapChannel):
+            self.channel_records.setdefault(rec.id, rec)
+        elif isinstance(rec, Message):
+            lts, pts, datas = self.messages.setdefault(rec.channel_id, ([], [], []))
+            lts.append(rec.log_time)
+            pts.append(rec.publish_time)
+            datas.append(rec.data)
+        elif isinstance(rec, Metadata):
+            self.metadata[rec.name] = dict(rec.metadata)
+        elif isinstance(rec, Attachment):
+            self.attachments[rec.name] = rec.data
+        elif isinstance(rec, Statistics):
+            self.expected = rec.message_count
+
+    def damaged(self, offset: int, length: int, reason: str, chunk: bool) -> None:
+        self._close_bad_chunk()
+        self.damage.append(Damage(offset, length, reason, chunk))
+        if chunk:
+            self.bad_chunk_messages = 0
+
+    def indexed(self, rec: McapRecord | None) -> None:
+        """After a damaged chunk, its message index records say how many messages it held."""
+        if isinstance(rec, MessageIndex) and self.bad_chunk_messages is not None:
+            self.bad_chunk_messages += len(rec.records)
+        else:
+            self._close_bad_chunk()
+
+    def _close_bad_chunk(self) -> None:
+        if self.bad_chunk_messages is not None and self.damage:
+            last = self.damage[-1]
+            self.damage[-1] = Damage(last.offset, last.length, last.reason, last.chunk,
+                                     self.bad_chunk_messages or None)
+        self.bad_chunk_messages = None
+
+    def run_log(self, path: str) -> RunLog:
+        self._close_bad_chunk()
+        channels: dict[int, Channel] = {}
+        orphans = 0
+        for cid, (lts, pts, datas) in self.messages.items():
+            ch = self.channel_records.get(cid)
+            if ch is None:
+                orphans += len(datas)
+                continue
+            name, sdata = self.schemas.get(ch.schema_id, ("", b""))
+            channels[cid] = Channel(ch.topic, name, sdata, dict(ch.metadata), lts, pts, datas)
+        for cid, ch in self.channel_records.items():  # channels that kept no message still name their topic
+            if cid not in channels:
+                name, sdata = self.schemas.get(ch.schema_id, ("", b""))
+                channels[cid] = Channel(ch.topic, name, sdata, dict(ch.metadata))
+        return RunLog(path, self.metadata, self.attachments, channels, truncated=not self.complete,
+                      damage=self.damage, expected_messages=self.expected, orphans=orphans)
+
+
+def _scan(path: str) -> RunLog:
+    """Read record by record from the magic. A chunk that fails its CRC (or will not decompress or parse) inside
+    an intact record is skipped; bytes that are no record are skipped to the next chunk that checks; a last record
+    cut short is a truncated file. Raises LogError when nothing after the magic is an MCAP record."""
+    state = _ScanState()
+    zstd = zstandard.ZstdDecompressor()
+    read_any = False
+    with open(path, "rb") as fh, mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as mm:
+        size, pos = len(mm), MAGIC_SIZE
+        while pos < size:
+            try:
+                opcode, rec, end = _record_at(mm, pos, size)
+                if not read_any and opcode != Opcode.HEADER:
+                    raise _Unusable("no Header record after the magic")
+            except _Unusable as why:
+                resume = _next_chunk(mm, pos + 1, size, zstd)
+                if resume is None:
+                    if not why.cut:
+                        state.damaged(pos, size - pos, f"{why.reason}, and no chunk that checks after it", False)
+                    break
+                state.damaged(pos, resume - pos, why.reason, False)
+                pos, read_any = resume, True
+                continue
+            read_any = True
+            if isinstance(rec, Chunk):
+                try:
+                    data = _chunk_data(rec, zstd)
+                    plain = Chunk(compression="", data=data, message_end_time=rec.message_end_time,
+                                  message_start_time=rec.message_start_time, uncompressed_crc=0,
+                                  uncompressed_size=len(data))  # checked above: mcap only parses it
+                    inner = breakup_chunk(plain) if data else []
+                except _Unusable as why:
+                    state.damaged(pos, end - pos, why.reason, True)
+                    pos = end
+                    continue
+                except (McapError, struct.error, UnicodeDecodeError):  # checked bytes that mcap cannot parse
+                    state.damaged(pos, end - pos, "its records do not parse", True)
+                    pos = end
+                    continue
+                state.indexed(rec)
+                for r in inner:
+                    state.take(r)
+            else:
+                state.indexed(rec)
+                if rec is not None:
+                    state.take(rec)
+            if isinstance(rec, Footer):
+                state.complete = True
+                break
+            pos = end
+    if not read_any:
+        raise LogError(f"{path}: not a readable MCAP log: nothing after the MCAP magic is an MCAP record "
+                       f"({state.damage[0].reason if state.damage else 'no Header record'})")
+    return state.run_log(path)
+
+
+__all__ = ["Damage", "LogError", "Losses", "RunLog", "open_log", "salvage_log"]

@@ -1,5 +1,6 @@
 """The figures `murk logs summary` prints, from a RunLog: mission, outcome, events, estimator error against truth,
-tick latency, link figures, per-task summaries."""
+tick latency, link figures, per-task summaries. A damaged log (or one recovered from damage) says so first: its
+figures are from what could be read, and the `damaged` lines say what was not."""
 
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .read import RunLog
+from .read import RECOVERED_METADATA, RunLog
 
 
 @dataclass
@@ -29,10 +30,21 @@ class Summary:
     link_loss_percent: float | None
     tasks: list[dict]
     truncated: bool
+    damage: list[str]  # each skipped stretch, described (read.Damage.describe)
+    losses: str  # what reading kept and dropped (read.Losses.describe), or "" for a whole log
+    recovered: dict[str, str] | None = None  # a recovered log's note on its source (export.recovered_note)
 
     def lines(self) -> list[str]:
-        out = [f"mission   {self.mission}", f"outcome   {self.outcome}",
-               f"duration  {self.duration_s:.1f} s of vehicle time" + ("  (log truncated)" if self.truncated else "")]
+        out = [f"mission   {self.mission}", f"outcome   {self.outcome}"]
+        if self.damage:  # before any figure: they are computed from the rest
+            out.append(f"damaged   {self.losses}; the figures below are from what was read")
+            out += [f"  skipped {d}" for d in self.damage]
+        if self.recovered:
+            r = self.recovered
+            out.append(f"recovered from {r.get('source', '?')}: {r.get('losses', '?')}"
+                       + (f"; skipped {r['damage']}" if r.get("damage") else ""))
+        out.append(f"duration  {self.duration_s:.1f} s of vehicle time"
+                   + ("  (log truncated)" if self.truncated else ""))
         if self.estimator_rmse_m is not None:
             out.append(f"estimator horizontal error vs truth: RMSE {self.estimator_rmse_m:.2f} m, "
                        f"max {self.estimator_max_m:.2f} m")
@@ -109,7 +121,9 @@ def summarize(log: RunLog) -> Summary:
         estimator_max_m=float(errs.max()) if len(errs) else None,
         ticks=len(ticks), tick_p50_ms=float(np.percentile(lat, 50)) if len(lat) else 0.0,
         tick_p99_ms=float(np.percentile(lat, 99)) if len(lat) else 0.0, deadline_misses=misses,
-        link_loss_percent=detail.get("link_loss_percent"), tasks=tasks, truncated=log.truncated)
+        link_loss_percent=detail.get("link_loss_percent"), tasks=tasks, truncated=log.truncated,
+        damage=[d.describe() for d in log.damage], losses=log.losses().describe() if log.damage else "",
+        recovered=log.metadata.get(RECOVERED_METADATA))
 
 
 def _unfinished(events: list[tuple[float, dict]]) -> str:

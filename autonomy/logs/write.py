@@ -7,13 +7,21 @@ generated from the dialect, channel metadata `direction`), Foxglove well-known s
 `/learning/<task>/...` in murk's own schemas. log_time is vehicle time on the Unix epoch (wall time at the start +
 vehicle seconds since), publish_time the wall-clock receive time. The writer flushes a chunk at least every
 FLUSH_WALL_S of wall time, so a killed run reads back to about its last second (`logs.open_log`).
+
+The recorder is the last thing that may stop a safe stop, so it never raises on an OSError (a full disk, EIO, a
+file or directory removed underneath it): the first failure is said on stderr in one line, failures are counted
+(`write_failures`), and `problem` says what went wrong in a sentence the executor aborts on. About once a wall
+second it also checks the free space of the log's filesystem (below LOG_FREE_FLOOR_BYTES is a `problem`, so the
+mission ends while the safe stop can still be written) and that the open file is still the one at its path.
 """
 
 from __future__ import annotations
 
+import errno
 import json
 import math
 import os
+import sys
 import threading
 import time
 from typing import Any
@@ -30,6 +38,27 @@ MAX_TIME_NS = 2 ** 63 - 1  # MCAP times are uint64; keep clear of the top bit
 UNKNOWN_SCHEMA = {"type": "object", "title": "murk.MavlinkUnknown", "properties": {
     "msgid": {"type": "integer"}, "length": {"type": "integer"}, "frame_hex": {"type": "string"}}}
 LOG_LEVELS = {"debug": 1, "info": 2, "warning": 3, "error": 4, "fatal": 5}
+LOG_BYTES_PER_VEHICLE_HOUR = 28_000_000  # B per vehicle hour (measured: 27.9 MB for an hour of a lockstep survey)
+LOG_SPACE_MARGIN_BYTES = 50_000_000  # B free beyond the run's own log that a run needs before it arms
+LOG_FREE_FLOOR_BYTES = 20_000_000  # B: less free than this during a run is a `problem` (the mission ends)
+WATCH_WALL_S = 1.0  # wall s between the checks of free space and of the file (statvfs, stat, fstat)
+
+
+def required_log_bytes(max_duration_s: float) -> int:
+    """Free bytes a run of at most `max_duration_s` vehicle seconds needs on its log's filesystem before it arms."""
+    return int(max_duration_s / 3600.0 * LOG_BYTES_PER_VEHICLE_HOUR) + LOG_SPACE_MARGIN_BYTES
+
+
+def free_bytes(directory: str) -> int:
+    """Bytes an unprivileged writer may still use on the filesystem holding `directory` (statvfs f_bavail)."""
+    st = os.statvfs(directory)
+    return st.f_bavail * st.f_frsize
+
+
+def _errno_text(exc: OSError) -> str:
+    """'No space left on device (ENOSPC)': the error's own text and its errno name."""
+    name = errno.errorcode.get(exc.errno, str(exc.errno)) if exc.errno is not None else type(exc).__name__
+    return f"{exc.strerror or exc} ({name})"
 
 
 def mavlink_schema(msg_type: str) -> dict:
@@ -73,10 +102,18 @@ class Recorder:
                  wall_start: float | None = None, live=None):
         """live: a LiveView (autonomy/logs/live.py) that gets every message too, or None."""
         self.path = path
-        self._fh = open(path, "wb")
+        self._dir = os.path.dirname(path) or "."
+        self._fh = open(path, "wb")  # an OSError here is the caller's: there is no log to keep
+        opened = os.fstat(self._fh.fileno())
+        self._ino = (opened.st_ino, opened.st_dev)  # the file at `path` must stay this one
         self._w = Writer(self._fh, chunk_size=256 * 1024, compression=CompressionType.ZSTD)
-        self._w.start(profile="murk", library="murk recorder")
         self._lock = threading.Lock()
+        self.write_failures = 0  # OSErrors from the file (a full disk, EIO): the log is damaged from the first
+        self.messages_dropped = 0  # messages not written because the file had failed
+        self._failure: str | None = None  # what the first write failure was, as a sentence
+        self._gone: str | None = None  # the file or its directory was removed (or replaced) underneath us
+        self._low: str | None = None  # the free space went below the floor
+        self._last_watch = time.monotonic()
         self._schemas: dict[str, int] = {}
         self._channels: dict[tuple[str, str], int] = {}
         self._seq: dict[int, int] = {}
@@ -89,11 +126,84 @@ class Recorder:
         self.closed = False
         self._last_good_t = 0.0
         self.live = live
+        self._attempt("starting", self._start, metadata or {}, attachments or {})
+
+    def _start(self, metadata: dict[str, str], attachments: dict[str, bytes]) -> None:
+        self._w.start(profile="murk", library="murk recorder")
         if metadata:
             self._w.add_metadata("murk", {k: str(v) for k, v in metadata.items()})
-        for name, data in (attachments or {}).items():
+        for name, data in attachments.items():
             now = time.time_ns()
             self._w.add_attachment(now, now, name, "text/yaml", data)
+
+    # ------------------------------------------------------------------ failures
+    @property
+    def problem(self) -> str | None:
+        """What is wrong with the log, as a sentence (a write failure, the file removed, the disk nearly full), or
+        None. The executor aborts the mission on it; `murk run` says it and exits 1."""
+        return self._failure or self._gone or self._low
+
+    @property
+    def damaged(self) -> bool:
+        """The file lacks what was recorded after a write failure (its end, its footer)."""
+        return self.write_failures > 0
+
+    @property
+    def gone(self) -> str | None:
+        """Why the file at `path` is no longer the log (removed, its directory removed, replaced), or None."""
+        return self._gone
+
+    def _say(self, text: str) -> None:
+        print(f"murk: {text}", file=sys.stderr, flush=True)
+
+    def _attempt(self, what: str, step, *args) -> bool:
+        """Run one step of writing the file; an OSError is counted, the first one said and kept as the problem.
+        After a failure the writer is not used again (its chunk may be half written)."""
+        try:
+            step(*args)
+            return True
+        except OSError as exc:
+            self.write_failures += 1
+            if self._failure is None:
+                self._failure = (f"the log's disk is full (ENOSPC) at {self.path}" if exc.errno == errno.ENOSPC
+                                 else f"the log could not be written at {self.path}: {_errno_text(exc)}")
+                self._say(f"log {self.path}: writing failed while {what}: {_errno_text(exc)}; messages from here "
+                          "on are not recorded (the log stays as far as it was flushed)")
+            return False
+
+    def _watch(self) -> None:
+        """About once a wall second: the file is still the one at its path, and the disk has room."""
+        now = time.monotonic()
+        if now - self._last_watch < WATCH_WALL_S:
+            return
+        self._last_watch = now
+        self._check()
+
+    def _check(self) -> None:
+        """Check now that the file at `path` is still ours and the free space is above LOG_FREE_FLOOR_BYTES."""
+        if self._gone is None:
+            gone = None
+            try:
+                here = os.stat(self.path)
+                if (here.st_ino, here.st_dev) != self._ino or os.fstat(self._fh.fileno()).st_nlink == 0:
+                    gone = f"the log file was replaced or removed ({self.path})"
+            except FileNotFoundError:
+                gone = (f"the log file was removed ({self.path})" if os.path.isdir(self._dir)
+                        else f"the log directory was removed ({self._dir})")
+            except (OSError, ValueError) as exc:  # ValueError: the file object is already closed
+                gone = f"the log file cannot be checked ({self.path}): {exc}"
+            if gone is not None:
+                self._gone = gone
+                self._say(f"{gone}: the run ends, and its log is lost")
+        if self._low is None and self._gone is None:
+            try:
+                free = free_bytes(self._dir)
+            except OSError:
+                return  # the directory went between the two checks: the next check says so
+            if free < LOG_FREE_FLOOR_BYTES:
+                self._low = (f"the log's disk has {free / 1e6:.1f} MB free ({self._dir}), below the "
+                             f"{LOG_FREE_FLOOR_BYTES / 1e6:g} MB floor")
+                self._say(f"{self._low}: the run ends while the safe stop can still be recorded")
 
     @property
     def topics(self) -> frozenset[str]:
@@ -133,20 +243,29 @@ class Recorder:
         with self._lock:
             if self.closed:
                 return
-            cid = self._channel(topic, schema_name, schema, metadata)
-            seq = self._seq.get(cid, 0)
-            self._seq[cid] = seq + 1
             wall = wall_time if wall_time is not None else time.time()
             pub = min(max(int(wall * 1e9), 0), MAX_TIME_NS) if math.isfinite(wall) else 0
             log_ns = self.log_time_ns(vehicle_time)
-            self._w.add_message(cid, log_ns, payload, pub, seq)
-            if self.live is not None:
+            if self._failure is None:
+                self._attempt("adding a message", self._add, topic, schema_name, schema, metadata, payload,
+                              log_ns, pub)
+            else:
+                self.messages_dropped += 1
+            if self.live is not None:  # the live view goes on whatever became of the file
                 self.live.publish(topic, schema_name, schema, payload, log_ns)
             self.messages += 1
             self.payload_bytes += len(payload)
-            if time.monotonic() - self._last_flush >= FLUSH_WALL_S:
-                self._w.flush()
-                self._last_flush = time.monotonic()
+            self._watch()
+
+    def _add(self, topic: str, schema_name: str, schema: dict, metadata: dict[str, str] | None, payload: bytes,
+             log_ns: int, pub: int) -> None:
+        cid = self._channel(topic, schema_name, schema, metadata)
+        seq = self._seq.get(cid, 0)
+        self._seq[cid] = seq + 1
+        self._w.add_message(cid, log_ns, payload, pub, seq)
+        if time.monotonic() - self._last_flush >= FLUSH_WALL_S:
+            self._w.flush()
+            self._last_flush = time.monotonic()
 
     # ------------------------------------------------------------------ typed helpers
     def mavlink(self, msg, direction: str, vehicle_time: float, wall_time: float) -> None:
@@ -201,12 +320,16 @@ class Recorder:
         self.write(topic, schema_name, _infer_schema(data, schema_name), data, t)
 
     def close(self) -> None:
+        """Finish the file (summary, footer) as far as it can be, and close it; never raises on an OSError. The
+        file is checked once more first, so that `gone` and `problem` hold for what `murk run` says."""
         with self._lock:
             if self.closed:
                 return
             self.closed = True
-            self._w.finish()
-            self._fh.close()
+            self._check()
+            if self._failure is None:
+                self._attempt("finishing", self._w.finish)
+            self._attempt("closing", self._fh.close)  # a failed flush in close() still closes the descriptor
 
 
 _SCHEMA_CACHE: dict[str, dict] = {}

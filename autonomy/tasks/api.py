@@ -11,13 +11,15 @@ filter frame. docs/writing-a-task.md walks through a small complete task.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
 NEUTRAL_STICKS = (0, 0, 500, 0)  # MANUAL_CONTROL x, y, z, r with no input (z 500: neutral throttle)
+AUTO_HOME_ITEMS = 1  # an AUTO mission's seq 0 is home (ArduPilot's convention), before the legs' items
+MISSION_COUNT_MAX = 2 ** 16 - 1  # items: MISSION_COUNT.count (and every mission seq) is a MAVLink uint16
 
 if TYPE_CHECKING:
     from ..geofence import Geofence
@@ -82,7 +84,14 @@ class Command:
         return Command(manual=NEUTRAL_STICKS)
 
 
-def auto_layout(legs: list[Leg]) -> list[tuple[str, int]]:
+class Paced(Protocol):
+    """What auto_layout reads of a leg: a Leg, or a mission's Waypoint before the origin is known."""
+
+    @property
+    def speed(self) -> float | None: ...
+
+
+def auto_layout(legs: Sequence[Paced]) -> list[tuple[str, int]]:
     """The AUTO mission a survey's legs become after the home item (seq 0), as (what, leg index): a DO_CHANGE_SPEED
     ("speed") before each leg whose speed differs from the one before, then the leg's own item ("nav"):
     NAV_LOITER_TIME where it holds, else NAV_WAYPOINT. The executor uploads it; the task reads its progress."""
@@ -93,6 +102,11 @@ def auto_layout(legs: list[Leg]) -> list[tuple[str, int]]:
             speed = leg.speed
         out.append(("nav", i))
     return out
+
+
+def auto_item_count(legs: Sequence[Paced]) -> int:
+    """How many items the AUTO mission of these legs has, home included: what MISSION_COUNT will say."""
+    return AUTO_HOME_ITEMS + len(auto_layout(legs))
 
 
 class TaskFailed(RuntimeError):

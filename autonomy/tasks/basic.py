@@ -12,7 +12,7 @@ import os
 from dataclasses import replace
 
 from ..plans import load_plan
-from .api import Command, Leg, Marker, Observation, Task, TaskFailed, auto_layout
+from .api import MISSION_COUNT_MAX, Command, Leg, Marker, Observation, Task, TaskFailed, auto_item_count, auto_layout
 from .places import Target, Waypoint, leg_targets, resolve_options
 from .registry import INT, NUM, POINTS, RECORDS, STR, CheckEnv, Option, TaskKind, depth, one_of, positive
 
@@ -23,6 +23,7 @@ SURFACE_TIMEOUT = 120.0  # s
 SURFACED_DEPTH = 0.3  # m
 PATTERN_MODES = ("MANUAL", "STABILIZE", "ALT_HOLD")
 AXIS_RANGES = {"x": (-1000, 1000), "y": (-1000, 1000), "z": (0, 1000), "r": (-1000, 1000)}
+VIA_DEFAULT = "guided"  # a survey's legs: GUIDED targets unless via: auto
 
 
 def _arrived(obs: Observation, n: float, e: float, d: float, tol: float) -> bool:
@@ -191,6 +192,7 @@ def _survey_checks(v: dict, env: CheckEnv) -> list[tuple[str, str]]:
     given, overrides them)."""
     if ("waypoints" in v) == ("plan" in v):
         return [("", "a survey needs exactly one of waypoints or plan")]
+    source = "waypoints"
     if "waypoints" in v:
         if not v["waypoints"]:
             return [("waypoints", "the list is empty")]
@@ -201,6 +203,13 @@ def _survey_checks(v: dict, env: CheckEnv) -> list[tuple[str, str]]:
         plan = load_plan(os.path.join(env.base_dir, v.pop("plan")))
         env.homes.append((plan.home, plan.path))
         v["waypoints"] = [Waypoint.from_plan(plan, item, v.get("depth")) for item in plan.items]
+        source = "plan"
+    if v.get("via", VIA_DEFAULT) == "auto":  # one AUTO mission: its item count must fit MISSION_COUNT's uint16
+        items = auto_item_count(v["waypoints"])
+        if items > MISSION_COUNT_MAX:
+            return [(source, f"as one AUTO mission (via: auto) this survey is {items} items (home, an item per "
+                     f"point, a DO_CHANGE_SPEED where the speed changes), more than MAVLink's MISSION_COUNT carries "
+                     f"({MISSION_COUNT_MAX}): split it into several surveys, or fly it via: guided")]
     return []
 
 
@@ -254,7 +263,7 @@ KINDS = (
         Option("depth", NUM, unit="m", check=depth, doc="the depth of `waypoints` (required with them); with a "
                "plan, an optional override of every item's own altitude"),
         TOLERANCE,
-        Option("via", STR, "guided", check=one_of("guided", "auto")),
+        Option("via", STR, VIA_DEFAULT, check=one_of("guided", "auto")),
         Option("timeout", NUM, unit="s", check=positive, doc=f"fail after this long (default {DEFAULT_TIMEOUT:g} s "
                                                              "per waypoint, plus the holds)")),
         validate=_survey_checks, targets=_survey_targets),

@@ -58,6 +58,7 @@ WP_SPEED_PARAMS = (("WPNAV_SPEED", 0.01), ("WP_SPD", 1.0))  # the vehicle's wayp
 NEUTRAL_AXES = NEUTRAL_STICKS  # x, y, z, r
 AXIS_RANGES = ((-1000, 1000), (-1000, 1000), (0, 1000), (-1000, 1000))
 SURFACED_DEPTH = 0.3  # m
+SURFACE_COMPLETE_MODE = "ALT_HOLD"  # ArduSub's SURFACE hands over to it at the surface (mode_surface.cpp)
 KILLED = "killed"  # stop_requested after a second signal: the finish skips its waits
 LINK_SILENT_S = 3.0
 VEHICLE_CHECK_TICKS = 2  # ticks a reopened connection may take to show whose vehicle answers (SYSTEM_TIME, 3 Hz)
@@ -69,6 +70,7 @@ PILOT_FS_NO_ACTION = (0, 1)  # FS_PILOT_INPUT: 0 off, 1 warn only (2 disarm)
 FINISH_SURFACE_S = 90.0
 TASK_CLOSE_WALL_S = 30.0  # wall s a task's close (a learner's save) or the jobs' stop may take in the finish
 LATE_TICK_S = TICK_S  # vehicle s a tick may start after it was due before it counts as a deadline miss
+TRUTH_PREFERRED_S = 2.0  # vehicle s since the last SIM_STATE (truth with depth) during which SIMSTATE is not used
 DIVERGED_GATED_FIXES = 10  # USBL fixes gated in a row at the end of a mission: the estimate has left them
 UNREAD_WARN_BYTES = 32768  # unread at a tick before the log warns: ~10 vehicle s of ArduSub's default streams
 _M = mavlink
@@ -164,7 +166,8 @@ class Executor:
         self._after_measurement = {"usbl": self._took_usbl, "dvl": self._took_dvl, "depth": self._took_depth}
         self._on_vehicle_message = {"LOCAL_POSITION_NED": self._local_position, "SYS_STATUS": self._sys_status,
                                     "MISSION_ITEM_REACHED": self._item_reached, "STATUSTEXT": self._statustext,
-                                    "SIM_STATE": self._sim_state}
+                                    "SIM_STATE": self._sim_state, "SIMSTATE": self._simstate}
+        self._sim_state_at = -math.inf  # vehicle s of the last SIM_STATE (truth with depth)
         link.listeners.append(self._on_link)
 
     @property
@@ -288,10 +291,21 @@ class Executor:
 
     def _sim_state(self, rec: Received, t: float) -> None:
         msg, origin = rec.msg, self.feed.origin
+        self._sim_state_at = t
         if origin is not None:
             n, e = origin.to_ne(msg.lat_int / 1e7, msg.lon_int / 1e7)
-            self.rec.pose("/nav/truth", t, n, e, origin.alt - msg.alt, msg.yaw)
+            self.rec.pose("/nav/truth", t, n, e, origin.alt - msg.alt, msg.yaw, {"depth_known": True})
             self.rec.location_fix(t, msg.lat_int / 1e7, msg.lon_int / 1e7, msg.alt, 0.0, "/nav/truth_fix", "truth")
+
+    def _simstate(self, rec: Received, t: float) -> None:
+        """ArduPilot SITL's own truth (SIMSTATE, 164): position and attitude, no altitude. Used where the vehicle
+        sends no SIM_STATE (ArduSub SITL); the pose's depth is not known (`depth_known: false`, z 0), never made up."""
+        msg, origin = rec.msg, self.feed.origin
+        if origin is None or t - self._sim_state_at < TRUTH_PREFERRED_S:
+            return
+        n, e = origin.to_ne(msg.lat / 1e7, msg.lng / 1e7)
+        self.rec.pose("/nav/truth", t, n, e, 0.0, msg.yaw, {"depth_known": False, "source": "SIMSTATE"})
+        self.rec.location_fix(t, msg.lat / 1e7, msg.lng / 1e7, origin.alt, 0.0, "/nav/truth_fix", "truth")
 
     def observe(self) -> Observation:
         t = self.link.clock.now()
@@ -521,6 +535,7 @@ class Executor:
                     f"position not converged (std {self.estimator.position_std():.1f} m > " \
                     f"{self.estimator.cfg.converged_std:g} m): no USBL fixes?"
                 raise PreflightError(f"{self.m.path}: preflight: {why}")
+        self._depth_reference()
         n, e = float(obs.position[0]), float(obs.position[1])
         if not self.m.safety.geofence.contains(n, e):
             raise PreflightError(f"{self.m.path}: safety.geofence: the vehicle is outside it at "
@@ -538,6 +553,14 @@ class Executor:
         self.strangers = StrangerWatch((link.sysid, link.compid), (link.target_system, link.target_component),
                                        self.m.params)
         self.strangers.start()
+
+    def _depth_reference(self) -> None:
+        """Depth from the surface pressure read here, before the dive (the vehicle floats at the surface while it
+        is disarmed), in water of the vehicle's BARO_SPEC_GRAV: the standard atmosphere is off by the weather."""
+        spec_grav = self.link.get_param("BARO_SPEC_GRAV")
+        surface = self.feed.calibrate_surface(spec_grav)
+        self.event("depth_reference", surface_hpa=surface, specific_gravity=spec_grav,
+                   hpa_per_m=self.feed.hpa_per_m)
 
     def _check_failsafes(self) -> None:
         """Read (never write) the vehicle's GCS and pilot-input failsafes and log them. Should murk die, they are
@@ -799,6 +822,9 @@ class Executor:
             raise Abort(f"max_depth breach: {d:.1f} m > {safety.max_depth:g} m")
         if safety.min_battery and obs.battery_volts is not None and obs.battery_volts < safety.min_battery:
             raise Abort(f"battery {obs.battery_volts:.1f} V below min_battery {safety.min_battery:g} V")
+        replaced = self._vehicle_replaced()
+        if replaced is not None:  # a new vehicle answered within the silence that starts a ride-out
+            raise Abort(f"the vehicle answering is not the one murk armed: {replaced.describe()}")
         if obs.link_silent_s <= LINK_SILENT_S and obs.t >= self._grace_until:
             if not obs.armed:  # neither murk's, nor (it would have said CRITICAL) a failsafe of the vehicle's
                 self.event("stranger_change", change="disarmed", text="the vehicle disarmed underneath us",
@@ -807,6 +833,10 @@ class Executor:
             if self.link.system_status == mavlink.MAV_STATE_CRITICAL:
                 why = self.link.last_critical_text or "system_status CRITICAL"
                 raise Abort(f"the vehicle reports a failsafe: {why}")
+            if self._expected_mode == "SURFACE" and obs.mode == SURFACE_COMPLETE_MODE:
+                self._expected_mode = SURFACE_COMPLETE_MODE  # the vehicle's own end of a surfacing, not a stranger's
+                self.event("surface_complete", depth=float(obs.position[2]))
+                self._vehicle_events.append(("surface_complete", {"depth": float(obs.position[2])}))
             if self._expected_mode and obs.mode != self._expected_mode and not obs.pilot_override:
                 self.event("stranger_change", change="mode", text=f"the vehicle changed mode to {obs.mode} "
                            f"(murk had set {self._expected_mode})", action="abort", mode=obs.mode,
@@ -924,6 +954,9 @@ class Executor:
         link = self.link
         if not link.armed:
             return None
+        if self._vehicle_replaced() is not None:
+            self.rec.log(link.clock.now(), "warning", "finish: SURFACE goes to a vehicle murk did not arm (it answers "
+                         "armed after the link loss)", "executor")
         if self.m.finish == "surface" or not self.outcome.startswith("completed"):
             try:
                 link.set_mode("SURFACE")
@@ -947,6 +980,9 @@ class Executor:
             obs = self.next_tick(due)
             if obs.position[2] < SURFACED_DEPTH or (self._depth is not None and self._depth < SURFACED_DEPTH):
                 return
+            if obs.mode == SURFACE_COMPLETE_MODE:  # ArduSub's own hand-over at the surface (SURFACE_COMPLETE)
+                self.event("surface_complete", depth=float(obs.position[2]))
+                return
 
     def _disarm(self) -> None:
         """Disarm; should that fail (no ACK, not confirmed, an error), once more with ArduPilot's force. A vehicle
@@ -968,6 +1004,11 @@ class Executor:
             except LinkError as forced:  # sent, but no answer: a deaf link, or a vehicle that is gone
                 self.event("disarm_unconfirmed", why=str(forced))
                 raise
+        change = link.vehicle_change  # our vehicle (no proof of a new one), but it may have disarmed on its own
+        if change is not None and "disarmed" in change.evidence:
+            self.event("disarmed", before=f"{change.evidence['disarmed']} after the connection was reopened: it "
+                       "had disarmed on its own (a failsafe?), murk's disarm only confirmed it")
+            return
         self.event("disarmed")
 
     def _disarm_replaced(self) -> None:

@@ -197,12 +197,14 @@ class KeepaliveProcess:
                 link.clock.speedup != self._pushed_speedup:
             self.push_clock(link)
         conn = link.conn
-        if self.kind == "tcp" and getattr(conn, "port", None) is not self._conn_port and conn.port is not None:
-            self._conn_port = conn.port
+        port = getattr(conn, "port", None)  # read once: the receive thread may drop it (a lost connection) meanwhile
+        if self.kind == "tcp" and port is not None and port is not self._conn_port:
+            self._conn_port = port
             try:
-                _send_record(self.sock, ("fd",), [conn.port.fileno()])
-            except (OSError, ValueError):
-                pass
+                _send_record(self.sock, ("fd",), [port.fileno()])
+            except (OSError, ValueError) as exc:  # closed between the look and the send: the next sync sends the next
+                link._trouble("handing the keepalive process the reopened socket", exc)
+                self._conn_port = None
         if self.kind == "udp":
             state = _udp_state(conn)
             if state != self._udp:

@@ -126,7 +126,8 @@ class ReconnectingTcp(mavutil.mavtcp):
         port.close()
 
     def reconnect(self) -> None:
-        """What pymavlink calls on EOF or a reset (handle_eof, handle_disconnect): drop, never connect here."""
+        """pymavlink's handle_eof / handle_disconnect land here (recv and write above no longer call them): drop
+        the socket, never connect from the calling thread."""
         self.drop(self.port, "closed by the vehicle")
 
     def recv(self, n: int | None = None) -> bytes:
@@ -266,7 +267,9 @@ class VehicleChange:
         return "boot" in self.evidence or "identity" in self.evidence
 
     def describe(self) -> str:
-        return "; ".join(self.evidence.values())
+        """The evidence in one line, what proves a new vehicle first."""
+        order = {kind: i for i, kind in enumerate(("boot", "identity", "disarmed", "reconnected"))}
+        return "; ".join(text for _, text in sorted(self.evidence.items(), key=lambda kv: order.get(kv[0], 99)))
 
 
 def _describe_identity(identity: tuple[int, int, int]) -> str:
@@ -511,11 +514,12 @@ class Link:
                 self.stats.decode_errors += 1
                 self._trouble("decoding a frame", exc)
                 continue
-            except OSError as exc:  # the socket or serial port: autoreconnect brings it back
+            except OSError as exc:  # the socket or serial port (a dropped TCP connection is reopened above)
                 self._trouble("reading the connection", exc)
                 time.sleep(0.05)
                 continue
             if msg is None:
+                self.stats.writes_dropped = getattr(self.conn, "writes_dropped", 0)  # kept by ReconnectingTcp
                 self._unstick_parser()
                 try:
                     self.conn.select(0.05)
@@ -605,15 +609,13 @@ class Link:
             if before is not None and boot < before - REBOOT_JUMP_S:  # one stamp on a new connection suffices
                 self._note_change("boot", f"time_boot_ms on the reopened connection is {boot:.1f} s, it was "
                                   f"{before:.1f} s before the connection dropped (a reboot or a new process)")
-        if kind != "HEARTBEAT" or not probably_vehicle(msg) or self.identity is None:
+        # only our vehicle's heartbeat: one of another sysid is not ours (ours stays silent: link_loss.timeout)
+        if kind != "HEARTBEAT" or not ours or not probably_vehicle(msg) or self.identity is None:
             return
-        if ours and (msg.get_srcSystem(), msg.type, msg.autopilot) != self.identity:
+        if (msg.get_srcSystem(), msg.type, msg.autopilot) != self.identity:
             self._note_change("identity", f"its heartbeat says {describe(msg)}, murk connected to "
                               f"{_describe_identity(self.identity)}")
-        elif not ours and self._check_heartbeat and msg.get_srcSystem() != self.identity[0]:
-            self._note_change("identity", f"on the reopened connection {describe(msg)} answers, murk connected "
-                              f"to {_describe_identity(self.identity)}")
-        if ours and self._check_heartbeat:
+        if self._check_heartbeat:
             self._check_heartbeat = False
             if self._armed_before_drop and not msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED:
                 self._note_change("disarmed", "it answers disarmed; murk had armed its vehicle")

@@ -127,7 +127,8 @@ def top_view(log: RunLog, ax) -> dict[str, np.ndarray]:
 
 
 def depth_plot(log: RunLog, ax) -> dict[str, np.ndarray]:
-    truth = np.array([[t, -d["pose"]["position"]["z"]] for t, d in log.messages("/nav/truth")]).reshape(-1, 2)
+    truth = np.array([[t, -d["pose"]["position"]["z"]] for t, d in log.messages("/nav/truth")
+                      if d.get("depth_known", True)]).reshape(-1, 2)  # SITL's SIMSTATE has no depth
     est = np.array([[t, -d["pose"]["position"]["z"]] for t, d in log.messages("/nav/estimate")]).reshape(-1, 2)
     ax.plot(truth[:, 0], truth[:, 1], "k-", label="truth")
     ax.plot(est[:, 0], est[:, 1], "--", color="tab:blue", label="estimate")

@@ -166,9 +166,20 @@ class Survey(Task):
 
 
 class Surface(Task):
+    """SURFACE until the vehicle is at the surface: by our depth, or by ArduSub's own hand-over to ALT_HOLD there
+    (SURFACE_COMPLETE, which the executor passes on as the event `surface_complete`)."""
+
     kind = "surface"
+    handed_over = False
+
+    def on_event(self, kind, data):
+        if kind == "surface_complete":
+            self.handed_over = True
 
     def tick(self, obs):
+        if self.handed_over:  # the vehicle's mode is its own now: ask for none
+            self.done = True
+            return Command(manual=Command.neutral().manual)
         if obs.position[2] < SURFACED_DEPTH:
             self.done = True
         elif obs.t - self.started_at > self.options["timeout"]:

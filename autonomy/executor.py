@@ -37,6 +37,8 @@ from .logs.write import Recorder, stamp
 from .mission import Mission, MissionError, auto_capacity_problem, check_targets
 from .nav_feed import NavFeed
 from .strangers import Change, StrangerWatch
+from .streams import NEEDED as NEEDED_STREAMS
+from .streams import StreamAnswer, StreamWatch, message_id
 from .tasks import build_task
 from .tasks.api import (
     NEUTRAL_STICKS,
@@ -64,12 +66,15 @@ LINK_SILENT_S = 3.0
 VEHICLE_CHECK_TICKS = 2  # ticks a reopened connection may take to show whose vehicle answers (SYSTEM_TIME, 3 Hz)
 RESTORE_GRACE_S = 4.0  # after the link comes back, the vehicle's pilot/GCS failsafes take a moment to clear
 PREFLIGHT_TIMEOUT_S = 120.0
+PREFLIGHT_SAY_S = 10.0  # vehicle s between the lines that say what preflight still waits for
+EKF_HAS_POSITION = mavlink.EKF_POS_HORIZ_ABS | mavlink.EKF_POS_HORIZ_REL  # EKF_STATUS_REPORT: a horizontal position
 FAILSAFE_PARAMS = ("FS_GCS_ENABLE", "FS_GCS_TIMEOUT", "FS_PILOT_INPUT", "FS_PILOT_TIMEOUT")  # read and logged
 GCS_FS_NO_ACTION = (0, 1)  # ArduSub's FS_GCS_ENABLE: 0 off, 1 warn only (2 disarm, 3 depth hold, 4 surface)
 PILOT_FS_NO_ACTION = (0, 1)  # FS_PILOT_INPUT: 0 off, 1 warn only (2 disarm)
 FINISH_SURFACE_S = 90.0
 TASK_CLOSE_WALL_S = 30.0  # wall s a task's close (a learner's save) or the jobs' stop may take in the finish
 LATE_TICK_S = TICK_S  # vehicle s a tick may start after it was due before it counts as a deadline miss
+PILOT_GAIN_NAME = "PilotGain"  # ArduSub's NAMED_VALUE_FLOAT of its live joystick gain (GCS_MAVLINK_Sub::send_info)
 TRUTH_PREFERRED_S = 2.0  # vehicle s since the last SIM_STATE (truth with depth) during which SIMSTATE is not used
 DIVERGED_GATED_FIXES = 10  # USBL fixes gated in a row at the end of a mission: the estimate has left them
 UNREAD_WARN_BYTES = 32768  # unread at a tick before the log warns: ~10 vehicle s of ArduSub's default streams
@@ -130,6 +135,7 @@ class Executor:
         self.relay_commands = relay_commands  # a ground station's commands reach the vehicle (--gcs-udp-commands)
         self.lease: Lease | None = None  # taken once connected: the keepalive speaks only while we make progress
         self.strangers: StrangerWatch | None = None  # watching once preflight has set the mission's parameters
+        self.streams = StreamWatch()  # the vehicle's streams murk asked for (autonomy/streams.py)
         self._stranger_abort: str | None = None
         self.watchdog: TickWatchdog | None = None
         self.estimator = Estimator(EstimatorConfig(**mission.estimator))
@@ -166,7 +172,10 @@ class Executor:
         self._after_measurement = {"usbl": self._took_usbl, "dvl": self._took_dvl, "depth": self._took_depth}
         self._on_vehicle_message = {"LOCAL_POSITION_NED": self._local_position, "SYS_STATUS": self._sys_status,
                                     "MISSION_ITEM_REACHED": self._item_reached, "STATUSTEXT": self._statustext,
-                                    "SIM_STATE": self._sim_state, "SIMSTATE": self._simstate}
+                                    "SIM_STATE": self._sim_state, "SIMSTATE": self._simstate,
+                                    "NAMED_VALUE_FLOAT": self._named_value}
+        self._gain_reference: float | None = None  # ArduSub's pilot gain when murk first heard it
+        self._gain: float | None = None  # ... and now (a pilot's gain button changes it)
         self._sim_state_at = -math.inf  # vehicle s of the last SIM_STATE (truth with depth)
         link.listeners.append(self._on_link)
 
@@ -235,6 +244,7 @@ class Executor:
                     self._stranger(change)
             if msg.get_srcSystem() != self.link.target_system:
                 continue
+            self.streams.seen(kind)
             t = self._msg_time(rec)
             try:
                 produced = self.feed.feed(msg, t)
@@ -296,6 +306,30 @@ class Executor:
             n, e = origin.to_ne(msg.lat_int / 1e7, msg.lon_int / 1e7)
             self.rec.pose("/nav/truth", t, n, e, origin.alt - msg.alt, msg.yaw, {"depth_known": True})
             self.rec.location_fix(t, msg.lat_int / 1e7, msg.lon_int / 1e7, msg.alt, 0.0, "/nav/truth_fix", "truth")
+
+    def _named_value(self, rec: Received, t: float) -> None:
+        """ArduSub's live pilot gain (NAMED_VALUE_FLOAT "PilotGain", JS_GAIN_DEFAULT at boot), which scales the
+        sticks murk sends: a change (a pilot's gain button) is logged, and murk's sticks are compensated so that a
+        task's (a learner's) action keeps its size (`gain_compensated`)."""
+        msg = rec.msg
+        if msg.name != PILOT_GAIN_NAME or not 0.0 < msg.value <= 1.0:
+            return
+        if self._gain_reference is None:
+            self._gain_reference = msg.value
+            self.event("pilot_gain", gain=msg.value, reference=msg.value)
+        elif msg.value != self._gain:
+            self.event("pilot_gain", gain=msg.value, reference=self._gain_reference,
+                       compensation=self._gain_reference / msg.value)
+        self._gain = msg.value
+
+    def gain_compensated(self, axes) -> tuple:
+        """A task's sticks (x, y, z, r) scaled by (the gain at the start / the gain now): ArduSub multiplies the
+        sticks by its pilot gain, so a task's action means the same thrust whatever the gain buttons did."""
+        if self._gain is None or self._gain_reference is None or self._gain == self._gain_reference:
+            return tuple(axes)
+        k = self._gain_reference / self._gain
+        return tuple(neutral + (v - neutral) * k if isinstance(v, int | float) else v
+                     for v, neutral in zip(axes, NEUTRAL_AXES, strict=True))
 
     def _simstate(self, rec: Received, t: float) -> None:
         """ArduPilot SITL's own truth (SIMSTATE, 164): position and attitude, no altitude. Used where the vehicle
@@ -394,7 +428,7 @@ class Executor:
     def send_command(self, cmd: Command, obs: Observation) -> None:
         link = self.link
         if cmd.manual is not None:
-            link.manual_axes = manual_axes(cmd.manual)
+            link.manual_axes = manual_axes(self.gain_compensated(cmd.manual))
         if cmd.upload_auto is not None:
             self._upload_auto(cmd.upload_auto, obs)
         if cmd.mode is not None and link.mode != cmd.mode:
@@ -509,6 +543,7 @@ class Executor:
     # ------------------------------------------------------------------ phases
     def preflight(self) -> None:
         link = self.link
+        self._ask_streams()
         for name, value in self.m.params.items():
             got = link.set_param(name, value)
             if abs(got - value) > 1e-4 * max(1.0, abs(value)):
@@ -520,21 +555,21 @@ class Executor:
             self.rec.log(link.clock.now(), "warning", f"preflight: origin request unanswered: {exc}", "executor")
         start = link.clock.now()
         due = start
+        said_at = start
         while True:
             due += TICK_S
             obs = self.next_tick(due)
             if self.stop_requested:
                 raise Abort(self.stop_requested)
-            ready = obs.converged and self.feed.origin is not None and obs.mode is not None \
-                and link.system_status != mavlink.MAV_STATE_CRITICAL
-            if ready:
+            missing = self._not_ready(obs)
+            if not missing:
                 break
+            if obs.t - said_at >= PREFLIGHT_SAY_S:  # the EKF of an ArduSub SITL takes ~40 s for a position
+                said_at = obs.t
+                self.say(f"preflight: waiting {obs.t - start:.0f} s for {'; '.join(missing)}")
             if obs.t - start > PREFLIGHT_TIMEOUT_S:
-                why = "no EKF origin from the vehicle" if self.feed.origin is None else \
-                    "the vehicle reports a failsafe" if link.system_status == mavlink.MAV_STATE_CRITICAL else \
-                    f"position not converged (std {self.estimator.position_std():.1f} m > " \
-                    f"{self.estimator.cfg.converged_std:g} m): no USBL fixes?"
-                raise PreflightError(f"{self.m.path}: preflight: {why}")
+                raise PreflightError(f"{self.m.path}: preflight: after {PREFLIGHT_TIMEOUT_S:g} s still "
+                                     f"{'; '.join(missing)}")
         self._depth_reference()
         n, e = float(obs.position[0]), float(obs.position[1])
         if not self.m.safety.geofence.contains(n, e):
@@ -553,6 +588,26 @@ class Executor:
         self.strangers = StrangerWatch((link.sysid, link.compid), (link.target_system, link.target_component),
                                        self.m.params)
         self.strangers.start()
+
+    def _not_ready(self, obs: Observation) -> list[str]:
+        """What the vehicle still lacks before murk may arm it, each said as what is missing (empty: ready)."""
+        link, missing = self.link, []
+        if obs.mode is None:
+            missing.append("the vehicle's mode (no HEARTBEAT)")
+        if link.system_status == mavlink.MAV_STATE_CRITICAL:
+            missing.append(f"the vehicle's failsafe to clear ({link.last_critical_text or 'system_status CRITICAL'})")
+        if self.feed.origin is None:
+            missing.append("an EKF origin (GPS_GLOBAL_ORIGIN / HOME_POSITION)")
+        ekf = link.latest.get("EKF_STATUS_REPORT")
+        if ekf is not None and (not ekf.msg.flags & EKF_HAS_POSITION or ekf.msg.flags & mavlink.EKF_CONST_POS_MODE):
+            missing.append("the vehicle's own position (EKF_STATUS_REPORT without a horizontal position: GUIDED and "
+                           "AUTO are refused until it has one)")
+        elif ekf is None and "LOCAL_POSITION_NED" not in link.latest:
+            missing.append("the vehicle's own position (no LOCAL_POSITION_NED, no EKF_STATUS_REPORT)")
+        if not obs.converged:
+            missing.append(f"the filter's position (std {self.estimator.position_std():.1f} m > "
+                           f"{self.estimator.cfg.converged_std:g} m: no USBL fixes?)")
+        return missing
 
     def _depth_reference(self) -> None:
         """Depth from the surface pressure read here, before the dive (the vehicle floats at the surface while it
@@ -586,7 +641,7 @@ class Executor:
         where another station sending as the vehicle's GCS sysid would keep those failsafes quiet."""
         if self.lease is None:
             return
-        text = freeze_plan(self.lease.span()[0], self.lease.expiry_vehicle_s(), failsafes)
+        text = freeze_plan(self.lease.neutral_vehicle_s(), self.lease.expiry_vehicle_s(), failsafes)
         self.event("freeze_plan", text=text)
         self.say(text)
         link = self.link
@@ -685,6 +740,7 @@ class Executor:
                 self._check_safety(obs, safety)
                 if self._stranger_abort:
                     raise Abort(self._stranger_abort)
+                self._watch_streams(obs)
                 due = self._late_tick(obs, due, task)
                 if obs.link_silent_s > LINK_SILENT_S:
                     due = self._ride_out_link_loss(due)
@@ -756,6 +812,37 @@ class Executor:
         self.event("estimate_doubtful", usbl_gated_in_a_row=gated)
         return (f", but the filter gated the last {gated} USBL fixes in a row: its estimate may have diverged "
                 "from the vehicle's position")
+
+    def _ask_streams(self) -> None:
+        """The streams the executor and the filter use, at the rates they need (MAV_CMD_SET_MESSAGE_INTERVAL); what
+        the vehicle answered is the `streams` event, and what it accepted is watched in flight."""
+        answers = {}
+        for kind, hz in NEEDED_STREAMS.items():
+            try:
+                result = self.link.set_message_interval(message_id(kind), hz)
+            except LinkError:
+                answers[kind] = StreamAnswer(hz, "no answer")
+                continue
+            entry = mavlink.enums["MAV_RESULT"].get(result)
+            answers[kind] = StreamAnswer(hz, entry.name if entry is not None else str(result))
+            if result == mavlink.MAV_RESULT_ACCEPTED:
+                self.streams.asked[kind] = hz
+        self.event("streams", **{kind: {"hz": a.hz, "result": a.result} for kind, a in answers.items()})
+        refused = [kind for kind, a in answers.items() if a.result != "MAV_RESULT_ACCEPTED"]
+        if refused:
+            self.rec.log(self.link.clock.now(), "warning", f"the vehicle did not accept the stream rates murk asked "
+                         f"for {', '.join(refused)}: its own rates stand", "executor")
+
+    def _watch_streams(self, obs: Observation) -> None:
+        """A stream murk asked for that arrives at under half its rate was changed under us (another station's
+        request, a router's reset): the event says so and murk asks again."""
+        for kind, measured in self.streams.check(obs.t).items():
+            hz = self.streams.asked[kind]
+            self.event("stream_rate_changed", stream=kind, measured_hz=round(measured, 2), asked_hz=hz)
+            try:
+                self.link.set_message_interval(message_id(kind), hz)
+            except LinkError as exc:
+                self.rec.log(obs.t, "warning", f"asking again for {kind} at {hz:g} Hz: {exc}", "executor")
 
     def _stranger(self, change: Change) -> None:
         """A change someone else made to the vehicle (autonomy/strangers.py): an event, then the mission's
@@ -1055,6 +1142,7 @@ class Executor:
                    tick_p50_ms=p50, tick_p99_ms=p99, usbl_used=self.estimator.stats.usbl_used,
                    usbl_gated=self.estimator.stats.usbl_gated, duration_s=link.clock.now() - self._t0,
                    link_loss_percent=link.stats.loss_percent, link_hostile=link.stats.hostile,
+                   link_unknown_values=link.stats.unknown_values,
                    link_duplicates=link.stats.duplicates, estimator_late_replays=self.estimator.stats.late_replays,
                    link=link.stats.counts(), time_fields_refused=self.time_fields_refused,
                    measurements_refused=self.feed.refused, origins_refused=self.feed.origins_refused,

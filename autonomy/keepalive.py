@@ -44,7 +44,7 @@ from typing import TYPE_CHECKING
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from .lease import KeepaliveState, LeaseTerms
+from .lease import KeepaliveState
 
 if TYPE_CHECKING:
     from .link import Link
@@ -395,9 +395,9 @@ def _child_commands(link: Link, sock: socket.socket, clock: ChildClock, writer: 
             for k, v in rec[1].items():
                 setattr(link.conn, k, v)
         elif what == "lease":
-            link.lease_guard.renew(LeaseTerms(rec[1], rec[2]), rec[3])
+            link.lease_guard.renew(rec[1], rec[2])
         elif what == "resume":
-            link.lease_guard.resume(LeaseTerms(rec[1], rec[2]))
+            link.lease_guard.resume(rec[1])
         elif what == "hands_off":
             link.hands_off = rec[1]
         elif what == "fd" and fds:

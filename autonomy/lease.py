@@ -8,8 +8,10 @@ a lease: it renews it on every loop iteration of every phase and before each bou
 call's timeout), and nothing else may renew it. The keepalive asks its `LeaseGuard` before each send:
 
 - `SENDING`: the lease holds: heartbeats and the sticks.
-- `NEUTRAL`: the lease's vehicle time has passed and murk holds the sticks: neutral MANUAL_CONTROL with heartbeats,
-  so the vehicle stops where it is. A renewal now gives the task its sticks back (murk was slow, not stuck).
+- `NEUTRAL`: the next renewal is overdue (NEUTRAL_AFTER_TICKS ticks of vehicle time and NEUTRAL_MIN_WALL_S after
+  the last) and murk holds the sticks: neutral MANUAL_CONTROL with heartbeats, so the vehicle stops where it is
+  (at x = 600 a BlueROV2 makes 1 m/s: every tick of the task's sticks is a metre). A renewal now gives the task its
+  sticks back (murk was slow, not stuck).
 - `SILENT`: once the lease has expired on both clocks and neutral has gone out for NEUTRAL_WINDOW_S: nothing at all
   from murk's sysid, latched until the executor resumes it (for the safe stop, with neutral sticks): the vehicle's
   own failsafes (FS_PILOT_INPUT, FS_GCS_ENABLE) act as for a dead murk. Where a pilot has the sticks (an override,
@@ -34,6 +36,8 @@ from typing import Protocol
 
 LEASE_TICKS = 2  # ticks of vehicle time one renewal lasts
 LEASE_MIN_WALL_S = 0.5  # ... and at least this much wall time (at 20x two ticks are 100 ms of wall time)
+NEUTRAL_AFTER_TICKS = 1.25  # ticks of vehicle time after a renewal that the next one is overdue: neutral sticks
+NEUTRAL_MIN_WALL_S = 0.1  # ... and at least this much wall time (a scheduling hiccup at 20x is no freeze)
 NEUTRAL_WINDOW_S = 1.0  # vehicle s of neutral sticks with heartbeats between the expiry and the silence
 PILOT_ACTIONS = {1: "neutral and a warning", 2: "disarm"}  # ArduSub's FS_PILOT_INPUT (0: off)
 GCS_ACTIONS = {1: "a warning", 2: "disarm", 3: "depth hold", 4: "surface"}  # ArduSub's FS_GCS_ENABLE (0: off)
@@ -53,15 +57,27 @@ class LeaseTerms:
 
     vehicle_until: float
     wall_until: float
+    neutral_vehicle: float = math.nan  # when the next renewal is overdue (NaN: at vehicle_until)
+    neutral_wall: float = math.nan
 
     def expired(self, vehicle_now: float, wall_now: float) -> bool:
         return vehicle_now > self.vehicle_until and wall_now > self.wall_until
 
+    def overdue(self, vehicle_now: float, wall_now: float) -> bool:
+        """The next renewal is late on both clocks: the vehicle gets neutral sticks."""
+        return vehicle_now > self._neutral()[0] and wall_now > self._neutral()[1]
+
+    def _neutral(self) -> tuple[float, float]:
+        return (self.vehicle_until if math.isnan(self.neutral_vehicle) else self.neutral_vehicle,
+                -math.inf if math.isnan(self.neutral_wall) else self.neutral_wall)
+
     def longest(self, other: LeaseTerms | None) -> LeaseTerms:
-        """These terms or `other`, whichever lasts longer on each clock: a renewal never shortens a lease."""
+        """These terms or `other`, whichever lasts longer on each clock."""
         if other is None:
             return self
-        return LeaseTerms(max(self.vehicle_until, other.vehicle_until), max(self.wall_until, other.wall_until))
+        (nv, nw), (ov, ow) = self._neutral(), other._neutral()
+        return LeaseTerms(max(self.vehicle_until, other.vehicle_until), max(self.wall_until, other.wall_until),
+                          max(nv, ov), max(nw, ow))
 
 
 @dataclass(frozen=True)
@@ -117,8 +133,8 @@ class LeaseGuard:
         terms = self.effective()
         if self.state is KeepaliveState.SILENT or terms is None:
             return self.state
-        overdue = vehicle_now > terms.vehicle_until
-        expired = overdue and wall_now > terms.wall_until
+        overdue = terms.overdue(vehicle_now, wall_now)
+        expired = overdue and terms.expired(vehicle_now, wall_now)
         if self.state is KeepaliveState.SENDING and overdue:
             self._expired_at = vehicle_now
             if holds_sticks:
@@ -159,14 +175,26 @@ class Lease:
         return vehicle, max(self.clock.wall_for(vehicle), LEASE_MIN_WALL_S)
 
     def expiry_vehicle_s(self) -> float:
-        """Vehicle seconds from a freeze to the lease's expiry at the vehicle's present rate (both spans passed)."""
+        """Vehicle seconds from a renewal to the lease's expiry at the vehicle's present rate (both spans passed)."""
         vehicle, wall = self.span()
         return max(vehicle, wall * self.clock.speedup)
 
+    def neutral_span(self) -> tuple[float, float]:
+        """(vehicle s, wall s) after a renewal at which the next one is overdue."""
+        vehicle = NEUTRAL_AFTER_TICKS * self.tick_s
+        return vehicle, max(self.clock.wall_for(vehicle), NEUTRAL_MIN_WALL_S)
+
+    def neutral_vehicle_s(self) -> float:
+        """Vehicle seconds from a renewal to neutral sticks, should the next renewal not come."""
+        vehicle, wall = self.neutral_span()
+        return max(vehicle, wall * self.clock.speedup)
+
     def _terms(self, blocking_wall_s: float) -> LeaseTerms:
-        vehicle, wall = self.span()
+        (vehicle, wall), (n_vehicle, n_wall) = self.span(), self.neutral_span()
         extra_vehicle = blocking_wall_s * max(self.clock.speedup, 1.0)  # the vehicle may run at its stated rate
-        return LeaseTerms(self.clock.now() + vehicle + extra_vehicle, time.monotonic() + wall + blocking_wall_s)
+        now_v, now_w = self.clock.now(), time.monotonic()
+        return LeaseTerms(now_v + vehicle + extra_vehicle, now_w + wall + blocking_wall_s,
+                          now_v + n_vehicle + extra_vehicle, now_w + n_wall + blocking_wall_s)
 
     def renew(self, blocking_wall_s: float = 0.0) -> None:
         """Alive now, and for a blocking call of up to `blocking_wall_s` wall seconds beyond the usual span."""

@@ -58,6 +58,8 @@ DECODE_ERRORS = (mavlink.MAVError, struct.error, ValueError, TypeError, IndexErr
 LOCKSTEP_CMD = mavlink.MAV_CMD_USER_1
 LINK_ID = 1  # MAVLink 2 signing link_id of the link (the keepalive process signs as KEEPALIVE_LINK_ID)
 
+MODE_CONFIRMED_BY = {"SURFACE": ("SURFACE", "ALT_HOLD")}  # ArduSub's SURFACE hands over to ALT_HOLD at the surface
+REFUSAL_TEXT_WAIT_S = 0.5  # wall s a refused command's STATUSTEXT is waited for
 FORCE_ARM_MAGIC, FORCE_DISARM_MAGIC = 2989, 21196  # ArduPilot's param2 values that skip the (pre-)arm checks
 MODE_NAMES = dict(mavutil.mode_mapping_sub)  # ArduSub's custom_mode numbers, as pymavlink knows them
 MODES = {name: number for number, name in MODE_NAMES.items()}
@@ -219,7 +221,8 @@ class LinkStats:
     out_of_sequence: int = 0  # frames whose sequence number fits no stream: forged, corrupted or stray
     bad_data: int = 0  # bytes that were no frame: noise, CRC failures
     unknown: int = 0  # frames of a message id the dialect does not know (logged raw)
-    hostile: int = 0  # dropped: NaN / infinite fields
+    hostile: int = 0  # dropped: NaN / infinite values in a field murk uses (USED_FLOAT_FIELDS)
+    unknown_values: int = 0  # passed on: NaN in a field murk does not use ("unknown" by the spec's convention)
     duplicates: int = 0  # dropped: exact repeats
     implausible_time: int = 0  # messages whose time field the clock refused (logged, not used for time)
     decode_errors: int = 0  # pymavlink raised while decoding
@@ -279,6 +282,12 @@ def _describe_identity(identity: tuple[int, int, int]) -> str:
             f"{AUTOPILOT_NAMES.get(autopilot, f'MAV_AUTOPILOT {autopilot}')})")
 
 
+def _result_name(result: int) -> str:
+    """MAV_RESULT_FAILED for 4: pymavlink's name of a COMMAND_ACK result."""
+    entry = mavlink.enums["MAV_RESULT"].get(result)
+    return entry.name if entry is not None else f"MAV_RESULT {result}"
+
+
 def probably_vehicle(msg) -> bool:
     """Like pymavlink's probably_vehicle_heartbeat: skip ground stations, onboard computers and peripherals."""
     return (msg.get_type() == "HEARTBEAT" and msg.type not in GCS_LIKE
@@ -293,14 +302,28 @@ def float32(x: float) -> float:
         return x
 
 
-def finite_fields(msg) -> bool:
-    for name in msg.get_fieldnames():
-        v = getattr(msg, name)
-        if isinstance(v, float) and not math.isfinite(v):
-            return False
-        if isinstance(v, list) and any(isinstance(x, float) and not math.isfinite(x) for x in v):
-            return False
+# The float fields murk reads, per message (autonomy/nav_feed.py, the executor's hooks, the link): a non-finite
+# value there cannot be used and the frame is dropped as hostile. A NaN anywhere else is MAVLink's "unknown"
+# (HOME_POSITION.q, a gimbal's angular rates on ArduSub): counted apart, and the frame is passed on (the log
+# writes it as null). Integer fields cannot be non-finite.
+USED_FLOAT_FIELDS: dict[str, tuple[str, ...]] = {
+    "ATTITUDE": ("yaw",), "SCALED_PRESSURE2": ("press_abs",), "VISION_POSITION_DELTA": ("position_delta", "confidence"),
+    "GPS_INPUT": ("alt", "horiz_accuracy"), "LOCAL_POSITION_NED": ("x", "y", "z"), "SIM_STATE": ("alt", "yaw"),
+    "SIMSTATE": ("yaw",), "PARAM_VALUE": ("param_value",), "NAMED_VALUE_FLOAT": ("value",),
+}
+
+
+def _finite(v) -> bool:
+    if isinstance(v, float):
+        return math.isfinite(v)
+    if isinstance(v, list):
+        return all(math.isfinite(x) for x in v if isinstance(x, float))
     return True
+
+
+def finite_fields(msg, names: tuple[str, ...] | None = None) -> bool:
+    """Whether every float field (or those `names`) of msg is finite."""
+    return all(_finite(getattr(msg, name)) for name in (msg.get_fieldnames() if names is None else names))
 
 
 @dataclass(frozen=True)
@@ -343,6 +366,7 @@ class Link:
         self.listeners: list[Callable[[Received, str], None]] = []  # (message, "in" | "out")
         self.latest: dict[str, Received] = {}
         self.mode: str | None = None
+        self.mode_command = "DO_SET_MODE"  # how modes are changed: SET_MODE where the vehicle refuses the command
         self.armed = False
         self.system_status = 0
         self._override = False
@@ -713,9 +737,11 @@ class Link:
         recent.append(buf)
         recent_set.add(buf)
         self._sequence(src, msg.get_seq())
-        if not finite_fields(msg):
+        if not finite_fields(msg, USED_FLOAT_FIELDS.get(kind, ())):
             self.stats.hostile += 1
             return
+        if not finite_fields(msg):
+            self.stats.unknown_values += 1
         self.stats.received += 1
         time_ok = True
         ours = src == (self.target_system, self.target_component)
@@ -955,13 +981,13 @@ class Link:
     def grant_lease(self, terms: LeaseTerms, hold: bool = False) -> None:
         """The executor's renewal (only its main thread calls this: autonomy/lease.py Lease), to the keepalive."""
         self.lease_guard.renew(terms, hold)
-        self._to_keepalive("lease", terms.vehicle_until, terms.wall_until, hold)
+        self._to_keepalive("lease", terms, hold)
 
     def resume_keepalive(self, terms: LeaseTerms) -> None:
         """After a silence: heartbeats and (neutral) sticks again, for the safe stop. The sticks go first."""
         self.manual_axes = NEUTRAL_STICKS
         self.lease_guard.resume(terms)
-        self._to_keepalive("resume", terms.vehicle_until, terms.wall_until)
+        self._to_keepalive("resume", terms)
         self.keepalive_silence = None
 
     def hand_over(self) -> None:
@@ -1051,16 +1077,40 @@ class Link:
         self.armed_by_murk = False
 
     def set_mode(self, name: str, timeout: float = 5.0) -> None:
+        """MAV_CMD_DO_SET_MODE (param1 MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, param2 ArduSub's mode number), confirmed by
+        the vehicle's HEARTBEAT. ArduPilot acknowledges the command (ACCEPTED, or FAILED with a STATUSTEXT saying why)
+        but no longer the SET_MODE message; a vehicle that does not know the command (UNSUPPORTED, or no answer)
+        gets SET_MODE, confirmed by the heartbeat alone. SURFACE is also confirmed by ALT_HOLD: ArduSub hands over
+        to it by itself at the surface."""
         number = MODES[name]
-        msg = mavlink.MAVLink_set_mode_message(self.target_system, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, number)
         asked = time.time()
-        ack = self.request(msg, lambda m: self.answer_to_us(m, "COMMAND_ACK")
-                           and m.command == mavlink.MAVLINK_MSG_ID_SET_MODE)
-        if ack is None:
-            raise LinkError(f"mode change to {name}: the vehicle sent no COMMAND_ACK (every try timed out)")
-        if ack.result != mavlink.MAV_RESULT_ACCEPTED:
-            raise LinkError(f"mode change to {name} refused{self._text_since(asked)}")
-        self._confirm(lambda: self.mode == name, f"mode {name}", timeout)
+        result = None
+        if self.mode_command == "DO_SET_MODE":
+            try:
+                result = self.command(mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, number)
+            except LinkError:  # no COMMAND_ACK at all: a vehicle that knows only SET_MODE (from now on)
+                result = None
+            if result is None or result == mavlink.MAV_RESULT_UNSUPPORTED:
+                self.mode_command = "SET_MODE"
+        if self.mode_command == "SET_MODE":
+            self.send(mavlink.MAVLink_set_mode_message(self.target_system, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+                                                       number))
+        elif result != mavlink.MAV_RESULT_ACCEPTED:
+            raise LinkError(f"mode change to {name} refused ({_result_name(result)})"
+                            f"{self._refusal_text(asked)}")
+        accepted = MODE_CONFIRMED_BY.get(name, (name,))
+        try:
+            self._confirm(lambda: self.mode in accepted, f"mode {name}", timeout)
+        except LinkError as exc:
+            raise LinkError(f"{exc}{self._refusal_text(asked)}") from None
+
+    def _refusal_text(self, wall: float) -> str:
+        """The vehicle's reason for a refusal: its STATUSTEXT after `wall`, waited for briefly (ArduPilot sends it
+        just after the COMMAND_ACK)."""
+        deadline = time.monotonic() + REFUSAL_TEXT_WAIT_S
+        while not self._text_since(wall) and time.monotonic() < deadline:
+            self.clock.poll(self)
+        return self._text_since(wall)
 
     def _text_since(self, wall: float) -> str:
         """The vehicle's newest STATUSTEXT if it came after `wall` (time.time()): the reason it gave, not an

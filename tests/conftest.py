@@ -74,7 +74,7 @@ SERIAL = (
 # The genuinely slow tests (measured: more than ~10 s of wall time each on the 2-core development machine; the
 # numbers are in docs/benchmarks.md). `make test-fast` leaves them out; a test can also mark itself.
 SLOW = (
-    "test_learn_hetero_pg_task.py::", "test_learn_spgp_task.py::test_trained_learner_beats",
+    "test_learn_hetero_pg_task.py::", "test_learn_spgp_task.py::test_trained_learner",
     "test_learn_spgp_task.py::test_replay_of_a_logged_run", "test_drive.py::test_drive_20000_steps",
     "test_learn_spgp_task.py::test_the_run_ends_with_the_greedy_evaluation",
     "test_drive.py::test_an_untrained_learner", "test_executor_e2e.py::test_estimator_beats_dead_reckoning",

@@ -164,11 +164,18 @@ class Client:
         return self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, 2989 if force else 0)
 
     def set_mode(self, name: str):
+        """MAV_CMD_DO_SET_MODE (base mode MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, custom mode `name`): the COMMAND_ACK,
+        or None. ArduPilot acknowledges this command; a SET_MODE message it no longer answers (set_mode_message)."""
         from vehicle_sim.autopilot import MODES
 
-        self.send(mavlink.MAVLink_set_mode_message(1, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, MODES[name]))
-        return self.wait_for(lambda m: m.get_type() == "COMMAND_ACK" and m.command == mavlink.MAVLINK_MSG_ID_SET_MODE,
-                             timeout=3)
+        return self.command(mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, MODES[name])
+
+    def set_mode_message(self, name: str, base_mode: int = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED) -> None:
+        """A SET_MODE message, sent and not waited for: ArduPilot answers it with no COMMAND_ACK (SIM_SET_MODE_ACK 1
+        restores the old one); watch the HEARTBEAT and the STATUSTEXT."""
+        from vehicle_sim.autopilot import MODES
+
+        self.send(mavlink.MAVLink_set_mode_message(1, base_mode, MODES[name]))
 
     def set_param(self, name: str, value: float):
         self.send(mavlink.MAVLink_param_set_message(1, 1, name.encode(), value, mavlink.MAV_PARAM_TYPE_REAL32))

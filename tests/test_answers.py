@@ -128,15 +128,17 @@ def test_a_command_ack_with_target_0_is_a_wildcard_and_anothers_is_not_ours(targ
 
 @pytest.mark.parametrize("answer_with", ["nothing", "refusal"])
 def test_a_failed_mode_change_says_what_happened_and_no_older_text(answer_with):
-    """A SET_MODE with no COMMAND_ACK says so (it once read "refused: Arming motors", the vehicle's STATUSTEXT of
-    minutes before); a refusal carries only a STATUSTEXT that came after the request."""
+    """A mode change the vehicle neither acknowledges nor makes says so (it once read "refused: Arming motors", the
+    vehicle's STATUSTEXT of minutes before); a refusal carries only a STATUSTEXT that came after the request. The
+    refusing vehicle answers as ArduSub 4.6 does: MAV_CMD_DO_SET_MODE with a COMMAND_ACK (FAILED, as ArduPilot's
+    _set_mode_common answers a mode it refuses), the SET_MODE message with nothing."""
     def answer(m):
         if m.get_type() == "PARAM_REQUEST_READ":
             return [mavlink.MAVLink_param_value_message(m.param_id.encode(), 1.0, mavlink.MAV_PARAM_TYPE_REAL32, 1, 0),
                     mavlink.MAVLink_statustext_message(mavlink.MAV_SEVERITY_INFO, b"Arming motors")]
-        if m.get_type() == "SET_MODE" and answer_with == "refusal":
-            return [mavlink.MAVLink_command_ack_message(mavlink.MAVLINK_MSG_ID_SET_MODE, mavlink.MAV_RESULT_DENIED, 0,
-                                                        0, 255, 191)]
+        if answer_with == "refusal" and m.get_type() == "COMMAND_LONG" and m.command == mavlink.MAV_CMD_DO_SET_MODE:
+            return [mavlink.MAVLink_command_ack_message(mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_RESULT_FAILED, 0, 0,
+                                                        255, 191)]
         return []
 
     fake = FakeVehicle(1, mavlink.MAV_TYPE_SUBMARINE, answer)
@@ -147,7 +149,8 @@ def test_a_failed_mode_change_says_what_happened_and_no_older_text(answer_with):
         while "STATUSTEXT" not in link.latest and time.monotonic() < end:  # it follows the parameter's answer
             time.sleep(0.01)
         assert link.latest["STATUSTEXT"].msg.text == "Arming motors"
-        expected = "no COMMAND_ACK" if answer_with == "nothing" else r"^mode change to SURFACE refused$"
+        expected = (r"^mode SURFACE not confirmed by the vehicle's heartbeat$" if answer_with == "nothing"
+                    else r"^mode change to SURFACE refused \(MAV_RESULT_FAILED\)$")
         with pytest.raises(LinkError, match=expected):
             link.set_mode("SURFACE")
     finally:

@@ -26,10 +26,12 @@ from autonomy.lease import NEUTRAL_WINDOW_S, KeepaliveState, Lease, LeaseGuard, 
 from autonomy.run import RunOptions, run_mission
 
 SPEEDUP = 5.0
-# the distance (m) the vehicle may travel after murk stops: up to LEASE_TICKS ticks of the task's sticks since the
-# last renewal at x = 600 (about 1.05 m/s in vehicle_sim), then its coast on neutral sticks (about 1.3 m)
-RUNAWAY_M = 4.0
+# the distance (m) the vehicle may travel after murk stops (the issue's goal): up to NEUTRAL_AFTER_TICKS ticks of
+# the task's sticks since the last renewal at x = 600 (about 1.05 m/s in vehicle_sim), then its coast on neutral
+# sticks (about 1.3 m)
+RUNAWAY_M = 3.0
 FS_PILOT_TIMEOUT_S = 3.0  # ArduSub's default (vehicle_sim/params.py)
+LEASE_S = 2.5  # vehicle s a lease lasts at SPEEDUP (0.5 s of wall time: the floor decides)
 PATTERN = """
 name: runaway
 safety: {{geofence: {{radius: 200}}, max_depth: 10, max_duration: 600}}
@@ -113,6 +115,10 @@ def test_a_blocking_calls_terms_end_with_it_a_hold_is_a_floor_and_only_its_threa
     vehicle_s, wall_s = lease.span()
     assert (vehicle_s, wall_s) == (2.0, 0.5)  # at 10x two ticks are 0.2 s of wall time: the wall floor holds
     assert granted[-1].vehicle_until == 102.0
+    assert granted[-1].neutral_vehicle == 101.25  # the next renewal is overdue a quarter tick after it was due
+    assert lease.neutral_vehicle_s() == 1.25 and lease.expiry_vehicle_s() == 5.0  # at 10x 0.5 s are 5 vehicle s
+    terms = granted[-1]
+    assert not terms.overdue(101.2, terms.wall_until) and terms.overdue(101.3, terms.wall_until)
     lease.renew(blocking_wall_s=1.5)  # a blocking call: 1.5 s of wall time is up to 15 vehicle s at 10x
     assert granted[-1].vehicle_until == pytest.approx(117.0)
     t = threading.Thread(target=lease.renew)
@@ -131,10 +137,10 @@ def test_a_blocking_calls_terms_end_with_it_a_hold_is_a_floor_and_only_its_threa
 
 
 def test_the_freeze_plan_says_what_the_vehicles_failsafes_will_do():
-    text = freeze_plan(2.0, 2.0, {"FS_GCS_ENABLE": 2.0, "FS_GCS_TIMEOUT": 5.0, "FS_PILOT_INPUT": 2.0,
-                                  "FS_PILOT_TIMEOUT": 3.0})
-    assert text == ("if murk freezes: neutral at +2 s, silent at +3 s, disarm at +6 s (FS_PILOT_INPUT 2), "
-                    "disarm at +8 s (FS_GCS_ENABLE 2)")
+    text = freeze_plan(1.25, 2.0, {"FS_GCS_ENABLE": 2.0, "FS_GCS_TIMEOUT": 5.0, "FS_PILOT_INPUT": 2.0,
+                                   "FS_PILOT_TIMEOUT": 3.0})
+    assert text == ("if murk freezes: neutral at +1.25 s, silent at +2.25 s, disarm at +5.25 s (FS_PILOT_INPUT 2), "
+                    "disarm at +7.25 s (FS_GCS_ENABLE 2)")
     assert "surface at +8 s (FS_GCS_ENABLE 4)" in freeze_plan(2.0, 2.0, {"FS_GCS_ENABLE": 4, "FS_GCS_TIMEOUT": 5,
                                                                          "FS_PILOT_INPUT": 0, "FS_PILOT_TIMEOUT": 3})
     assert "no failsafe of the vehicle acts" in freeze_plan(2.0, 2.0, {"FS_GCS_ENABLE": 0, "FS_PILOT_INPUT": 0})
@@ -190,7 +196,8 @@ def test_a_stopped_murk_goes_silent_and_the_vehicles_failsafe_disarms_it(tmp_pat
         out, err = proc.communicate(timeout=120)
         obs.close()
     # the vehicle's own failsafe acted: FS_PILOT_INPUT 2 disarms FS_PILOT_TIMEOUT after the last sticks
-    assert obs.disarmed_at - stopped_t < 2.0 + NEUTRAL_WINDOW_S + FS_PILOT_TIMEOUT_S + 2.0, (stopped_t, obs.disarmed_at)
+    assert obs.disarmed_at - stopped_t < LEASE_S + NEUTRAL_WINDOW_S + FS_PILOT_TIMEOUT_S + 2.0, (stopped_t,
+                                                                                               obs.disarmed_at)
     assert runaway < RUNAWAY_M, (runaway, [(x.t, round(x.n, 2), round(x.e, 2), x.armed) for x in obs.samples
                                             if x.wall >= stopped][::10])
     # the task's sticks stopped with the lease; what went out after its expiry was neutral, then nothing
@@ -252,8 +259,8 @@ def test_the_freeze_plan_is_said_before_arming(tmp_path):
     proc = subprocess.run([MURK, "run", str(tmp_path / "m.yaml"), "--lockstep", "--log-dir", str(tmp_path / "logs"),
                            "--quiet"], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stdout + proc.stderr
-    assert ("if murk freezes: neutral at +2 s, silent at +3 s, disarm at +6 s (FS_PILOT_INPUT 2), disarm at +8 s "
-            "(FS_GCS_ENABLE 2)") in proc.stdout
+    assert ("if murk freezes: neutral at +1.25 s, silent at +2.25 s, disarm at +5.25 s (FS_PILOT_INPUT 2), "
+            "disarm at +7.25 s (FS_GCS_ENABLE 2)") in proc.stdout
     assert os.path.exists(glob.glob(str(tmp_path / "logs" / "*.mcap"))[0])
 
 

@@ -73,8 +73,10 @@ def connect(fake) -> Link:
 def test_hostile_duplicate_and_zero_time_messages(fake):
     link = connect(fake)
     try:
-        nan_att = mavlink.MAVLink_attitude_message(1000, float("nan"), 0, 0, 0, 0, 0)
+        nan_att = mavlink.MAVLink_attitude_message(1000, 0, 0, float("nan"), 0, 0, 0)  # yaw: murk's heading
         fake.send(nan_att)
+        unknown_roll = mavlink.MAVLink_attitude_message(1200, float("nan"), 0, 0.4, 0, 0, 0)  # roll: murk reads none
+        fake.send(unknown_roll)
         good = fake.send(mavlink.MAVLink_attitude_message(1500, 0.1, 0, 0.5, 0, 0, 0))
         fake.send(None, raw=good)  # an exact duplicate (same sequence number and payload)
         gps = mavlink.MAVLink_gps_input_message(0, 0, 8 | 16 | 32, 0, 0, 3, -353632610, 1491652300, -2.0, 1, 1, 0, 0, 0,
@@ -82,6 +84,7 @@ def test_hostile_duplicate_and_zero_time_messages(fake):
         fake.send(gps, comp=220)
         time.sleep(0.5)
         assert link.stats.hostile == 1 and link.stats.duplicates == 1
+        assert link.stats.unknown_values == 1  # NaN where the spec means "unknown": passed on, counted apart
         assert link.latest["ATTITUDE"].msg.yaw == pytest.approx(0.5)
         rec = link.latest["GPS_INPUT"]
         assert rec.msg.time_usec == 0 and rec.vehicle_time > 0  # stamped at receipt

@@ -1,7 +1,10 @@
 """ArduSub's GCS and pilot-input failsafes, their actions, and which sysid they follow (lockstep)."""
 
+from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from simclient import Client, SimProcess, truth_depth
+
+SUB_MODES = {name: number for number, name in mavutil.mode_mapping_sub.items()}  # ArduSub's, by name
 
 
 def armed(sim, **kw) -> Client:
@@ -92,7 +95,10 @@ def test_leak_failsafe_surfaces():
         c.set_param("SIM_LEAK", 1)
         c.run(15.0, manual=(0, 0, 500, 0))
         hb = c.latest("HEARTBEAT")
-        # a leak is not among ArduSub's any_failsafe_triggered(): the vehicle surfaces without reporting CRITICAL
-        assert hb.custom_mode == 9 and hb.system_status == mavlink.MAV_STATE_ACTIVE
+        # a leak is not among ArduSub's any_failsafe_triggered(): the vehicle surfaces without reporting CRITICAL;
+        # at the surface SURFACE hands over to ALT_HOLD by itself (SURFACE_COMPLETE)
+        modes = [s.msg.custom_mode for s in c.of_type("HEARTBEAT") if s.msg.get_srcComponent() == 1]
+        assert SUB_MODES["SURFACE"] in modes
+        assert hb.custom_mode == SUB_MODES["ALT_HOLD"] and hb.system_status == mavlink.MAV_STATE_ACTIVE
         assert truth_depth(c.latest("SIM_STATE")) < 0.3
         assert "Leak Detected" in texts(c)

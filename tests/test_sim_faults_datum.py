@@ -3,8 +3,11 @@
 import math
 
 import pytest
+from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from simclient import Client, SimProcess, truth_ne
+
+SUB_MODES = {name: number for number, name in mavutil.mode_mapping_sub.items()}  # ArduSub's, by name
 
 
 def test_one_way_loss_and_latency(client):
@@ -50,7 +53,10 @@ def test_battery_failsafe_surfaces():
         c.set_mode("ALT_HOLD")
         c.run(40.0, manual=(0, 0, 500, 0))
         hb = c.latest("HEARTBEAT")
-        assert hb.custom_mode == 9 and hb.system_status == mavlink.MAV_STATE_CRITICAL
+        modes = [s.msg.custom_mode for s in c.of_type("HEARTBEAT") if s.msg.get_srcComponent() == 1]
+        assert SUB_MODES["SURFACE"] in modes  # then ALT_HOLD at the surface, SURFACE_COMPLETE
+        assert hb.custom_mode in (SUB_MODES["SURFACE"], SUB_MODES["ALT_HOLD"])
+        assert hb.system_status == mavlink.MAV_STATE_CRITICAL
         assert any(s.msg.text.startswith("Battery 1 is low") for s in c.of_type("STATUSTEXT"))
         assert c.get_param("BATT_FS_LOW_ACT") == 3
 

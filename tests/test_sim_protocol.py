@@ -46,7 +46,7 @@ def test_arming_prearm_failure_force_and_disarm(client):
 
 def test_modes_and_guided_needs_position(client):
     ack = client.set_mode("ALT_HOLD")
-    assert ack.command == 11 and ack.result == mavlink.MAV_RESULT_ACCEPTED
+    assert ack.command == mavlink.MAV_CMD_DO_SET_MODE and ack.result == mavlink.MAV_RESULT_ACCEPTED
     client.step(20)
     assert client.latest("HEARTBEAT").custom_mode == 2
     refused = client.set_mode("GUIDED")  # at boot the DVL has not yet given the EKF a position

@@ -4,7 +4,9 @@ Heading: gyro integration corrected towards the compass. Depth and vertical spee
 the pressure sensor corrects (a complementary alpha-beta filter). Horizontal position: dead reckoning on the DVL's
 position deltas rotated by the estimated heading, so it drifts exactly as the DVL does; with SIM_AP_USBL = 1 each
 USBL fix also pulls it back by a scalar Kalman gain. A position exists once the DVL has delivered WARMUP_REPORTS
-locked reports, and is lost after LOCK_TIMEOUT s without one (GUIDED, AUTO and POSHOLD need it).
+locked reports and the vehicle time has reached `position_from` (SIM_POS_DELAY: ArduSub's EKF takes its time before
+it uses a position source), and is lost after LOCK_TIMEOUT s without a locked report (GUIDED, AUTO, CIRCLE and
+POSHOLD need it). `baro_depth` is the pressure sensor's last depth, which ArduSub's surface detector reads.
 
 The EKF's normalised velocity variance (what ArduSub's EKF failsafe compares with FS_EKF_THRESH) is modelled as the
 time since the last locked DVL report over LOCK_TIMEOUT: 0 while the DVL aids, 1 when the position is given up.
@@ -38,11 +40,14 @@ class ApEstimate:
         self.locked_reports = 0
         self.last_lock = -math.inf
         self.altitude: float | None = None  # m above the floor from the last locked DVL report
+        self.baro_depth = 0.0  # m, the pressure sensor's last reading
+        self.position_from = 0.0  # vehicle s before which the EKF has no position (SIM_POS_DELAY)
         self._heading_init = False
         self._depth_init = False
 
     def has_position(self, now: float) -> bool:
-        return self.locked_reports >= WARMUP_REPORTS and now - self.last_lock <= LOCK_TIMEOUT
+        return (now >= self.position_from - 1e-9 and self.locked_reports >= WARMUP_REPORTS
+                and now - self.last_lock <= LOCK_TIMEOUT)
 
     def velocity_variance(self, now: float) -> float:
         """Normalised velocity variance: 0 before velocity aiding has started and while the DVL aids."""
@@ -63,6 +68,7 @@ class ApEstimate:
 
     def depth(self, measured: float, accel_down: float, dt: float) -> None:
         """Pressure depth (m) fused with the accelerometer's vertical acceleration (m/s^2, down) that predicts it."""
+        self.baro_depth = measured
         if not self._depth_init:
             self.d, self._depth_init = measured, True
         self.vd += accel_down * dt

@@ -29,6 +29,9 @@ MODE_NAMES = dict(mavutil.mode_mapping_sub)  # ArduSub's custom_mode numbers, as
 MODE_NAMES.update({20: "MOTOR_DETECT", 21: "SURFTRAK"})  # ArduSub's modes pymavlink's table lacks (ArduSub/mode.h)
 MODES = {name: number for number, name in MODE_NAMES.items()}
 NEEDS_POSITION = {"AUTO", "GUIDED", "POSHOLD", "CIRCLE"}
+REQUIRES_GPS = {"AUTO", "GUIDED", "CIRCLE"}  # Mode::requires_GPS(): "Mode change failed: X requires position"
+# POSHOLD's init() refuses without a position ("Flight mode change failed POSHOLD"), AUTO's without one or a mission
+SURFACE_HYSTERESIS = 0.05  # m: once at the surface it stays so down to SURFACE_DEPTH + 5 cm (surface detector)
 SUPPORTED = {"STABILIZE", "ACRO", "ALT_HOLD", "AUTO", "GUIDED", "CIRCLE", "SURFACE", "POSHOLD", "MANUAL", "SURFTRAK"}
 DEPTH_MODES = {"ALT_HOLD", "AUTO", "GUIDED", "CIRCLE", "SURFACE", "POSHOLD", "SURFTRAK"}  # Z/XY control in SYS_STATUS
 GUIDED_VEL_TIMEOUT = 3.0  # s, ArduSub's GUIDED_VEL_TIMEOUT_MS
@@ -172,6 +175,7 @@ class Autopilot:
         self.leak = False
         self.battery_volts = 16.0
         self.battery_used_mah = 0.0
+        self.at_surface = False  # ArduSub's ap.at_surface (surface_bottom_detector.cpp)
         self.now = 0.0
 
     # ------------------------------------------------------------------ helpers
@@ -236,17 +240,23 @@ class Autopilot:
 
     # ------------------------------------------------------------------ modes
     def set_mode(self, number: int) -> tuple[bool, str | None]:
+        """ArduSub's Sub::set_mode: the mode it is in is accepted as it is; a mode that requires GPS needs a
+        position ("Mode change failed: X requires position"); a mode whose init() refuses says "Flight mode change
+        failed X" (POSHOLD without a position, AUTO without a mission: home and at least one item)."""
         name = MODE_NAMES.get(number)
+        if name is not None and name == self.mode:
+            return True, None
         if name is None or name not in SUPPORTED:
             text = f"Mode change failed: {name or number} not supported"
             self.say(text, SEV_WARNING)
             return False, text
-        if name in NEEDS_POSITION and not self.est.has_position(self.now):
+        has_position = self.est.has_position(self.now)
+        if name in REQUIRES_GPS and not has_position:
             text = f"Mode change failed: {name} requires position"
             self.say(text, SEV_WARNING)
             return False, text
-        if name == "AUTO" and not any(it.command in NAV_COMMANDS for it in self.mission[1:]):
-            text = "Mode change failed: AUTO requires a mission"
+        if (name == "POSHOLD" and not has_position) or (name == "AUTO" and len(self.mission) < 2):
+            text = f"Flight mode change failed {name}"
             self.say(text, SEV_WARNING)
             return False, text
         self._enter(name)
@@ -289,8 +299,21 @@ class Autopilot:
     def gcs_heartbeat(self, now: float) -> None:
         self.last_gcs_heartbeat = now
 
+    def pilot_gain(self) -> float:
+        """The joystick gain as ArduSub's init_joystick sets it from JS_GAIN_DEFAULT / _MIN / _MAX / _STEPS (no
+        gain buttons here, so it stays so): what MANUAL_CONTROL is scaled by and NAMED_VALUE_FLOAT PilotGain says."""
+        p = self.p
+        lo, hi, steps, default = p["JS_GAIN_MIN"], p["JS_GAIN_MAX"], int(p["JS_GAIN_STEPS"]), p["JS_GAIN_DEFAULT"]
+        if steps == 1 or lo - 0.01 < default < hi + 0.01:
+            gain = min(max(default, lo), hi)
+        else:  # the setting nearest the middle of MIN..MAX (integer division, as ArduSub's int16 arithmetic)
+            gain = lo + (steps // 2 - 1) * (hi - lo) / (steps - 1)
+        return min(max(gain, 0.1), 1.0)
+
     def manual_control(self, now: float, x: int, y: int, z: int, r: int) -> None:
-        gain = self.p["JS_GAIN_DEFAULT"]
+        """ArduSub's transform_manual_control_to_rc_override (JS_THR_GAIN 1): forward, lateral and yaw
+        1500 + 0.4 gain x, throttle 1500 + 0.8 gain (z - 500) (us; within 1100..1900 for any gain up to 1)."""
+        gain = self.pilot_gain()
         self.pilot = PilotInput(throttle=1500.0 + 0.8 * gain * (z - 500), yaw=1500.0 + 0.4 * gain * r,
                                 forward=1500.0 + 0.4 * gain * x, lateral=1500.0 + 0.4 * gain * y)
         self._pilot_input(now)
@@ -388,6 +411,20 @@ class Autopilot:
         self.fs.check(Inputs(now=now, armed=self.armed, gcs_sysid=int(self.p["MAV_GCS_SYSID"]),
                              last_gcs=self.last_gcs_heartbeat, last_pilot=self.last_pilot_input, leak=leak,
                              volts=volts, used_mah=used_mah, velocity_variance=self.est.velocity_variance(now)))
+
+    # ------------------------------------------------------------------ the surface (surface_bottom_detector.cpp)
+    def surface_check(self) -> None:
+        """ArduSub's surface detector, armed only, on the pressure sensor: at the surface once the altitude it reads
+        is above SURFACE_DEPTH (cm, negative below), and till it drops SURFACE_HYSTERESIS below that. SURFACE then
+        hands over to ALT_HOLD by itself (mode_surface.cpp, ModeReason SURFACE_COMPLETE), as ArduSub since 2016."""
+        if not self.armed:
+            self.at_surface = False
+            return
+        altitude = -self.est.baro_depth
+        threshold = self.p["SURFACE_DEPTH"] / 100.0
+        self.at_surface = altitude > (threshold - SURFACE_HYSTERESIS if self.at_surface else threshold)
+        if self.mode == "SURFACE" and self.at_surface:
+            self._enter("ALT_HOLD")
 
     # ------------------------------------------------------------------ the control step
     def update(self, now: float, dt: float) -> tuple[float, float, float, float]:

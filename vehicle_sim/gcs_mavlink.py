@@ -52,6 +52,7 @@ Z_IGNORE = mavlink.POSITION_TARGET_TYPEMASK_Z_IGNORE
 YAW_IGNORE = mavlink.POSITION_TARGET_TYPEMASK_YAW_IGNORE
 YAW_RATE_IGNORE = mavlink.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE
 SPEED_TYPE_AIRSPEED, SPEED_TYPE_GROUNDSPEED = 0, 1
+UINT8_MAX, UINT32_MAX = 2 ** 8 - 1, 2 ** 32 - 1  # MAV_CMD_DO_SET_MODE's base mode and custom mode, as ArduPilot casts
 STREAM_IDS = {mavlink.MAV_DATA_STREAM_EXTENDED_STATUS: "SR0_EXT_STAT", mavlink.MAV_DATA_STREAM_POSITION: "SR0_POSITION",
               mavlink.MAV_DATA_STREAM_RC_CHANNELS: "SR0_RC_CHAN", mavlink.MAV_DATA_STREAM_RAW_SENSORS: "SR0_RAW_SENS",
               mavlink.MAV_DATA_STREAM_EXTRA1: "SR0_EXTRA1", mavlink.MAV_DATA_STREAM_EXTRA2: "SR0_EXTRA2",
@@ -190,14 +191,22 @@ class GcsMavlink:
         self.ap.rc_override(self.v.time, chans)
 
     # ------------------------------------------------------------------ commands
+    def _set_mode_common(self, base_mode: int, custom_mode: int) -> int:
+        """GCS_MAVLINK::_set_mode_common, for SET_MODE and MAV_CMD_DO_SET_MODE: only a custom mode is taken
+        (ACCEPTED, or FAILED when the vehicle refuses the mode); without MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, DENIED."""
+        if not base_mode & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            return mavlink.MAV_RESULT_DENIED
+        ok, _ = self.ap.set_mode(custom_mode)
+        return mavlink.MAV_RESULT_ACCEPTED if ok else mavlink.MAV_RESULT_FAILED
+
     def _set_mode(self, msg) -> None:
+        """SET_MODE: ArduPilot no longer answers it (the COMMAND_ACK "of command 11" was removed as a wrong use of
+        the message); SIM_SET_MODE_ACK 1 sends it, as older firmware did."""
         if not self.for_us(msg.target_system):
             return
-        if not msg.base_mode & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
-            self.ack(msg, mavlink.MAVLINK_MSG_ID_SET_MODE, mavlink.MAV_RESULT_UNSUPPORTED)
-            return
-        ok, _ = self.ap.set_mode(int(msg.custom_mode))
-        self.ack(msg, mavlink.MAVLINK_MSG_ID_SET_MODE, mavlink.MAV_RESULT_ACCEPTED if ok else mavlink.MAV_RESULT_FAILED)
+        result = self._set_mode_common(int(msg.base_mode), int(msg.custom_mode))
+        if self.v.p["SIM_SET_MODE_ACK"]:
+            self.ack(msg, mavlink.MAVLINK_MSG_ID_SET_MODE, result)
 
     def _command_long(self, msg) -> None:
         if not self.for_us(msg.target_system) or msg.target_component not in (0, COMP_AUTOPILOT):
@@ -218,11 +227,10 @@ class GcsMavlink:
                 return R.MAV_RESULT_DENIED
             ok, _ = ap.arm(p[0] == 1.0, int(p[1]) == FORCE_ARM_MAGIC)
             return R.MAV_RESULT_ACCEPTED if ok else R.MAV_RESULT_FAILED
-        if cmd == R.MAV_CMD_DO_SET_MODE:
-            if not finite(p[0], p[1]):
+        if cmd == R.MAV_CMD_DO_SET_MODE:  # param1 the base mode (uint8), param2 the custom mode (uint32)
+            if not finite(p[0], p[1]) or not 0 <= p[0] <= UINT8_MAX or not 0 <= p[1] <= UINT32_MAX:
                 return R.MAV_RESULT_DENIED
-            ok, _ = ap.set_mode(int(p[1]))
-            return R.MAV_RESULT_ACCEPTED if ok else R.MAV_RESULT_FAILED
+            return self._set_mode_common(int(p[0]), int(p[1]))
         if cmd == R.MAV_CMD_MISSION_START:
             if p[0] != 0.0 or p[1] != 0.0:  # first/last item are not supported
                 return R.MAV_RESULT_DENIED
@@ -259,22 +267,27 @@ class GcsMavlink:
             self.reply(self.tm.autopilot_version())
             return R.MAV_RESULT_ACCEPTED
         if cmd == R.MAV_CMD_GET_HOME_POSITION:
+            if not self.v.origin_known:  # ArduPilot: no home yet
+                return R.MAV_RESULT_FAILED
             self.reply(self.tm.origin_messages()[1])
             return R.MAV_RESULT_ACCEPTED
         return R.MAV_RESULT_UNSUPPORTED
 
     def _request_message(self, msg_id: float) -> int:
+        """MAV_CMD_REQUEST_MESSAGE. As ArduPilot, a message the vehicle cannot send yet (the EKF origin, home,
+        LOCAL_POSITION_NED before there is an origin) is accepted and not sent."""
         mid = int(msg_id)
         if mid in MSG_NAMES:
-            self.reply(self.tm.builders[MSG_NAMES[mid]]())
+            out = self.tm.builders[MSG_NAMES[mid]]()
         elif mid == mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
-            self.reply(self.tm.autopilot_version())
-        elif mid == mavlink.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN:
-            self.reply(self.tm.origin_messages()[0])
-        elif mid == mavlink.MAVLINK_MSG_ID_HOME_POSITION:
-            self.reply(self.tm.origin_messages()[1])
+            out = self.tm.autopilot_version()
+        elif mid in (mavlink.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN, mavlink.MAVLINK_MSG_ID_HOME_POSITION):
+            datum = self.tm.origin_messages() if self.v.origin_known else [None, None]
+            out = datum[0] if mid == mavlink.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN else datum[1]
         else:
             return mavlink.MAV_RESULT_UNSUPPORTED
+        if out is not None:
+            self.reply(out)
         return mavlink.MAV_RESULT_ACCEPTED
 
     def location_depth(self, frame: int, alt: float) -> float | None:

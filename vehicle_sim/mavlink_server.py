@@ -118,7 +118,7 @@ class SimServer:
         self._delayed: list[tuple[float, int, bytes, object]] = []  # latency-injected frames and their link
         self._delayed_n = 0
         self._stopping = False  # set by stop(), also before serve_forever has begun
-        self._booted = False
+        self._origin_sent = False  # GPS_GLOBAL_ORIGIN and HOME_POSITION went out when the EKF got its origin
         self._announced = (vehicle.autopilot.mode, vehicle.autopilot.armed)
         if tcp is not None:
             ls = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
@@ -234,8 +234,8 @@ class SimServer:
         c = TcpClient(sock, addr)
         self.clients.append(c)
         self.sel.register(sock, selectors.EVENT_READ, ("tcp", c))
-        # a newcomer hears who we are and where the datum is straight away
-        for msg in (self.tm.heartbeat(), *self.tm.origin_messages()):
+        # a newcomer hears who we are and where the datum is straight away (once the EKF has one)
+        for msg in (self.tm.heartbeat(), *(self.tm.origin_messages() if self.v.origin_known else ())):
             c.out += self.enc.pack(msg)
         self._flush_client(c)
 
@@ -366,8 +366,8 @@ class SimServer:
 
     # ------------------------------------------------------------------ time
     def physics_step(self) -> None:
-        if not self._booted:
-            self._booted = True
+        if not self._origin_sent and self.v.origin_known:
+            self._origin_sent = True
             for msg in self.tm.origin_messages():
                 self.send(msg)
         out = self.v.step()

@@ -44,6 +44,11 @@ _SPECS: list[ParamSpec] = [
               "components and RADIO/RADIO_STATUS always pass; alias SYSID_ENFORCE); no other bit is modelled", 0, 1,
               True),
     ParamSpec("ARMING_CHECK", 1, "1: run pre-arm checks, 0: skip them", 0, 1, True),
+    ParamSpec("SIM_SET_MODE_ACK", 0, "1: answer a SET_MODE message with COMMAND_ACK (command 11), as older ArduPilot "
+              "did; 0: no answer, as ArduPilot since \"GCS_MAVLink: Remove wrong usage of COMMAND_ACK message\" "
+              "(MAV_CMD_DO_SET_MODE is acknowledged either way)", 0, 1, True),
+    ParamSpec("SIM_NAN_UNKNOWN", 1, "1: fields ArduPilot sends as NaN (unknown, by MAVLink's convention) are NaN, "
+              "as HOME_POSITION.q; 0: the old (1, 0, 0, 0)", 0, 1, True),
     ParamSpec("SIM_SPEEDUP", 1, "vehicle time / wall time (read-only; set with --speedup)", 0, 1e6),
     # --- failsafes (ArduSub names and defaults) --------------------------------------------------------------
     ParamSpec("FS_GCS_ENABLE", 2, "GCS heartbeat loss: 0 off, 1 warn, 2 disarm, 3 depth hold, 4 surface", 0, 4, True),
@@ -99,6 +104,12 @@ _SPECS: list[ParamSpec] = [
     ParamSpec("CIRCLE_RADIUS", 1000, "CIRCLE mode radius, cm", 0, 20000),
     ParamSpec("CIRCLE_RATE", 20, "CIRCLE mode turn rate, deg/s (limited by WP_SPD along the circle)", -90, 90),
     ParamSpec("MOT_THST_HOVER", 0.5, "accepted and ignored, as ArduSub ignores it", 0.0, 1.0),
+    ParamSpec("SIM_POS_DELAY", 0, "vehicle s after boot before the EKF has a position and an origin (ArduSub SITL "
+              "takes ~41 s for \"EKF3 IMU0 is using GPS\"): till then GUIDED / AUTO / CIRCLE / POSHOLD are refused, "
+              "no LOCAL_POSITION_NED nor GPS_GLOBAL_ORIGIN is sent (SET_GPS_GLOBAL_ORIGIN sets an origin, not a "
+              "position); 0: a position once the DVL has bottom lock", 0, 1e9),
+    ParamSpec("SURFACE_DEPTH", -10, "depth the pressure sensor reads at the surface, cm (negative: below): above it "
+              "the vehicle is at the surface and SURFACE hands over to ALT_HOLD (ArduSub)", -100, 0),
     ParamSpec("SIM_AP_USBL", 0, "autopilot estimate: 0 DVL dead reckoning (EK3 ExtNav), 1 also fuse USBL fixes",
               0, 1, True),
     # --- environment and vehicle -----------------------------------------------------------------------------

@@ -4,6 +4,10 @@ Streams run on vehicle time at the SR0_* rates (ArduSub defaults) unless MAV_CMD
 one message. Sensor messages go out as the sensors produce them: VISION_POSITION_DELTA and DISTANCE_SENSOR per DVL
 report (component 197, as the BlueOS DVL extension), GPS_INPUT per USBL fix (component 220, as BlueOS UGPS).
 Ground truth goes out as ArduPilot SITL sends it: SIMSTATE (164) and SIM_STATE (108) at SIM_TRUTH_RATE.
+LOCAL_POSITION_NED, GPS_GLOBAL_ORIGIN and HOME_POSITION wait for the EKF's origin (Vehicle.origin_known), as
+ArduPilot's; HOME_POSITION's q is NaN, "unknown" by MAVLink's convention, as ArduPilot sends it (SIM_NAN_UNKNOWN).
+ArduSub's NAMED_VALUE_FLOATs (GCS_MAVLINK_Sub::send_info: PilotGain, InputHold, RollPitch) go out in the
+extended-status stream (SR0_EXT_STAT), as MSG_NAMED_FLOAT does in ArduSub.
 
 NAV_CONTROLLER_OUTPUT carries what ArduSub's send_nav_controller_output() does: nav_roll / nav_pitch the attitude
 target (level here), nav_bearing the heading target, target_bearing and wp_dist the bearing (deg) and distance (m)
@@ -39,6 +43,8 @@ STREAM_RATE_PARAM = {
     "SIMSTATE": "SIM_TRUTH_RATE", "SIM_STATE": "SIM_TRUTH_RATE",
 }
 HEARTBEAT_HZ = 1.0
+INFO_RATE_PARAM = "SR0_EXT_STAT"  # ArduSub streams MSG_NAMED_FLOAT (its send_info) with STREAM_EXTENDED_STATUS
+UNKNOWN = float("nan")  # a float field whose value is unknown (MAVLink's convention; ArduPilot's NaN)
 GPS_FRESH_S = 5.0  # a USBL fix older than this: GPS_RAW_INT reports no fix and the GPS is unhealthy
 I16, U16, I32 = (-32768, 32767), (0, 65535), (-2 ** 31, 2 ** 31 - 1)
 MSG_IDS = {name: getattr(mavlink, f"MAVLINK_MSG_ID_{name}") for name in (*STREAM_RATE_PARAM, "HEARTBEAT")}
@@ -85,6 +91,7 @@ class Telemetry:
         self.boot_unix = time.time() if boot_unix is None else boot_unix
         self.interval_override: dict[int, float | None] = {}  # msg id -> s, or None for stopped
         self.next_due: dict[str, float] = {name: 0.0 for name in MSG_IDS}
+        self.next_info_due = 0.0  # ArduSub's NAMED_VALUE_FLOATs: not a message one can set an interval for
         self.builders: dict[str, Callable[[], mavlink.MAVLink_message]] = {
             "HEARTBEAT": self.heartbeat, "SYS_STATUS": self.sys_status, "GPS_RAW_INT": self.gps_raw_int,
             "MISSION_CURRENT": self.mission_current, "RC_CHANNELS": self.rc_channels,
@@ -125,9 +132,19 @@ class Telemetry:
             if iv is None:
                 self.next_due[name] = now + 1.0
                 continue
-            out.append(self.builders[name]())
+            msg = self.builders[name]()
+            if msg is not None:  # None: nothing to say yet (LOCAL_POSITION_NED before the EKF has an origin)
+                out.append(msg)
             nxt = t_due + iv
             self.next_due[name] = nxt if nxt > now - DT else now + iv
+        if now + 1e-9 >= self.next_info_due:
+            hz = self.v.p[INFO_RATE_PARAM]
+            if hz > 0:
+                out += self.named_floats()
+                nxt = self.next_info_due + 1.0 / hz
+                self.next_info_due = nxt if nxt > now - DT else now + 1.0 / hz
+            else:
+                self.next_info_due = now + 1.0
         return out
 
     # ------------------------------------------------------------------ helpers
@@ -257,6 +274,8 @@ class Telemetry:
                                                            sat(est.ve * 100, I16), sat(est.vd * 100, I16), hdg)
 
     def local_position_ned(self):
+        if not self.v.origin_known:  # ArduPilot's send_local_position: no origin, no relative position
+            return None
         est = self.v.estimate
         return mavlink.MAVLink_local_position_ned_message(self.boot_ms, est.n, est.e, est.d, est.vn, est.ve, est.vd)
 
@@ -329,12 +348,21 @@ class Telemetry:
     def item_reached(self, seq: int):
         return mavlink.MAVLink_mission_item_reached_message(seq)
 
+    def named_floats(self) -> list[mavlink.MAVLink_message]:
+        """ArduSub's send_info, as far as this vehicle has the state: the pilot gain the sticks are scaled by, no
+        input hold, sticks drive forward / lateral (not roll / pitch)."""
+        values = {"PilotGain": self.v.autopilot.pilot_gain(), "InputHold": 0.0, "RollPitch": 0.0}
+        return [mavlink.MAVLink_named_value_float_message(self.boot_ms, name.encode(), value)
+                for name, value in values.items()]
+
     def origin_messages(self) -> list[mavlink.MAVLink_message]:
+        """GPS_GLOBAL_ORIGIN and HOME_POSITION (home is the origin at the surface: its vector from the origin 0);
+        the caller sends them only once the EKF has an origin."""
         o = self.v.origin
         (lat, lon), alt = latlon_e7(o.lat, o.lon), sat(round(o.alt * 1000), I32)
+        q = [UNKNOWN] * 4 if self.v.p["SIM_NAN_UNKNOWN"] else [1.0, 0.0, 0.0, 0.0]
         return [mavlink.MAVLink_gps_global_origin_message(lat, lon, alt, self.t_usec),
-                mavlink.MAVLink_home_position_message(lat, lon, alt, 0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0],
-                                                      0.0, 0.0, 0.0, self.t_usec)]
+                mavlink.MAVLink_home_position_message(lat, lon, alt, 0.0, 0.0, 0.0, q, 0.0, 0.0, 0.0, self.t_usec)]
 
     def autopilot_version(self):
         caps = (mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT

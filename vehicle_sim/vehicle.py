@@ -60,6 +60,9 @@ class Vehicle:
         self.battery = Battery(params["SIM_BATT_VOLTAGE"], params["SIM_BATT_CAP_AH"])
         self.estimate = ApEstimate()
         self.estimate.n, self.estimate.e = start[0], start[1]  # it powered up knowing where it was (a surface fix)
+        self.estimate.position_from = params["SIM_POS_DELAY"]
+        self.origin_set = False  # a ground station set the EKF origin (SET_GPS_GLOBAL_ORIGIN)
+        self._origin_known = params["SIM_POS_DELAY"] <= 0
         self.autopilot = Autopilot(params, self.estimate, self.origin)
         self.faults = Faults(params)
         self.ticks = 0  # physics steps since boot
@@ -78,6 +81,15 @@ class Vehicle:
     def time(self) -> float:
         """Vehicle seconds since boot."""
         return self.ticks * DT
+
+    @property
+    def origin_known(self) -> bool:
+        """The EKF has an origin: from SIM_POS_DELAY s after boot on (at once by default), or once a ground station
+        set one; it stays, as ArduPilot's EKF origin does. Till then no GPS_GLOBAL_ORIGIN, HOME_POSITION nor
+        LOCAL_POSITION_NED goes out."""
+        if not self._origin_known and (self.origin_set or self.time >= self.p["SIM_POS_DELAY"] - 1e-9):
+            self._origin_known = True
+        return self._origin_known
 
     @property
     def beacon(self) -> tuple[float, float, float]:
@@ -110,6 +122,8 @@ class Vehicle:
             self.autopilot.leak = bool(p[name])  # the leak detector is read at once, as a GPIO pin is
         elif name == "SIM_BATT_VOLTAGE":
             self.battery.full_volts = p[name]
+        elif name == "SIM_POS_DELAY":
+            self.estimate.position_from = p[name]
         self.faults.param_changed(name, self.time)
 
     def shift_origin(self, lat: float, lon: float, alt: float) -> None:
@@ -119,6 +133,7 @@ class Vehicle:
         s.n, s.e = s.n - dn, s.e - de
         self.estimate.shift(-dn, -de)
         self.origin.lat, self.origin.lon, self.origin.alt = lat, lon, alt
+        self.origin_set = True
 
     def step(self) -> StepOutput:
         p, s, ap = self.p, self.body.state, self.autopilot
@@ -129,7 +144,9 @@ class Vehicle:
         self.estimate.attitude(self.compass, self.imu.gyro_z(s.r), DT)
         self.pressure_hpa = self.depth_sensor.pressure_hpa(s.d, p["SIM_BARO_RND"])
         self.estimate.depth(depth_from_pressure(self.pressure_hpa), self.imu.accel_down(s.az), DT)
-        # autopilot -> mixer -> thrusters -> rigid body
+        # autopilot -> mixer -> thrusters -> rigid body; the flight mode's own hand-overs (ArduSub's fast loop)
+        # come before the failsafes (its scheduled tasks), so a mode a failsafe sets is announced before it is left
+        ap.surface_check()
         ap.check_failsafes(now, bool(p["SIM_LEAK"]), self.battery.volts, self.battery.used_ah * 1000.0)
         demands = ap.update(now, DT)
         self.demands = demands

@@ -96,6 +96,26 @@ class Observer:
         s0 = after[0]
         return max(math.hypot(s.n - s0.n, s.e - s0.e) for s in after)
 
+    def travelled_since_vehicle(self, t: float) -> float:
+        """As travelled_since, from where the vehicle was at its own time `t` (s, time_boot_ms)."""
+        after = [s for s in self.samples if s.t >= t]
+        if not after:
+            return 0.0
+        s0 = after[0]
+        return max(math.hypot(s.n - s0.n, s.e - s0.e) for s in after)
+
+    def speed_before(self, wall: float, span_s: float = 1.0) -> float | None:
+        """The horizontal ground speed (m per vehicle s, from ground truth) over the last `span_s` vehicle s of
+        samples read before wall time `wall`; None when fewer than two samples span it."""
+        before = [s for s in self.samples if s.wall < wall]
+        if len(before) < 2:
+            return None
+        last = before[-1]
+        first = next((s for s in before if s.t >= last.t - span_s), before[0])
+        if last.t <= first.t:
+            return None
+        return math.hypot(last.n - first.n, last.e - first.e) / (last.t - first.t)
+
     def close(self) -> None:
         self.sock.close()
 

@@ -60,6 +60,9 @@ WP_SPEED_PARAMS = (("WPNAV_SPEED", 0.01), ("WP_SPD", 1.0))  # the vehicle's wayp
 NEUTRAL_AXES = NEUTRAL_STICKS  # x, y, z, r
 AXIS_RANGES = ((-1000, 1000), (-1000, 1000), (0, 1000), (-1000, 1000))
 SURFACED_DEPTH = 0.3  # m
+GROUND_PRESSURE_PARAM = "BARO2_GND_PRESS"  # Pa: the ground pressure of baro instance 2, SCALED_PRESSURE2's (Bar30)
+PA_PER_HPA = 100.0
+MAX_DEPTH_OFFSET_M = 5.0  # the autopilot's depth and murk's (both from the pressure sensor) may differ by this much
 SURFACE_COMPLETE_MODE = "ALT_HOLD"  # ArduSub's SURFACE hands over to it at the surface (mode_surface.cpp)
 KILLED = "killed"  # stop_requested after a second signal: the finish skips its waits
 LINK_SILENT_S = 3.0
@@ -491,6 +494,9 @@ class Executor:
         link = self.link
         if cmd.position is not None:
             off = self.drift_offset(obs)
+            if abs(off[2]) > MAX_DEPTH_OFFSET_M:  # both depths come from the pressure sensor: one of them is wrong
+                raise TaskFailed(f"the autopilot's depth and murk's differ by {off[2]:.1f} m (more than "
+                                 f"{MAX_DEPTH_OFFSET_M:g} m): a GUIDED target shifted by it would be no target")
             n, e, d = (cmd.position[i] + off[i] for i in range(3))
             mask = GUIDED_POS_YAW_MASK if cmd.yaw is not None else GUIDED_POS_MASK
             msg = mavlink.MAVLink_set_position_target_local_ned_message(
@@ -549,6 +555,7 @@ class Executor:
             if abs(got - value) > 1e-4 * max(1.0, abs(value)):
                 raise PreflightError(f"{self.m.path}: params.{name}: the vehicle kept {got:g}, not {value:g}")
         self._check_failsafes()
+        spec_grav = self._vehicle_surface()
         try:  # a nudge only: the vehicle also sends its origin at boot, and the loop below waits for it
             link.command(mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN)
         except LinkError as exc:
@@ -570,7 +577,7 @@ class Executor:
             if obs.t - start > PREFLIGHT_TIMEOUT_S:
                 raise PreflightError(f"{self.m.path}: preflight: after {PREFLIGHT_TIMEOUT_S:g} s still "
                                      f"{'; '.join(missing)}")
-        self._depth_reference()
+        self._depth_reference(spec_grav)
         n, e = float(obs.position[0]), float(obs.position[1])
         if not self.m.safety.geofence.contains(n, e):
             raise PreflightError(f"{self.m.path}: safety.geofence: the vehicle is outside it at "
@@ -609,13 +616,25 @@ class Executor:
                            f"{self.estimator.cfg.converged_std:g} m: no USBL fixes?)")
         return missing
 
-    def _depth_reference(self) -> None:
-        """Depth from the surface pressure read here, before the dive (the vehicle floats at the surface while it
-        is disarmed), in water of the vehicle's BARO_SPEC_GRAV: the standard atmosphere is off by the weather."""
+    def _vehicle_surface(self) -> float | None:
+        """The vehicle's own depth reference, read before the wait for its position: the ground pressure it
+        calibrated at boot for the sensor SCALED_PRESSURE2 carries (BARO2_GND_PRESS, Pa) and BARO_SPEC_GRAV, so that
+        murk's depth is the autopilot's; returns the specific gravity (None where the vehicle has none)."""
         spec_grav = self.link.get_param("BARO_SPEC_GRAV")
+        ground_pa = self.link.get_param(GROUND_PRESSURE_PARAM)
+        if ground_pa is not None and math.isfinite(ground_pa) and ground_pa != 0.0:
+            self.feed.set_surface(ground_pa / PA_PER_HPA, spec_grav)
+        return spec_grav
+
+    def _depth_reference(self, spec_grav: float | None) -> None:
+        """The depth reference, said: the vehicle's own, or else the surface pressure murk read before the dive
+        (the vehicle floats at the surface while it is disarmed); the standard atmosphere is off by the weather."""
         surface = self.feed.calibrate_surface(spec_grav)
-        self.event("depth_reference", surface_hpa=surface, specific_gravity=spec_grav,
-                   hpa_per_m=self.feed.hpa_per_m)
+        self.event("depth_reference", surface_hpa=surface, specific_gravity=spec_grav, hpa_per_m=self.feed.hpa_per_m)
+        if surface is not None and not self.feed.surface_plausible:
+            self.rec.log(self.link.clock.now(), "warning", f"the vehicle's pressure sensor reads {surface:.0f} hPa at "
+                         "the surface, no atmosphere's (ArduSub SITL homed above sea level does): depth is taken "
+                         "relative to it", "executor")
 
     def _check_failsafes(self) -> None:
         """Read (never write) the vehicle's GCS and pilot-input failsafes and log them. Should murk die, they are
@@ -675,6 +694,10 @@ class Executor:
             except LinkError as exc:
                 raise NeverConnected(str(exc)) from None
             self._t0 = self.link.clock.now()
+            if self.link.stats.bad_data:
+                self.rec.log(self._t0, "info", f"{self.link.stats.bad_data} pieces of the stream before the vehicle's "
+                             "first heartbeat were no MAVLink (ArduPilot SITL prints its boot text on SERIAL0): "
+                             "counted as bad_data", "link")
             self._take_lease()
             child = self.link.keepalive_process
             self.event("connected", mode=self.link.mode, vehicle=describe(hb),

@@ -2,9 +2,11 @@
 
 The frame's origin is the vehicle's EKF origin (GPS_GLOBAL_ORIGIN, or HOME_POSITION); lat/lon become NED by the
 same flat-earth mapping the vehicle uses. DVL: VISION_POSITION_DELTA (confidence >= 50). Heading: ATTITUDE yaw.
-Depth: SCALED_PRESSURE2 against the surface pressure measured before the dive (`calibrate_surface`: the median
-of the last SURFACE_SAMPLES readings; until then the standard atmosphere), in water of the vehicle's
-BARO_SPEC_GRAV (1.0 fresh, ~1.024 sea): the weather moves the surface pressure by 0.2-0.3 m of water.
+Depth: SCALED_PRESSURE2 against the vehicle's surface pressure, in water of its BARO_SPEC_GRAV (1.0 fresh,
+~1.024 sea): the ground pressure the vehicle calibrated at boot (BARO2_GND_PRESS, `set_surface`), so murk's depth
+is the autopilot's; where the vehicle has none, the median of the first SURFACE_SAMPLES readings (the vehicle floats
+at the surface while murk connects). Until either, no depth reaches the filter. The weather moves the surface
+pressure by 0.2-0.3 m of water, and ArduSub SITL homed above sea level reads a negative pressure at its surface.
 USBL: GPS_INPUT with fix_type >= 3 (time_usec = 0 means "unknown": the
 filter infers the latency). Fallback: LOCAL_POSITION_NED when the vehicle sends neither DVL nor USBL messages.
 """
@@ -21,8 +23,8 @@ from .estimator import Estimator
 from .geodesy import Origin
 
 ATM_HPA, HPA_PER_M = 1013.25, 1000.0 * 9.80665 / 100.0  # standard atmosphere; hPa per m of fresh water
-SURFACE_SAMPLES = 20  # pressure readings (10 s at ArduSub's default 2 Hz) the surface reference is the median of
-MAX_SURFACE_OFFSET_HPA = 200.0  # hPa from the standard atmosphere (~2 km of altitude): beyond it, no surface
+SURFACE_SAMPLES = 10  # pressure readings (2-5 s at 2-5 Hz) the surface reference is the median of
+PLAUSIBLE_SURFACE_HPA = (500.0, 1100.0)  # a surface pressure outside these is no atmosphere: said, still used
 FALLBACK_AFTER_S = 5.0
 DVL_MIN_CONFIDENCE = 50  # VISION_POSITION_DELTA confidence (percent) below which a report is not used
 # what a measurement can be and still be true; anything beyond is refused (counted), never fed to the filter
@@ -42,7 +44,8 @@ class NavFeed:
         self.last_aiding = -math.inf  # last DVL or USBL message
         self.refused = 0  # measurements that cannot be true (a 1e30 m/s DVL delta, a fix 16,000 km away)
         self.origins_refused = 0
-        self.surface_hpa = ATM_HPA  # the pressure at which the depth is 0
+        self.surface_hpa = ATM_HPA  # the pressure at which the depth is 0 (the standard atmosphere until measured)
+        self.surface_measured = False
         self.hpa_per_m = HPA_PER_M  # in water of the vehicle's specific gravity
         self._pressures: deque[float] = deque(maxlen=SURFACE_SAMPLES)
         self._handlers = {"GPS_GLOBAL_ORIGIN": self._origin, "HOME_POSITION": self._origin,
@@ -79,23 +82,38 @@ class NavFeed:
         self.est.heading(t, msg.yaw)
         return "heading"
 
-    def calibrate_surface(self, specific_gravity: float | None) -> float | None:
-        """The surface reference from the pressures read so far (the vehicle at the surface, before the dive),
-        and the water's density; returns the reference (hPa), or None when there is none to take."""
+    def set_surface(self, hpa: float, specific_gravity: float | None) -> None:
+        """The vehicle's own surface reference (its calibrated ground pressure, hPa) and the water's density."""
+        self._density(specific_gravity)
+        self.surface_hpa, self.surface_measured = hpa, True
+
+    def _density(self, specific_gravity: float | None) -> None:
         if specific_gravity is not None and math.isfinite(specific_gravity) and 0.5 < specific_gravity < 2.0:
             self.hpa_per_m = HPA_PER_M * specific_gravity
-        if not self._pressures:
-            return None
-        surface = statistics.median(self._pressures)
-        if abs(surface - ATM_HPA) > MAX_SURFACE_OFFSET_HPA:
-            self.refused += 1
-            return None
-        self.surface_hpa = surface
-        return surface
+
+    def calibrate_surface(self, specific_gravity: float | None) -> float | None:
+        """The surface reference from the pressures read so far (the vehicle at the surface, before the dive),
+        unless one is set already, and the water's density; returns the reference (hPa), or None when there is
+        none to take."""
+        self._density(specific_gravity)
+        if not self.surface_measured and self._pressures:
+            self.surface_hpa = statistics.median(self._pressures)
+            self.surface_measured = True
+        return self.surface_hpa if self.surface_measured else None
+
+    @property
+    def surface_plausible(self) -> bool:
+        """Whether the surface reference is an atmosphere's (ArduSub SITL homed above sea level reads a negative
+        pressure at its surface: depth relative to it is still right, as the vehicle's own is)."""
+        return PLAUSIBLE_SURFACE_HPA[0] <= self.surface_hpa <= PLAUSIBLE_SURFACE_HPA[1]
 
     def _depth(self, msg, t: float) -> str | None:
-        if math.isfinite(msg.press_abs):
-            self._pressures.append(msg.press_abs)
+        if not self.surface_measured:
+            if math.isfinite(msg.press_abs):
+                self._pressures.append(msg.press_abs)
+            if len(self._pressures) < SURFACE_SAMPLES:
+                return None
+            self.calibrate_surface(None)
         depth = (msg.press_abs - self.surface_hpa) / self.hpa_per_m
         if abs(depth) > MAX_DEPTH:
             return self._refuse()

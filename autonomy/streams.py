@@ -18,7 +18,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 # message -> Hz murk asks for, and why
 NEEDED: dict[str, float] = {
     "ATTITUDE": 10.0,  # the filter's heading
-    "SCALED_PRESSURE2": 5.0,  # the filter's depth (Bar30)
+    "SCALED_PRESSURE2": 2.0,  # the filter's depth (Bar30; its noise model is for ArduSub's default rate)
     "LOCAL_POSITION_NED": 5.0,  # the autopilot's estimate: the GUIDED drift offset, the filter's fallback
     "SYSTEM_TIME": 1.0,  # the vehicle clock's reboot check
     "SYS_STATUS": 1.0,  # the battery

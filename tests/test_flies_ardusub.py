@@ -56,9 +56,9 @@ def test_a_mission_changes_modes_by_do_set_mode_and_surface_complete_ends_it(tmp
     fin = _finished(topics)
     assert fin["link_hostile"] == 0 and fin["link_unknown_values"] > 0  # HOME_POSITION.q: NaN, "unknown"
     streams = [d["detail"] for _, d in topics["/mission/events"] if d["event"] == "streams"][0]
-    assert streams["SCALED_PRESSURE2"] == {"hz": 5.0, "result": "MAV_RESULT_ACCEPTED"}
+    assert streams["SCALED_PRESSURE2"] == {"hz": 2.0, "result": "MAV_RESULT_ACCEPTED"}
     ref = [d["detail"] for _, d in topics["/mission/events"] if d["event"] == "depth_reference"][0]
-    assert abs(ref["surface_hpa"] - 1013.25) < 1.0
+    assert ref["surface_hpa"] == 1013.25  # the ground pressure the vehicle calibrated (BARO2_GND_PRESS)
 
 
 def test_a_vehicle_that_never_gets_a_position_is_waited_for_then_refused_with_what_is_missing(tmp_path):
@@ -122,3 +122,21 @@ def test_a_pilots_gain_change_is_compensated_in_murks_sticks(tmp_path):
     assert gains[0]["gain"] == 0.5 and any(g.get("compensation") == 2.0 for g in gains), gains
     xs = [d["x"] for _, d in topics["/mavlink/255/191/MANUAL_CONTROL"]]
     assert 300 in xs and 600 in xs  # the task's 300 at gain 0.5, then 600 at gain 0.25
+
+
+def test_depth_is_taken_against_the_surface_pressure_measured_before_the_dive():
+    """ArduSub SITL homed at 372 m reads -36,276 hPa at its surface: the first readings are the surface, no depth
+    reaches the filter before them, and a reading 98.07 hPa higher is 1 m down (BARO_SPEC_GRAV 1)."""
+    from autonomy.estimator import Estimator, EstimatorConfig
+    from autonomy.nav_feed import SURFACE_SAMPLES, NavFeed
+
+    feed = NavFeed(Estimator(EstimatorConfig()))
+    surface = -36276.4
+    fed = [feed.feed(mavlink.MAVLink_scaled_pressure2_message(100 * i, surface, 0.0, 1600), 0.1 * i)
+           for i in range(SURFACE_SAMPLES + 1)]
+    assert fed[:SURFACE_SAMPLES - 1] == [None] * (SURFACE_SAMPLES - 1) and fed[-1] == "depth"
+    assert feed.calibrate_surface(1.0) == surface and not feed.surface_plausible
+    assert feed.feed(mavlink.MAVLink_scaled_pressure2_message(5000, surface + 98.0665, 0.0, 1600), 5.0) == "depth"
+    for k in range(20):
+        feed.feed(mavlink.MAVLink_scaled_pressure2_message(5100 + 100 * k, surface + 98.0665, 0.0, 1600), 5.1 + 0.1 * k)
+    assert abs(feed.est.estimate(7.1).x[2] - 1.0) < 0.05

@@ -16,10 +16,11 @@ import threading
 import time
 
 import pytest
-from harness import MURK
+from harness import MURK, murk_run
 from logread import events, read_all
+from mavhub import MavHub
 from observer import Observer, RecordingProxy
-from simclient import SimProcess
+from simclient import Client, SimProcess
 
 from autonomy.estimator import Estimator
 from autonomy.lease import NEUTRAL_WINDOW_S, KeepaliveState, Lease, LeaseGuard, LeaseTerms, freeze_plan
@@ -283,3 +284,35 @@ def test_a_completed_mission_says_when_its_filter_ended_refusing_every_fix(tmp_p
     assert res.code == 0, said
     assert res.outcome.startswith("completed, but the filter gated the last"), res.outcome
     assert "estimate_doubtful" in events(read_all(res.log))
+
+
+def test_preflight_warns_when_another_station_would_keep_the_failsafes_quiet(tmp_path):
+    """QGroundControl (255/190) on the same router as murk, and murk relaying a ground station's commands: either
+    would keep sending as the vehicle's GCS sysid should murk freeze, and preflight says so."""
+    (tmp_path / "m.yaml").write_text("name: shared\nsafety: {max_duration: 60}\ntasks:\n"
+                                     "  - {kind: hold, duration: 2}\n")
+    stop = threading.Event()
+    with SimProcess(seed=2) as sim:
+        hub = MavHub(sim.port)
+        qgc = Client(hub.port, sysid=255, compid=190)
+
+        def heartbeats() -> None:
+            while not stop.wait(0.05):
+                qgc.heartbeat()
+
+        beat = threading.Thread(target=heartbeats, daemon=True)
+        beat.start()
+        try:
+            shared, _ = murk_run(tmp_path / "m.yaml", tmp_path / "logs", "--connect", f"tcp:127.0.0.1:{hub.port}",
+                                 "--lockstep", "--yes", timeout=300)
+        finally:
+            stop.set()
+            beat.join(5)
+            qgc.close()
+            hub.close()
+    assert shared.returncode == 0, shared.stdout + shared.stderr
+    assert "warning: another station as sysid 255 is on the link (255/190" in shared.stdout
+    relay, _ = murk_run(tmp_path / "m.yaml", tmp_path / "relay", "--lockstep", "--gcs-udp", "127.0.0.1:14999",
+                        "--gcs-udp-commands", timeout=300)
+    assert relay.returncode == 0, relay.stdout + relay.stderr
+    assert "--gcs-udp-commands relays a ground station's frames to the vehicle" in relay.stdout

@@ -87,6 +87,10 @@ _SPECS: list[ParamSpec] = [
               "commands, ~700 on a Pixhawk); a longer upload is refused with MAV_MISSION_NO_SPACE", 1, 65535, True),
     # --- pilot input and navigation (ArduSub names) ----------------------------------------------------------
     ParamSpec("JS_GAIN_DEFAULT", 0.5, "joystick gain at boot", 0.1, 1.0),
+    ParamSpec("BARO_SPEC_GRAV", 1.0, "specific gravity of the water the autopilot converts pressure to depth in "
+              "(1.0 fresh, 1.024 sea); the simulated water is fresh", 0.98, 1.05),
+    ParamSpec("BARO2_GND_PRESS", 101325.0, "ground pressure of the depth sensor (SCALED_PRESSURE2) the autopilot "
+              "calibrated at boot, Pa; the simulated surface is at 101325", 50000.0, 120000.0),
     ParamSpec("JS_GAIN_MIN", 0.25, "lowest joystick gain", 0.1, 1.0),
     ParamSpec("JS_GAIN_MAX", 1.0, "highest joystick gain", 0.1, 1.0),
     ParamSpec("JS_GAIN_STEPS", 4, "joystick gain steps", 1, 10, True),

@@ -143,7 +143,8 @@ class Vehicle:
         self.compass = self.imu.compass(s.psi, p["SIM_HDG_RND"])
         self.estimate.attitude(self.compass, self.imu.gyro_z(s.r), DT)
         self.pressure_hpa = self.depth_sensor.pressure_hpa(s.d, p["SIM_BARO_RND"])
-        self.estimate.depth(depth_from_pressure(self.pressure_hpa), self.imu.accel_down(s.az), DT)
+        depth = depth_from_pressure(self.pressure_hpa, self.p["BARO_SPEC_GRAV"], self.p["BARO2_GND_PRESS"] / 100.0)
+        self.estimate.depth(depth, self.imu.accel_down(s.az), DT)
         # autopilot -> mixer -> thrusters -> rigid body; the flight mode's own hand-overs (ArduSub's fast loop)
         # come before the failsafes (its scheduled tasks), so a mode a failsafe sets is announced before it is left
         ap.surface_check()

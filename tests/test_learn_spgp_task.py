@@ -9,6 +9,7 @@ import os
 import subprocess
 
 import numpy as np
+import pytest
 import yaml
 from harness import MISSIONS, MURK, fly_mission, murk, murk_run
 from intervals import wilson
@@ -186,3 +187,14 @@ def test_the_rings_experiment_refuses_bad_options_with_one_line(tmp_path, capsys
             rings.main(["--out", str(tmp_path), *argv])
         assert said in str(stop.value) and "\n" not in str(stop.value)
     assert not list(tmp_path.glob("trials/*.json"))  # nothing flew
+
+
+@pytest.mark.slow
+def test_sixty_demonstrated_transitions_and_thirty_pseudo_inputs_take_the_first_m_fallback(tmp_path):
+    """C(60, 30) is about 1.2e17 subsets: the demonstration layout counts them before listing any (it once built the
+    list, and the mission hung), and takes the documented first-m fallback: Z on the first 30 demonstrated inputs."""
+    text = shipped_rings("many", demonstrate=60, pseudo_inputs=30, pseudo_input_layout="demonstration", episodes=1,
+                         max_steps=1, evaluate=0, fit=False)
+    topics = fly_mission(tmp_path, "many", text, "--lockstep", timeout=300)
+    seated = [d for _, d in topics.get("/learning/learn_spgp/model", []) if d.get("seated_on_demonstration")]
+    assert seated and len(seated[0]["Z"]) == 30

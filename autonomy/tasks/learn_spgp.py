@@ -224,8 +224,7 @@ class LearnSPGP(Task):
         if L.t == 0:
             return
         X = L.X[:L.t].copy()
-        subsets = list(itertools.combinations(range(len(X)), min(L.m, len(X))))
-        if len(subsets) > MAX_Z_SUBSETS or len(X) < L.m:
+        if len(X) < L.m or math.comb(len(X), L.m) > MAX_Z_SUBSETS:  # counted, not listed: C(60, 30) is ~1.2e17
             Z = X[:L.m]
         else:
             theta = L._pack()
@@ -239,7 +238,7 @@ class LearnSPGP(Task):
                 except RuntimeError:  # a subset whose Kmm is not PD (repeated inputs): never chosen
                     return -math.inf
 
-            Z = X[list(max(subsets, key=evidence))]
+            Z = X[list(max(itertools.combinations(range(len(X)), L.m), key=evidence))]
         if len(Z) < L.m:  # fewer demonstrated inputs than m: the rest stay where they were
             Z = np.concatenate([Z, L.Z[len(Z):]])
         L.set_hyperparameters(Z=Z)

@@ -140,3 +140,22 @@ def test_depth_is_taken_against_the_surface_pressure_measured_before_the_dive():
     for k in range(20):
         feed.feed(mavlink.MAVLink_scaled_pressure2_message(5100 + 100 * k, surface + 98.0665, 0.0, 1600), 5.1 + 0.1 * k)
     assert abs(feed.est.estimate(7.1).x[2] - 1.0) < 0.05
+
+
+def test_a_stream_another_station_slowed_is_an_event_and_asked_for_again(tmp_path):
+    """A second station asks the vehicle for ATTITUDE at 1 Hz mid-flight (QGroundControl's stream requests at
+    connect do so on BlueOS's shared channel): murk's watch sees it below half its 10 Hz and asks again."""
+    (tmp_path / "m.yaml").write_text(HOLD.format(name="streams", duration=40))
+    with SimProcess(seed=2) as sim:
+        qgc = act_when_armed(sim.port, lambda c: c.send(mavlink.MAVLink_command_long_message(
+            1, 1, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0, mavlink.MAVLINK_MSG_ID_ATTITUDE, 1e6, 0, 0, 0, 0, 0)))
+        proc, log = murk_run(tmp_path / "m.yaml", tmp_path / "logs", "--connect", f"tcp:127.0.0.1:{sim.port}",
+                             "--lockstep", "--yes", timeout=300)
+        qgc.join(10)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    topics = read_all(log)
+    changed = [d["detail"] for _, d in topics["/mission/events"] if d["event"] == "stream_rate_changed"]
+    assert changed and changed[0]["stream"] == "ATTITUDE" and changed[0]["measured_hz"] < 5.0, changed
+    asked = [d for _, d in topics["/mavlink/255/191/COMMAND_LONG"]
+             if d["command"] == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL and d["param1"] == mavlink.MAVLINK_MSG_ID_ATTITUDE]
+    assert len(asked) >= 2  # at preflight, and again after the change

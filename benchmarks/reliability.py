@@ -63,7 +63,6 @@ from __future__ import annotations
 import argparse
 import contextlib
 import glob
-import io
 import json
 import os
 import random
@@ -77,7 +76,6 @@ import sys
 import tempfile
 import threading
 import time
-import zlib
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
@@ -85,18 +83,18 @@ sys.path.insert(0, os.path.join(ROOT, "tests"))
 os.environ.setdefault("MAVLINK20", "1")
 
 import psutil  # noqa: E402
-import zstandard  # noqa: E402
 from fuzzframes import Mutator  # noqa: E402
 from fuzzmissions import try_mutants  # noqa: E402
+from logdamage import find_flip  # noqa: E402
 from logread import read_all  # noqa: E402
 from mcap.exceptions import McapError  # noqa: E402
 from mcap.reader import make_reader  # noqa: E402
 from mcap.records import ChunkIndex  # noqa: E402
-from mcap.stream_reader import StreamReader  # noqa: E402
 from observer import Observer, act_when_armed  # noqa: E402
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 from simclient import Client, SimProcess  # noqa: E402
-from test_lease import STUCK_TASK  # noqa: E402  (the probes fly what the tests fly)
+from test_lease import PATTERN as FREEZE_MISSION  # noqa: E402  (the probes fly what the tests fly)
+from test_lease import STUCK_TASK  # noqa: E402
 from test_strangers import MISSION as STRANGER_MISSION  # noqa: E402
 from test_strangers import _set_speed, _upload  # noqa: E402
 from wireproxy import WireProxy  # noqa: E402
@@ -360,15 +358,6 @@ CLEAN_LOG_CMD_S = 60.0  # wall s one `murk logs summary` may take
 NUMBER = re.compile(r"-?\d+(?:\.\d+)?")
 DEFENCE_SEED = 34
 
-FREEZE_MISSION = """
-name: runaway
-safety: {{geofence: {{radius: 200}}, max_depth: 10, max_duration: 300}}
-tasks:
-  - {{kind: goto, n: 0, e: 0, depth: 2, tolerance: 1.5, timeout: 120}}
-  - kind: pattern
-    mode: {mode}
-    steps: [{{duration: 240, x: 600}}]
-"""
 STUCK_MISSION = """
 name: stuck
 safety: {geofence: {radius: 200}, max_depth: 10, max_duration: 300}
@@ -785,29 +774,6 @@ def chunk_spans(path: str) -> list[ChunkIndex]:
         return sorted(make_reader(fh).get_summary().chunk_indexes, key=lambda c: c.chunk_start_offset)
 
 
-def flip_in_chunk(data: bytes, ci: ChunkIndex, zstd_notices: bool) -> int | None:
-    """A byte of the chunk's compressed data whose flip zstd rejects (zstd_notices), or one it does not notice (the
-    records come out the right size but wrong: only the chunk's CRC tells); None if there is none."""
-    raw = data[ci.chunk_start_offset:ci.chunk_start_offset + ci.chunk_length]
-    chunk = next(iter(StreamReader(io.BytesIO(raw), skip_magic=True, emit_chunks=True).records))
-    start = ci.chunk_start_offset + ci.chunk_length - len(chunk.data)
-    if chunk.compression != "zstd":
-        return start + len(chunk.data) // 2 if not zstd_notices else None
-    zstd = zstandard.ZstdDecompressor()
-    for i in range(len(chunk.data) // 2, len(chunk.data)):
-        bad = bytearray(chunk.data)
-        bad[i] ^= 0x01
-        try:
-            out = zstd.decompress(bytes(bad), max_output_size=chunk.uncompressed_size)
-        except zstandard.ZstdError:
-            if zstd_notices:
-                return start + i
-            continue
-        if not zstd_notices and len(out) == chunk.uncompressed_size and zlib.crc32(out) != chunk.uncompressed_crc:
-            return start + i
-    return None
-
-
 def summary_numbers(path: str, stdout: str) -> list[str]:
     """Every number `murk logs summary` printed, the file's name (its timestamp) and `damaged` lines left out."""
     text = stdout.replace(path, "LOG").replace(os.path.basename(path), "LOG")
@@ -827,7 +793,7 @@ def corrupted(tmp: str, clean: str) -> dict:
     want = summary_numbers(clean, base.stdout)
     damages: dict[str, bytes] = {}
     for name, notices in (("chunk1_flip_zstd", True), ("chunk1_flip_crc_only", False)):
-        at = flip_in_chunk(data, cis[1], notices)
+        at = find_flip(data, cis[1], notices)
         if at is not None:
             bad = bytearray(data)
             bad[at] ^= 0x01

@@ -6,15 +6,12 @@ sends nothing) watches the vehicle's own time, arming and depth."""
 from __future__ import annotations
 
 import signal
-import socket
 import subprocess
 import time
 
 from harness import MURK
-from pymavlink.dialects.v20 import ardupilotmega as mavlink
+from observer import Observer
 from simclient import SimProcess
-
-from vehicle_sim.geodesy import CMAC
 
 SPEEDUP = 5.0
 FS_PILOT_TIMEOUT = 3.0  # ArduSub's default, s of vehicle time
@@ -25,37 +22,6 @@ safety: {max_duration: 600}
 tasks:
   - {kind: hold, depth: 2, duration: 300}
 """
-
-
-class Observer:
-    def __init__(self, port: int):
-        self.sock = socket.create_connection(("127.0.0.1", port))
-        self.sock.settimeout(0.1)
-        self.parser = mavlink.MAVLink(None)
-        self.t = 0.0  # the vehicle's time_boot_ms, s
-        self.armed: bool | None = None
-        self.depth: float | None = None
-        self.disarmed_at: float | None = None
-        self.last_pilot_input = 0.0  # vehicle time when the last MANUAL_CONTROL from murk could have arrived
-
-    def poll(self, seconds: float) -> None:
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            try:
-                data = self.sock.recv(65536)
-            except TimeoutError:
-                continue
-            for m in self.parser.parse_buffer(data) or []:
-                if m.get_srcSystem() != 1:
-                    continue
-                self.t = max(self.t, getattr(m, "time_boot_ms", 0) / 1000.0)
-                if m.get_type() == "HEARTBEAT":
-                    armed = bool(m.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
-                    if self.armed and not armed and self.disarmed_at is None:
-                        self.disarmed_at = self.t
-                    self.armed = armed
-                elif m.get_type() == "SIM_STATE":
-                    self.depth = CMAC[2] - m.alt
 
 
 def test_kill_9_against_an_external_sim_disarms_and_the_vehicle_surfaces(tmp_path):
@@ -76,7 +42,7 @@ def test_kill_9_against_an_external_sim_disarms_and_the_vehicle_surfaces(tmp_pat
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline and (obs.disarmed_at is None or obs.depth >= SURFACED):
             obs.poll(0.2)
-        obs.sock.close()
+        obs.close()
     assert obs.disarmed_at is not None, "never disarmed"
     assert obs.disarmed_at - killed_at <= FS_PILOT_TIMEOUT + 1.0, (killed_at, obs.disarmed_at)
     assert obs.depth < SURFACED, obs.depth

@@ -13,15 +13,14 @@ import json
 import os
 import random
 import struct
-import zlib
 
+import logdamage
 import pandas as pd
 import pytest
-import zstandard
 from click.testing import CliRunner
 from harness import murk
 from mcap.reader import make_reader
-from mcap.records import Chunk, ChunkIndex, Message
+from mcap.records import ChunkIndex, Message
 from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.writer import MCAP0_MAGIC, CompressionType, Writer
 
@@ -106,30 +105,11 @@ def chunk_messages(data: bytes, ci: ChunkIndex) -> list[Message]:
     return [r for r in breakup_chunk(chunk, validate_crc=True) if isinstance(r, Message)]
 
 
-def compressed_span(data: bytes, ci: ChunkIndex) -> tuple[int, Chunk]:
-    """The file offset of a chunk's compressed bytes, and the chunk."""
-    raw = data[ci.chunk_start_offset:ci.chunk_start_offset + ci.chunk_length]
-    chunk = next(iter(StreamReader(io.BytesIO(raw), skip_magic=True, emit_chunks=True).records))
-    return ci.chunk_start_offset + ci.chunk_length - len(chunk.data), chunk
-
-
 def find_flip(data: bytes, ci: ChunkIndex, zstd_notices: bool) -> int:
-    """A byte of the chunk's compressed data whose flip zstd rejects (zstd_notices), or one it does not notice:
-    the records come out the right size but wrong, and only the chunk's CRC can tell."""
-    start, chunk = compressed_span(data, ci)
-    zstd = zstandard.ZstdDecompressor()
-    for i in range(len(chunk.data) // 2, len(chunk.data)):
-        bad = bytearray(chunk.data)
-        bad[i] ^= 0x01
-        try:
-            out = zstd.decompress(bytes(bad), max_output_size=chunk.uncompressed_size)
-        except zstandard.ZstdError:
-            if zstd_notices:
-                return start + i
-            continue
-        if not zstd_notices and len(out) == chunk.uncompressed_size and zlib.crc32(out) != chunk.uncompressed_crc:
-            return start + i
-    pytest.fail(f"no byte of the chunk at {ci.chunk_start_offset} flips as wanted (zstd_notices={zstd_notices})")
+    at = logdamage.find_flip(data, ci, zstd_notices)
+    if at is None:
+        pytest.fail(f"no byte of the chunk at {ci.chunk_start_offset} flips as wanted (zstd_notices={zstd_notices})")
+    return at
 
 
 def flipped(data: bytes, at: int) -> bytes:

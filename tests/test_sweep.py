@@ -1,11 +1,12 @@
 """The sweep engine on the local backend (learning/experiments/sweep): the same CSV in this process, in a process
-pool and from the cache; a killed sweep resumed computes only the missing trials; an edit to the code a trial runs
-invalidates its cached trials and an unrelated edit does not; a failed trial is reported and does not sink the
-sweep; threads are pinned to the trial's CPUs; progress shows on a terminal and not with --quiet."""
+pool and from the cache; a killed sweep resumed computes only the missing trials (from its journal); an edit to
+the code a trial runs invalidates its cached trials and an unrelated edit does not; a failed trial is reported and
+does not sink the sweep; threads are pinned to the trial's CPUs; progress shows on a terminal and not with --quiet."""
 
 from __future__ import annotations
 
 import fcntl
+import json
 import os
 import pty
 import shutil
@@ -17,7 +18,7 @@ import termios
 import time
 
 import pytest
-from sweeprun import MURK, counts, reproduce
+from sweeprun import MURK, cached_records, counts, reproduce
 
 from learning.experiments import fig5_2
 from learning.experiments.sweep import SweepOptions, Trial, TrialsFailed, run_trials
@@ -33,8 +34,9 @@ def _csv(folder, figure="fig5_2") -> bytes:
         return fh.read()
 
 
-def _cached_files(cache) -> list[str]:
-    return [os.path.join(d, f) for d, _, fs in os.walk(cache) for f in fs if f.endswith(".json") and f != "code.json"]
+def _cached(cache) -> int:
+    """The trials a cache holds (its compact files and journals)."""
+    return len(cached_records(cache))
 
 
 def test_plain_data_conversion_is_exact_and_loud():
@@ -110,12 +112,12 @@ def test_a_killed_sweep_resumes_with_only_the_missing_trials(tmp_path):
     argv = ["fig5_6", "--quick", "--trials", "3", "--out", str(tmp_path), "--cache", str(cache), "--quiet"]
     proc = subprocess.Popen([MURK, "reproduce", *argv], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.monotonic() + 60
-    while len(_cached_files(cache)) < 3 and proc.poll() is None and time.monotonic() < deadline:
+    while _cached(cache) < 3 and proc.poll() is None and time.monotonic() < deadline:
         time.sleep(0.02)
     proc.send_signal(signal.SIGKILL)
     proc.wait(timeout=30)
     assert proc.returncode == -signal.SIGKILL, "the sweep ended before it could be killed half-way"
-    done = len(_cached_files(cache))
+    done = _cached(cache)
     assert 3 <= done < 9
     resumed = reproduce(*argv)
     assert resumed.returncode == 0, resumed.stderr
@@ -136,7 +138,7 @@ def test_a_killed_sweep_resumes_with_only_the_missing_trials(tmp_path):
     one_more = reproduce(*[a if a != "3" else "4" for a in argv])  # one more seed: one trial per learner
     c = counts(one_more.stdout, "ch5_control")
     assert (c.total, c.cached, c.computed) == (12, 9, 3)
-    assert len(_cached_files(cache)) == 12
+    assert _cached(cache) == 12
 
 
 FAILING_SUBSETS = {2001}
@@ -162,7 +164,7 @@ def test_a_failed_trial_is_reported_and_does_not_sink_the_sweep(tmp_path, monkey
     assert "| dissertation's claim |" in out and "the rows above use the other 5" in out
     assert "trial seed=2001" in err and "ValueError: injected failure for subset seed 2001" in err
     assert len(_csv(tmp_path).splitlines()) == 1 + 5  # header + the five trials that ran
-    assert len(_cached_files(tmp_path / "trials")) == 5  # the failure is not cached as a success
+    assert _cached(tmp_path / "trials") == 5  # the failure is not cached as a success
     monkeypatch.setattr(sys.modules[__name__], "FAILING_SUBSETS", set())
     fig5_2.main(argv)
     assert "fig5_2: 6 trials: 1 computed, 5 cached, 0 failed" in capsys.readouterr().out
@@ -190,20 +192,30 @@ def square(config) -> int:
 
 
 def test_a_damaged_cache_file_is_reported_and_computed_again(tmp_path, caplog):
+    """The per-trial JSON files of the layout before the compact file (read until `murk trials compact`): one cut
+    short and one holding another trial are said and computed again. The compact file's damage:
+    tests/test_trial_cache.py."""
+    from learning.experiments.sweep.cache import Identity
+    from learning.experiments.sweep.codehash import FORMAT, code_hash_once
+
     trials = [Trial(k, seed=k) for k in range(3)]
+    folder = tmp_path / "squares" / code_hash_once(__name__).digest
+    folder.mkdir(parents=True)
+    files = []
+    for k in range(3):  # what the engine wrote before the compact file: one <key>.json per trial
+        ident = Identity(f"{__name__}.square", k, k, 1)
+        files.append(folder / f"{ident.key()}.json")
+        files[-1].write_text(json.dumps({"format": FORMAT, "figure": "squares", "code_hash": folder.name,
+                                         **ident.as_dict(), "seconds": 0.0, "host": "h", "result": k * k}) + "\n")
+    files[0].write_text('{"format": "murk-trial-1", "result": ')  # a file cut short
+    text = files[1].read_text()
+    files[1].write_text(text.replace('"seed": ', '"seed": 1000'))  # another trial's record under this one's name
     opts = SweepOptions(cache=str(tmp_path), quiet=True)
-    res, report = run_trials("squares", square, trials, opts)
-    assert res == [0, 1, 4] and report.computed == 3
-    files = sorted(_cached_files(tmp_path))
-    with open(files[0], "w") as fh:
-        fh.write('{"format": "murk-trial-1", "result": ')  # a file cut short
-    with open(files[1]) as fh:
-        text = fh.read()
-    with open(files[1], "w") as fh:  # another trial's record under this trial's name
-        fh.write(text.replace('"seed": ', '"seed": 1000'))
     res, report = run_trials("squares", square, trials, opts)
     assert res == [0, 1, 4] and (report.computed, report.cached) == (2, 1)
     assert "unreadable cached trial" in caplog.text and "holds another trial" in caplog.text
+    res, report = run_trials("squares", square, trials, opts)  # the two computed again are in the new form now
+    assert res == [0, 1, 4] and (report.computed, report.cached) == (0, 3)
 
 
 def _on_a_terminal(argv: list[str]) -> str:

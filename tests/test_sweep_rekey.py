@@ -6,13 +6,12 @@ subprocesses (each imports the code on disk now), the CLI as a user runs it."""
 
 from __future__ import annotations
 
-import json
 import os
 import subprocess
 import sys
 
 from harness import MURK, ROOT
-from sweeprun import REPORT
+from sweeprun import REPORT, folder_records
 
 TOY = '''
 OFFSET = {offset}
@@ -55,8 +54,9 @@ def _rekey(tmp_path, *extra) -> subprocess.CompletedProcess:
 
 
 def _folders(tmp_path) -> dict[str, int]:
+    """code hash -> the trials its folder holds."""
     root = tmp_path / "cache" / "toy"
-    return {d: len([f for f in os.listdir(root / d) if f != "code.json"]) for d in os.listdir(root)}
+    return {d: len(folder_records(root / d)) for d in os.listdir(root)}
 
 
 def test_a_neutral_edit_is_carried_over_and_computes_nothing(tmp_path):
@@ -70,7 +70,8 @@ def test_a_neutral_edit_is_carried_over_and_computes_nothing(tmp_path):
     assert "6 trials re-keyed from " + old in proc.stdout
     (new,) = _folders(tmp_path).items()
     assert new[0] != old and new[1] == 6
-    record = json.loads(next((tmp_path / "cache" / "toy" / new[0]).glob("[0-9a-f]*.json")).read_text())
+    assert sorted(os.listdir(tmp_path / "cache" / "toy" / new[0])) == ["code.json", "trials.jsonl.xz"]
+    record = next(iter(folder_records(tmp_path / "cache" / "toy" / new[0]).values()))
     assert record["code_hash"] == new[0] and record["migrated_from"] == old
     assert _sweep(tmp_path) == (0, 6)
     listing = subprocess.run([MURK, "trials", "list", "--cache", str(tmp_path / "cache")], capture_output=True,

@@ -1,11 +1,12 @@
-"""Finished trials as small JSON files, so a stopped sweep resumes where it stopped.
+"""Finished trials, one compact file per sweep folder, so a stopped sweep resumes where it stopped.
 
-Layout: CACHE/<figure>/<code hash>/<trial key>.json, where the code hash covers the trial's code (codehash.py)
-and the trial key its identity: the trial function, its config, seed and CPUs. A change to the code a trial runs
-moves its trials to a new folder (the old one is never read again and can be deleted); a new seed adds one file.
-Each folder also holds code.json, the hash of every module that went into its code hash, so two folders can be
-compared to see which edit invalidated them. Files are written whole (a temporary file renamed), so a killed
-sweep leaves finished trials or none, never half of one.
+Layout: CACHE/<sweep>/<code hash>/, where the code hash covers the trial's code (codehash.py) and each trial is
+filed under its key, a hash of its identity: the trial function, its config, seed and CPUs. A change to the code
+a trial runs moves its trials to a new folder (the old one is never read again and can be deleted); a new seed adds
+one trial. Each folder holds code.json, the hash of every module that went into its code hash (two folders'
+code.json say which edit invalidated them), and its trials (store.py): trials.jsonl.xz, every trial compacted, and
+trials.jsonl, the journal a running sweep appends each finished trial to, folded into trials.jsonl.xz when the
+sweep ends; <key>.json files of the layout before them are read too, until `murk trials compact` folds them in.
 """
 
 from __future__ import annotations
@@ -18,19 +19,16 @@ from dataclasses import dataclass
 from typing import Any
 
 from .codehash import FORMAT, CodeHash
+from .store import CODE_FILE, IDENTITY_FIELDS, CompactError, Contents, TrialStore, record_of, write_bytes_whole
 
 log = logging.getLogger(__name__)
-KEY_HEX = 16  # hex digits of a trial key (64 bits); the file also holds the identity, which is checked on read
+KEY_HEX = 16  # hex digits of a trial key (64 bits); the record also holds the identity, which is checked on read
 MISSING = object()  # what read() returns for a trial that is not cached
-CODE_FILE = "code.json"  # in each folder: the hash of every module that went into its code hash
 
 
 def write_whole(path: str, text: str) -> None:
     """Write a file whole: a temporary file, renamed (a killed writer leaves the old file or the new, never half)."""
-    tmp = f"{path}.{os.getpid()}.tmp"
-    with open(tmp, "w") as fh:
-        fh.write(text)
-    os.replace(tmp, path)
+    write_bytes_whole(path, text.encode("utf-8"))
 
 
 def manifest(figure: str, code: CodeHash) -> str:
@@ -62,35 +60,60 @@ class TrialCache:
     def __init__(self, root: str, figure: str, code: CodeHash):
         self.folder = os.path.join(root, figure, code.digest)
         self.figure, self.code = figure, code
+        self.store = TrialStore(self.folder)
+        self._contents: Contents | None = None
         self._manifest_written = False
 
-    def path(self, ident: Identity) -> str:
-        return os.path.join(self.folder, ident.key() + ".json")
+    def _held(self) -> Contents:
+        """The folder's trials, read once (on the first read); each damaged file said in one line."""
+        if self._contents is None:
+            self._contents = self.store.load()
+            for problem in self._contents.problems:
+                log.warning("%s: %s", self.figure, problem)
+        return self._contents
 
     def read(self, ident: Identity) -> Any:
-        """The cached result of this trial, or MISSING (also for a damaged file or one of another trial)."""
-        path = self.path(ident)
-        try:
-            with open(path) as fh:
-                record = json.load(fh)
-        except FileNotFoundError:
+        """The cached result of this trial, or MISSING (also for a damaged record or one of another trial)."""
+        key, held = ident.key(), self._held()
+        if key in held.lines:
+            where, record = self.folder, record_of(held.lines[key])
+        elif key in held.legacy:
+            where = held.legacy[key]
+            try:
+                with open(where) as fh:
+                    record = json.load(fh)
+            except FileNotFoundError:
+                return MISSING
+            except (OSError, ValueError) as exc:
+                log.warning("%s: unreadable cached trial %s (%s); computing it again", self.figure, where, exc)
+                return MISSING
+        else:
             return MISSING
-        except (OSError, ValueError) as exc:
-            log.warning("%s: unreadable cached trial %s (%s); computing it again", self.figure, path, exc)
-            return MISSING
-        stored = {k: record.get(k) for k in ("function", "config", "seed", "cpus")}
-        if record.get("format") != FORMAT or canonical(stored) != canonical(ident.as_dict()) or "result" not in record:
-            log.warning("%s: %s holds another trial or format; computing this one again", self.figure, path)
+        stored = {k: record.get(k) for k in IDENTITY_FIELDS} if isinstance(record, dict) else None
+        if (stored is None or record.get("format") != FORMAT or canonical(stored) != canonical(ident.as_dict())
+                or "result" not in record):
+            log.warning("%s: %s holds another trial or format under %s; computing this one again", self.figure,
+                        where, key)
             return MISSING
         return record["result"]
 
     def write(self, ident: Identity, result_json: str, seconds: float, host: str) -> None:
-        """Store one finished trial; `result_json` is the result's JSON text (what the sweep hands the figure)."""
+        """Store one finished trial at once (a line appended to the journal); `result_json` is the result's JSON
+        text (what the sweep hands the figure)."""
         os.makedirs(self.folder, exist_ok=True)
         if not self._manifest_written:
             write_whole(os.path.join(self.folder, CODE_FILE), manifest(self.figure, self.code))
             self._manifest_written = True
-        head = json.dumps({"format": FORMAT, "figure": self.figure, "code_hash": self.code.digest,
+        head = json.dumps({"key": ident.key(), "format": FORMAT, "figure": self.figure, "code_hash": self.code.digest,
                            **ident.as_dict(), "seconds": round(seconds, 3), "host": host}, allow_nan=True)
-        write_whole(self.path(ident), head[:-1] + ', "result": ' + result_json + "}\n")
+        self.store.append(head[:-1] + ', "result": ' + result_json + "}")
 
+    def finish(self) -> None:
+        """Fold the journal into the compact file (the sweep ended; a stopped one's journal is folded by the next
+        run). A failure to is said and leaves the journal, which the next run reads and folds."""
+        if not self.store.journal_exists():
+            return
+        try:
+            self.store.compact()
+        except (OSError, CompactError) as exc:
+            log.warning("%s: could not compact %s (%s); its journal keeps the trials", self.figure, self.folder, exc)

@@ -32,7 +32,7 @@ class SweepOptions:
     workers: int | None = None  # trials at once; None: 1 locally, every CPU of a `--ray local` cluster
     ray: str | None = None  # None: the local backend; "local", "auto" or HOST:PORT
     cache: str | None = None  # the trial cache's folder; None: no cache
-    fresh: bool = False  # recompute every trial (and overwrite its cached file)
+    fresh: bool = False  # recompute every trial (and overwrite its cached record)
     quiet: bool = False  # no progress bar
 
     @property
@@ -123,6 +123,8 @@ def run_trials(figure: str, fn: Callable, trials: Iterable[Trial], opts: SweepOp
             progress.done()
     finally:
         progress.close()
+    if cache:
+        cache.finish()  # the journal folded into the compact file (a stopped sweep's: by the next run)
     report.seconds = time.perf_counter() - t0
     print(report.line(), flush=True)
     if report.failures and len(report.failures) == report.total:

@@ -8,9 +8,10 @@ how a result of the old code ends up filed under the new one. This does it with 
 checked on its own trials), it runs again, under the current code, the cheapest `verify` cached trials of every
 *stratum* (the distinct combinations of the config's string-valued fields, such as
 learner, method or world: a code path each, usually) and compares each result with the cached one, exactly (the
-canonical JSON text). Only when every check is identical are the records written into the current folder (the code
-hash updated, `migrated_from` naming the old one; a trial the current folder already holds keeps its own file) and
-removed from the stale one. One different result and nothing moves: the report names the trial.
+canonical JSON text). Only when every check is identical are the records written into the current folder's compact
+file (the code hash updated, `migrated_from` naming the old one; a trial the current folder already holds keeps its
+own record) and removed from the stale one, in whichever form it held them (store.py). One different result and
+nothing moves: the report names the trial.
 `only` restricts the carried records to those whose config has the given values (say learner=tabular, when an edit
 changed the linear learner alone; a list config's fields by place, 0=qr): the checks are then drawn from those, and
 the rest stay in the stale folder.
@@ -29,6 +30,7 @@ from typing import Any
 from .cache import CODE_FILE, canonical, manifest, write_whole
 from .codehash import FORMAT, CodeHash, code_hash
 from .errors import SweepError
+from .store import CompactError, TrialStore, line_of, record_of
 from .worker import run_one
 
 log = logging.getLogger(__name__)
@@ -36,9 +38,9 @@ log = logging.getLogger(__name__)
 
 @dataclass(frozen=True)
 class Record:
-    path: str
-    key: str  # the trial key (the file's name)
-    data: dict  # the whole file: identity, result, seconds, host
+    path: str  # the file it was read from: the folder's compact file (or journal), or its own <key>.json
+    key: str  # the trial key
+    data: dict  # the whole record: identity, result, seconds, host
 
     @property
     def function(self) -> str:
@@ -61,6 +63,9 @@ class Folder:
     digest: str
     records: tuple[Record, ...]
     current: dict[str, str]  # trial function -> its current code hash
+    compact: int = 0  # of the records, how many its compact file holds
+    journal: int = 0  # how many its journal adds (a stopped sweep's, not yet compacted)
+    json_files: int = 0  # how many are <key>.json files of the layout before the compact file
 
     @property
     def stale(self) -> bool:
@@ -128,23 +133,28 @@ def folders(cache: str, sweep: str) -> list[Folder]:
         folder = os.path.join(root, digest)
         if not os.path.isdir(folder):
             continue
-        records = []
-        for name in sorted(os.listdir(folder)):
-            if not name.endswith(".json") or name == CODE_FILE:
-                continue
-            path = os.path.join(folder, name)
+        store = TrialStore(folder)
+        held = store.load()
+        if held.problems:
+            raise SweepError(held.problems[0])
+        records = [Record(store.compact_path, key, record_of(line)) for key, line in sorted(held.lines.items())]
+        legacy = {k: p for k, p in held.legacy.items() if k not in held.lines}
+        for key, path in legacy.items():
             try:
                 with open(path) as fh:
-                    data = json.load(fh)
+                    records.append(Record(path, key, json.load(fh)))
             except (OSError, ValueError) as exc:
                 raise SweepError(f"{path}: unreadable ({exc})") from None
-            if data.get("format") != FORMAT or data.get("code_hash") != digest or "result" not in data:
-                raise SweepError(f"{path}: not a trial of this folder (format or code hash)")
-            records.append(Record(path, name[:-len(".json")], data))
+        for r in records:
+            if (not isinstance(r.data, dict) or r.data.get("format") != FORMAT or r.data.get("code_hash") != digest
+                    or "result" not in r.data):
+                raise SweepError(f"{r.path}: trial {r.key} is not a trial of this folder (format or code hash)")
+        records.sort(key=lambda r: r.key)
         for r in records:
             if r.function not in hashes:
                 hashes[r.function] = code_hash(_function(r.function).__module__).digest
-        out.append(Folder(sweep, digest, tuple(records), {r.function: hashes[r.function] for r in records}))
+        out.append(Folder(sweep, digest, tuple(records), {r.function: hashes[r.function] for r in records},
+                          held.compact, len(held.lines) - held.compact, len(legacy)))
     return out
 
 
@@ -225,25 +235,37 @@ def rekey(cache: str, sweep: str, verify: int = 1, only: dict[str, str] | None =
     if not report.ok or dry_run:
         return report
     codes: dict[str, CodeHash] = {}
+    adds: dict[str, dict[str, str]] = {}  # current code hash -> key -> line
+    drops: dict[str, set[str]] = {}  # stale code hash -> keys carried out of it
+    held: dict[str, set[str]] = {}  # current code hash -> the keys its folder holds
     for folder, r in carry:
         digest = folder.current[r.function]
         if digest not in codes:
             codes[digest] = code_hash(_function(r.function).__module__)
-        dst = os.path.join(cache, sweep, digest)
-        os.makedirs(dst, exist_ok=True)
-        _code_file(dst, sweep, codes[digest])
-        target = os.path.join(dst, r.key + ".json")
-        if os.path.exists(target):  # computed by the current code (or carried from a folder checked as well)
+            contents = TrialStore(os.path.join(cache, sweep, digest)).load()
+            held[digest] = set(contents.lines) | set(contents.legacy)
+        if r.key in held[digest] or r.key in adds.get(digest, {}):  # the current code's own (or carried already)
             report.kept += 1
         else:
-            data = {**r.data, "code_hash": digest, "migrated_from": folder.digest}
-            write_whole(target, json.dumps(data, allow_nan=True) + "\n")
+            adds.setdefault(digest, {})[r.key] = line_of(r.key, {**r.data, "code_hash": digest,
+                                                                 "migrated_from": folder.digest})
             report.carried += 1
-        os.remove(r.path)
-    for f in stale:
-        folder = os.path.join(cache, sweep, f.digest)
-        if not any(n.endswith(".json") and n != CODE_FILE for n in os.listdir(folder)):
-            for n in os.listdir(folder):
-                os.remove(os.path.join(folder, n))
-            os.rmdir(folder)
+        drops.setdefault(folder.digest, set()).add(r.key)
+    try:
+        for digest, lines in adds.items():
+            dst = os.path.join(cache, sweep, digest)
+            os.makedirs(dst, exist_ok=True)
+            _code_file(dst, sweep, codes[digest])
+            TrialStore(dst).compact(add=lines)
+        for digest, keys in drops.items():
+            folder = os.path.join(cache, sweep, digest)
+            store = TrialStore(folder)
+            store.compact(drop=keys)
+            held_now = store.load()
+            if not held_now.lines and not held_now.legacy:
+                for n in os.listdir(folder):
+                    os.remove(os.path.join(folder, n))
+                os.rmdir(folder)
+    except CompactError as exc:
+        raise SweepError(str(exc)) from None
     return report

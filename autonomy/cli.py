@@ -6,6 +6,7 @@ from __future__ import annotations
 import functools
 import os
 import sys
+import textwrap
 
 import click
 
@@ -103,10 +104,19 @@ def _origin(ctx, param, text: str | None) -> tuple[float, ...] | None:
 @click.option("--gcs-udp-commands", is_flag=True, help="let the --gcs-udp station's commands through to the vehicle")
 @click.option("--signing-key", metavar="FILE", help="MAVLink 2 signing key file (murk keys new): everything murk "
               "sends is signed, unsigned answers are refused (docs/signing.md)")
+@click.option("--tolerance", type=click.FloatRange(min=0.0, min_open=True), metavar="M", default=None,
+              help="a QGC .plan flown directly: a leg is reached this close, horizontally (default: murk's, printed "
+                   "with the other defaults it chose)")
+@click.option("--via", type=click.Choice(["guided", "auto"]), default=None,
+              help="a QGC .plan flown directly: GUIDED legs, or its items as one AUTO mission (default: guided)")
 def run(mission, connect, connect_timeout, speedup, lockstep, log_dir, seed, sim_param, origin, save_path, yes, quiet,
-        foxglove, gcs_udp, gcs_udp_commands, signing_key) -> None:
-    """Fly MISSION (a YAML file, or the name of a shipped one: `murk missions`) and record everything to an MCAP
-    log. The progress line shows vehicle time, mode, task, distance to the target and the link."""
+        foxglove, gcs_udp, gcs_udp_commands, signing_key, tolerance, via) -> None:
+    """Fly MISSION (a YAML file, the name of a shipped one: `murk missions`, or a QGroundControl .plan) and record
+    everything to an MCAP log. The progress line shows vehicle time, mode, task, distance to the target and the
+    link. A .plan flies as one survey of its items, then surface, with safety limits murk chooses and prints: a
+    geofence about the origin a margin beyond its farthest item, max depth a margin below its deepest item
+    (docs/missions.md, "A plan flown directly")."""
+    from .mission import PlanFlight, is_plan
     from .resources import resolve_mission
     from .run import RunOptions, run_mission
 
@@ -114,12 +124,68 @@ def run(mission, connect, connect_timeout, speedup, lockstep, log_dir, seed, sim
         raise click.UsageError("--speedup and --lockstep exclude each other")
     if (speedup or sim_param) and connect:
         raise click.UsageError("--speedup and --sim-param are for the embedded simulator, not --connect")
-    opts = RunOptions(mission=resolve_mission(mission), connect=connect, speedup=speedup, lockstep=lockstep,
+    path = resolve_mission(mission)
+    if not os.path.exists(path) and is_plan(path):
+        path = _shipped_plan(path)
+    if not os.path.exists(path):
+        _no_such_mission(mission)
+    if not is_plan(path) and (tolerance is not None or via is not None):
+        raise click.UsageError("--tolerance and --via are for a QGroundControl .plan flown directly; a mission file "
+                               "sets them on its survey task")
+    given = {"tolerance": tolerance, "via": via}
+    flight = PlanFlight(**{k: v for k, v in given.items() if v is not None})
+    opts = RunOptions(mission=path, connect=connect, speedup=speedup, lockstep=lockstep,
                       log_dir=log_dir, seed=seed, yes=yes, sim_params=tuple(sim_param), quiet=quiet,
                       connect_timeout=connect_timeout, foxglove=foxglove, gcs_udp=gcs_udp,
-                      gcs_udp_commands=gcs_udp_commands, origin=origin, save=save_path, signing_key=signing_key)
+                      gcs_udp_commands=gcs_udp_commands, origin=origin, save=save_path, signing_key=signing_key,
+                      plan_flight=flight)
     result = run_mission(opts, out=click.echo, err=lambda s: click.echo(s, err=True))
     raise SystemExit(result.code)
+
+
+SUGGESTED = 3  # shipped missions named for a mission that is not there
+
+
+def mission_summary(path) -> str:
+    """A mission file's opening comment up to the end of its first sentence (which may run over several lines),
+    never cut in the middle."""
+    import re
+
+    words = []
+    with open(path, encoding="utf-8") as fh:
+        for line in fh:
+            if not line.startswith("#"):
+                break
+            words.append(line.lstrip("# ").strip())
+    text = " ".join(w for w in words if w)
+    return re.split(r"(?<=[.!?])\s+(?=[A-Z`(])", text, maxsplit=1)[0]
+
+
+def _shipped_plan(arg: str) -> str:
+    """A shipped plan by its file name (`lake_survey.plan`, `missions/lake_survey.plan`), as resolve_mission finds
+    the shipped missions; anything else unchanged."""
+    from .resources import missions_dir
+
+    head, base = os.path.split(arg)
+    folder = missions_dir()
+    if folder is not None and head.rstrip("/") in ("", "missions") and (folder / base).is_file():
+        return str(folder / base)
+    return arg
+
+
+def _no_such_mission(name: str):
+    """MISSION is neither a file nor a shipped mission: one line with the nearest shipped names, exit 2."""
+    import difflib
+
+    from .resources import MISSION_SUFFIX, shipped_missions
+
+    base = os.path.basename(name)
+    stem = base[: -len(MISSION_SUFFIX)] if base.endswith(MISSION_SUFFIX) else base
+    near = difflib.get_close_matches(stem, list(shipped_missions()), n=SUGGESTED)
+    hint = f"did you mean {' or '.join(near)}? " if near else ""
+    click.echo(f"murk run: {name}: no such mission file and no shipped mission of that name ({hint}murk missions "
+               "lists the shipped ones)", err=True)
+    raise SystemExit(2)
 
 
 @main.command(short_help="The shipped missions and the Foxglove layout.", epilog=examples(
@@ -128,7 +194,7 @@ def run(mission, connect, connect_timeout, speedup, lockstep, log_dir, seed, sim
 @click.option("--path", "path_of", metavar="NAME", default=None, help="print just this mission's path")
 def missions(path_of) -> None:
     """The mission files murk ships (fly one by name: murk run NAME) and the Foxglove layout for its logs."""
-    from .resources import description, foxglove_layout, missions_dir, shipped_missions
+    from .resources import foxglove_layout, missions_dir, shipped_missions
 
     shipped = shipped_missions()
     if path_of is not None:
@@ -138,7 +204,8 @@ def missions(path_of) -> None:
         return
     click.echo(f"missions in {missions_dir()}:")
     for name, path in shipped.items():
-        click.echo(f"  {name:14s} {description(path)}")
+        click.echo(textwrap.fill(mission_summary(path), width=CONTEXT["max_content_width"],
+                                 initial_indent=f"  {name:14s} ", subsequent_indent=" " * 17))
     layout = foxglove_layout()
     click.echo(f"Foxglove layout: {layout if layout else 'not shipped with this install'}")
 
@@ -354,7 +421,8 @@ def keys_install(path: str, connect: str, target_system: int, connect_timeout: f
 
 
 @main.command(context_settings={"ignore_unknown_options": True, "allow_extra_args": True,
-                                "help_option_names": []}, add_help_option=False,
+                                "help_option_names": [], "max_content_width": CONTEXT["max_content_width"]},
+              add_help_option=False,
               short_help="Reproduce a figure of the dissertation (--list).", epilog=examples(
     "murk reproduce --list                      the figures, one line each",
     "murk reproduce fig5_2 --help               one figure's options",
@@ -365,9 +433,14 @@ def keys_install(path: str, connect: str, target_system: int, connect_timeout: f
 @click.option("--list", "list_figures", is_flag=True, help="list the figures with what each draws")
 @click.pass_context
 def reproduce(ctx: click.Context, figure: str | None, list_figures: bool) -> None:
-    """Reproduce a figure of the dissertation, or all: PNG + CSV + claim table. FIGURE --help lists the figure's
-    options: --quick | --full, --workers N, --ray local|auto|HOST:PORT, --out DIR, --cache DIR, --fresh, --quiet
-    (docs/sweeps.md). The chapter 3-4 figures need the learning extra (torch, gymnasium)."""
+    """Reproduce a figure of the dissertation, or all: PNG + CSV + claim table, written under --out (default
+    results/FIGURE, in the current directory). FIGURE --help lists the figure's options: --quick | --full,
+    --workers N, --ray local|auto|HOST:PORT, --out DIR, --cache DIR, --fresh, --seed S, --quiet (docs/sweeps.md).
+
+    \b
+    Extras: fig5_3, fig6_3, fig6_4, fig6_5 and fig6_6 run on the core install; every other figure (chapters 3, 4
+    and 8, and chapter 5's others) needs the learning extra: pip install 'murk-marine[learning]'. --ray needs
+    pip install 'murk-marine[ray]'."""
     from .reproduce import ReproduceError, describe_figures, reproduce_all, reproduce_one
 
     if list_figures:
@@ -393,11 +466,12 @@ def reproduce(ctx: click.Context, figure: str | None, list_figures: bool) -> Non
 
 
 @main.group(epilog=examples("murk trials list --cache docs/results/trials",
+                            "murk trials compact --cache docs/results/trials",
                             "murk trials rekey ch4_drive --cache docs/results/trials --only learner=tabular",
                             "murk trials rekey fig3_4 --cache docs/results/trials --verify 3 --dry-run"))
 def trials() -> None:
-    """The trial cache of `murk reproduce`: which folders are current, and carrying finished trials over an edit
-    that leaves their results alone (docs/sweeps.md)."""
+    """The trial cache of `murk reproduce`: which folders are current, folding them into one compact file each,
+    and carrying finished trials over an edit that leaves their results alone (docs/sweeps.md)."""
 
 
 @trials.command("list", epilog=examples("murk trials list --cache docs/results/trials",
@@ -405,7 +479,8 @@ def trials() -> None:
 @click.option("--cache", required=True, help="the trial cache's folder (murk reproduce --cache)")
 @click.argument("sweeps", nargs=-1)
 def trials_list(cache, sweeps) -> None:
-    """Each sweep's code-hash folders: trials held, and whether the folder is the current code's or stale."""
+    """Each sweep's code-hash folders: trials held, whether the folder is the current code's or stale, and how many
+    of its trials are in its compact file, its journal (a stopped sweep's) and JSON files (the layout before)."""
     from learning.experiments.sweep import SweepError
     from learning.experiments.sweep.rekey import folders
 
@@ -417,7 +492,31 @@ def trials_list(cache, sweeps) -> None:
         except SweepError as exc:
             raise click.ClickException(str(exc)) from None
         for f in found:
-            click.echo(f"{sweep:18s} {f.digest}  {len(f.records):5d} trials  {'stale' if f.stale else 'current'}")
+            click.echo(f"{sweep:18s} {f.digest}  {len(f.records):5d} trials  {'stale' if f.stale else 'current':7s}  "
+                       f"{f.compact} compact, {f.journal} journal, {f.json_files} JSON files")
+
+
+@trials.command("compact", epilog=examples(
+    "murk trials compact --cache docs/results/trials            every sweep",
+    "murk trials compact --cache docs/results/trials ch6_pg     one sweep"))
+@click.option("--cache", required=True, help="the trial cache's folder (murk reproduce --cache)")
+@click.argument("sweeps", nargs=-1)
+def trials_compact(cache, sweeps) -> None:
+    """Fold each code-hash folder's trials (its per-trial JSON files of the layout before, a stopped sweep's
+    journal) into its one compact file, trials.jsonl.xz; it is read back and compared before they are removed."""
+    from learning.experiments.sweep import SweepError
+    from learning.experiments.sweep.compact import compact_cache
+
+    try:
+        reports, alone = compact_cache(cache, tuple(sweeps))
+    except SweepError as exc:
+        raise click.ClickException(str(exc)) from None
+    for r in reports:
+        click.echo(r.line())
+    for sweep in alone:
+        click.echo(f"{sweep}: no code-hash folders (not a sweep's trials): left alone")
+    if any(r.done.unreadable for r in reports):
+        raise SystemExit(1)
 
 
 @trials.command("rekey", epilog=examples(

@@ -137,7 +137,7 @@ def drive(cfg: DriveConfig) -> DriveResult:
         sink.record("/mission/events", "murk.MissionEvent", 0.0, {"event": "started", "t": 0.0, "detail": {
             "steps": cfg.steps, "atoms": cfg.atoms, "policy": cfg.policy, "seed": cfg.seed}})
         out = continual.run(q, world, obs, cfg.policy, cfg.margin, rng, sched, GAMMA, sink=sink, at_split=at_split,
-                            on_step=bar.update if bar is not None else None)
+                            on_step=(lambda step: bar.update(1)) if bar is not None else None)  # one per step
         res.evaluations, res.taxi_rides = out.evaluations, out.taxi_rides
         res.steps_per_s = cfg.steps / (time.perf_counter() - t0)
         if cfg.save:

@@ -34,6 +34,7 @@ embedded simulator's), and again at preflight against the vehicle's own origin.
 from __future__ import annotations
 
 import difflib
+import json
 import math
 import os
 from collections.abc import Callable
@@ -54,8 +55,8 @@ from .yaml_check import BOOL, FLOAT32_MAX, INT, NUM, STR, Checker, MissionError,
 if TYPE_CHECKING:
     from .link import MissionProbe
 
-__all__ = ["AutoMission", "Geofence", "Mission", "MissionError", "Safety", "TaskSpec", "VehicleSpec",
-           "auto_capacity_problem", "auto_missions", "check_targets", "load_mission"]
+__all__ = ["AutoMission", "Geofence", "Mission", "MissionError", "PlanFlight", "Safety", "TaskSpec", "VehicleSpec",
+           "auto_capacity_problem", "auto_missions", "check_targets", "is_plan", "load_mission", "mission_from_plan"]
 
 MAX_MISSION_BYTES = 2 ** 20
 PARAM_ID_CHARS = 16  # MAVLink's param_id
@@ -121,6 +122,7 @@ class Mission:
     tasks: list[TaskSpec]
     home: tuple[float, float, float] | None = None  # the first plan's home (lat, lon, alt AMSL), if any
     origin: Origin | None = None  # the EKF origin the targets were checked against at load (None: not known yet)
+    chosen: list[str] = field(default_factory=list)  # what murk chose for the person (a plan flown directly)
 
 
 # ----------------------------------------------------------------------- the schema
@@ -162,7 +164,11 @@ def load_mission(path: str, origin: Origin | None = None) -> Mission:
     """Parse and validate a mission file; raises MissionError (one line) for anything a person got wrong. Its
     targets are checked against `origin`, else against the first plan's home when a plan has one (else later:
     `check_targets`)."""
-    text = read_text(path, MAX_MISSION_BYTES, "mission")
+    return _load(path, read_text(path, MAX_MISSION_BYTES, "mission"), origin)
+
+
+def _load(path: str, text: str, origin: Origin | None) -> Mission:
+    """The mission `text` (of the file `path`, whose folder relative paths start from), validated."""
     ck = Checker(path)
     root = compose(path, text)
     if root is None:
@@ -275,6 +281,73 @@ def load_mission(path: str, origin: Origin | None = None) -> Mission:
     if origin is not None:
         check_targets(mission, origin)
         mission.origin = origin
+    return mission
+
+
+# ----------------------------------------------------------------------- a QGroundControl plan flown directly
+PLAN_SUFFIX = ".plan"
+PLAN_FENCE_MARGIN_M = 20.0  # the fence of a plan flown directly: a circle about the origin this far beyond its items
+PLAN_DEPTH_MARGIN_M = 2.0  # its max depth: this far below its deepest item
+PLAN_LINK_LOSS = LinkLoss(action="abort", timeout=20.0)  # as missions/lake_survey.yaml: no survey on a lost link
+PLAN_VIA = "guided"
+PLAN_TOLERANCE_M = 1.0  # m: a leg's end counts as reached this close (horizontally), as missions/lake_survey.yaml
+MEASURE_DEPTH_M = 11_000.0  # the depth limit while the plan's extent is measured (any depth passes)
+
+
+@dataclass(frozen=True)
+class PlanFlight:
+    """How `murk run FILE.plan` flies the plan: `murk run --tolerance`, `--via`."""
+
+    tolerance: float = PLAN_TOLERANCE_M
+    via: str = PLAN_VIA
+
+
+def is_plan(path: str) -> bool:
+    return path.endswith(PLAN_SUFFIX)
+
+
+def plan_mission_text(plan_path: str, flight: PlanFlight, radius: float | None, max_depth: float) -> str:
+    """The mission a plan flown directly is: one survey of the plan, then surface, with these safety limits."""
+    fence = f", geofence: {{radius: {radius:.1f}}}" if radius is not None else ""
+    ll = PLAN_LINK_LOSS
+    return (f"# murk run {os.path.basename(plan_path)}: the plan flown as a survey, with the safety limits murk "
+            f"chose (autonomy/mission.py: mission_from_plan)\n"
+            f"name: {os.path.splitext(os.path.basename(plan_path))[0]}\n"
+            f"safety: {{max_depth: {max_depth:.1f}{fence}, "
+            f"link_loss: {{action: {ll.action}, timeout: {ll.timeout:g}}}}}\n"
+            f"finish: surface\n"
+            f"tasks:\n"
+            f"  - {{kind: survey, plan: {json.dumps(os.path.basename(plan_path))}, via: {flight.via}, "
+            f"tolerance: {flight.tolerance:g}}}\n"
+            f"  - {{kind: surface}}\n")
+
+
+def mission_from_plan(plan_path: str, origin: Origin | None = None, flight: PlanFlight = PlanFlight()) -> Mission:
+    """A QGroundControl plan flown directly (`murk run lake_survey.plan`): the mission plan_mission_text writes,
+    one survey of the plan's items (the survey task reads the plan, as from a mission file) and a surface, fenced
+    by a circle about the origin (`origin`, else the plan's home) PLAN_FENCE_MARGIN_M beyond its farthest item,
+    with max depth PLAN_DEPTH_MARGIN_M below its deepest. `Mission.chosen` says what was chosen, for murk run to
+    print. A plan without a home needs `origin` (murk run --origin) to place its items."""
+    measured = _load(plan_path + ".yaml", plan_mission_text(plan_path, flight, None, MEASURE_DEPTH_M), None)
+    origin = origin or measured.origin
+    if origin is None:
+        raise MissionError(plan_path, None, "mission.plannedHomePosition", "the plan has no home, so murk cannot "
+                           "place its items or fence them: give the EKF origin with murk run --origin LAT,LON[,ALT]",
+                           "targets")
+    survey = measured.tasks[0]
+    targets = registry.get(survey.kind).targets(survey.options, origin)
+    far = max((math.hypot(t.n, t.e) for t in targets if t.n is not None), default=0.0)
+    deep = max((t.depth for t in targets if t.depth is not None), default=0.0)
+    radius, max_depth = far + PLAN_FENCE_MARGIN_M, max(deep, 0.0) + PLAN_DEPTH_MARGIN_M
+    mission = _load(plan_path + ".yaml", plan_mission_text(plan_path, flight, radius, max_depth), origin)
+    s = mission.safety
+    mission.chosen = [
+        f"geofence: radius {radius:.1f} m about the origin ({origin.lat:.6f}, {origin.lon:.6f}): the plan's farthest "
+        f"item {far:.1f} m + {PLAN_FENCE_MARGIN_M:g} m",
+        f"max depth: {max_depth:.1f} m: its deepest item {deep:.1f} m + {PLAN_DEPTH_MARGIN_M:g} m",
+        f"max duration {s.max_duration:g} s; link loss: {s.link_loss.action} after {s.link_loss.timeout:g} s; "
+        f"legs via {flight.via}, reached within {flight.tolerance:g} m (--via, --tolerance); then surface",
+        "to choose them yourself: a mission file with a survey of the plan (missions/lake_survey.yaml is one)"]
     return mission
 
 

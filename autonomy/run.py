@@ -19,6 +19,7 @@ import datetime as dt
 import errno
 import hashlib
 import ipaddress
+import logging
 import os
 import re
 import shutil
@@ -38,7 +39,7 @@ from .gcs_udp import GcsUdp, GcsUdpError
 from .gcs_udp import parse_endpoint as parse_gcs_endpoint
 from .geodesy import Origin
 from .keys import KeyError_, read_key
-from .link import Link, LinkError
+from .link import PYMAVLINK_LOG, Link, LinkError
 from .logs.live import LiveError, LiveView
 from .logs.live import parse_endpoint as parse_live_endpoint
 from .logs.write import (
@@ -48,7 +49,7 @@ from .logs.write import (
     free_bytes,
     required_log_bytes,
 )
-from .mission import Mission, MissionError, check_targets, load_mission
+from .mission import Mission, MissionError, PlanFlight, check_targets, is_plan, load_mission, mission_from_plan
 from .tasks import registry
 from .vehicle_time import FreeTime, LockstepTime
 
@@ -56,6 +57,8 @@ PR_SET_PDEATHSIG = 1
 EMBEDDED_ORIGIN = (-35.363261, 149.165230, 584.0)  # lat, lon, m AMSL: the simulator's default (vehicle_sim CMAC)
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP, signal.SIGQUIT)  # each ends the run with the safe stop
 LOG_NAME_CHARS = 64  # of the mission's name in a log's file name (longer: cut, with a hash of the whole)
+REFUSED_SAID = "refused"  # in pymavlink's line for each failed TCP connect: "[Errno 111] Connection refused sleeping"
+REFUSED_PROGRESS_S = 5.0  # wall s between the progress lines of a TCP connection that is refused
 
 
 @dataclass
@@ -84,6 +87,7 @@ class RunOptions:
     origin: tuple[float, ...] | None = None  # lat, lon[, alt]: the EKF origin the targets are checked about
     save: str | None = None  # where the mission's one learner saves (instead of its save: under log_dir)
     signing_key: str | None = None  # a key file (murk keys new): every frame murk sends is signed with it
+    plan_flight: PlanFlight = PlanFlight()  # how a QGroundControl .plan given as the mission flies (--tolerance, --via)
 
 
 def _die_with_parent() -> None:
@@ -226,6 +230,46 @@ def log_space_problem(log_dir: str, max_duration_s: float) -> str | None:
             f"vehicle hour and a {LOG_SPACE_MARGIN_BYTES / 1e6:g} MB margin)")
 
 
+class RefusedWatch(logging.Handler):
+    """While a TCP connection opens (pymavlink tries once a second until --connect-timeout): its first refusal is
+    said at once, in one line, then a progress line every REFUSED_PROGRESS_S, and the answer when one comes."""
+
+    def __init__(self, connection: str, timeout_s: float, say, clock=time.monotonic):
+        super().__init__(logging.INFO)
+        self.connection, self.timeout_s, self.say, self.clock = connection, timeout_s, say, clock
+        self.t0 = clock()
+        self.refused_at: float | None = None
+        self.shown_at = 0.0
+
+    def emit(self, record: logging.LogRecord) -> None:
+        if REFUSED_SAID not in record.getMessage().lower():
+            return
+        now = self.clock()
+        if self.refused_at is None:
+            self.refused_at = self.shown_at = now
+            self.say(f"murk run: {self.connection} refused the connection (nothing listens there yet): trying again "
+                     f"every second until --connect-timeout {self.timeout_s:g} s (Ctrl-C to stop)")
+        elif now - self.shown_at >= REFUSED_PROGRESS_S:
+            self.shown_at = now
+            self.say(f"murk run: {self.connection}: still refused after {now - self.t0:.0f} of {self.timeout_s:g} s")
+
+    def opened(self) -> None:
+        """The connection opened: after a refusal, say when."""
+        if self.refused_at is not None:
+            self.say(f"murk run: {self.connection} accepted the connection after {self.clock() - self.t0:.0f} s")
+
+
+def _open_link(connection: str, watch: RefusedWatch, **kw) -> Link:
+    """Link(connection, **kw), with `watch` hearing pymavlink while the connection opens."""
+    PYMAVLINK_LOG.addHandler(watch)
+    try:
+        link = Link(connection, **kw)
+    finally:
+        PYMAVLINK_LOG.removeHandler(watch)
+    watch.opened()
+    return link
+
+
 def _version(pkg: str) -> str:
     try:
         return metadata.version(pkg)
@@ -237,7 +281,9 @@ def run_mission(opts: RunOptions, out=print, err=None) -> RunResult:
     err = err or (lambda s: print(s, file=sys.stderr))
     connection = None
     try:
-        mission = load_mission(opts.mission, origin=Origin(*opts.origin) if opts.origin else None)
+        origin = Origin(*opts.origin) if opts.origin else None
+        mission = mission_from_plan(opts.mission, origin, opts.plan_flight) if is_plan(opts.mission) else \
+            load_mission(opts.mission, origin=origin)
         connection = opts.connect or mission.vehicle.connection
         if connection is None and mission.origin is None:  # the embedded simulator's own origin
             mission.origin = Origin(*EMBEDDED_ORIGIN)
@@ -246,6 +292,8 @@ def run_mission(opts: RunOptions, out=print, err=None) -> RunResult:
     except MissionError as exc:
         err(str(exc))
         return RunResult(2, str(exc))
+    for line in mission.chosen:  # the defaults of a plan flown directly
+        out(f"{os.path.basename(opts.mission)}: {line}")
     bad_dir = log_dir_problem(opts.log_dir)
     if bad_dir:
         err(f"murk run: {bad_dir}: nothing was sent")
@@ -323,9 +371,10 @@ def run_mission(opts: RunOptions, out=print, err=None) -> RunResult:
         return RunResult(2, str(exc))
     try:
         clock = LockstepTime() if lockstep else FreeTime()
-        link = Link(connection, sysid=mission.vehicle.sysid, compid=mission.vehicle.compid, clock=clock,
-                    target_system=mission.vehicle.target_system, connect_timeout=opts.connect_timeout,
-                    signing_key=key)
+        link = _open_link(connection, RefusedWatch(connection, opts.connect_timeout, err),
+                          sysid=mission.vehicle.sysid, compid=mission.vehicle.compid, clock=clock,
+                          target_system=mission.vehicle.target_system, connect_timeout=opts.connect_timeout,
+                          signing_key=key)
     except (LinkError, KeyboardInterrupt) as exc:  # the port would not open: nothing happened, so no log
         rec.close()
         if not rec.gone:

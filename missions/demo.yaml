@@ -1,4 +1,5 @@
-# The demo: dive, go to two points, fly a survey square, surface. `make run` flies it on the embedded simulator.
+# The demo: dive, go to two points, fly a survey square, surface (`murk run demo` flies it on the embedded
+# simulator; `make run` flies rings).
 name: demo
 safety:
   geofence: {radius: 120}
@@ -9,7 +10,7 @@ estimator:
   usbl_model: eq6_11
   converged_std: 3.0
 finish: surface
-params: {WPNAV_SPEED: 50}   # survey speed, cm/s (ArduSub's default, 500, is beyond a BlueROV2's top speed)
+params: {WPNAV_SPEED: 50}   # survey speed, cm/s (ArduSub SITL boots with 100; a vehicle's own may exceed a BlueROV2's top speed)
 tasks:
   - {kind: goto, n: 0, e: 0, depth: 3, tolerance: 1.0, timeout: 60}
   - {kind: goto, n: 15, e: 5, depth: 3, tolerance: 1.0, timeout: 120}

@@ -62,7 +62,7 @@ def test_reproduce_lists_its_figures_and_shows_each_figures_options():
     assert "murk reproduce --list" in invoke("reproduce", "--help").output
     proc = murk("reproduce", "fig5_2", "--help", timeout=120)  # the figure's own parser, in its own process
     assert proc.returncode == 0
-    assert "usage: murk reproduce fig5_2" in proc.stdout and "Fig. 5.2" in proc.stdout
+    assert proc.stdout.startswith("Usage: murk reproduce fig5_2 [OPTIONS]") and "Fig. 5.2" in proc.stdout
     for opt in ("--quick", "--full", "--workers", "--ray", "--cache", "--fresh"):
         assert opt in proc.stdout, opt
 

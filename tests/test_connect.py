@@ -44,8 +44,9 @@ def test_a_refused_tcp_connection_leaves_no_log_and_says_what_to_check(tmp_path)
     assert proc.returncode == 1
     assert "sleeping" not in proc.stdout + proc.stderr and "Traceback" not in proc.stderr
     lines = proc.stderr.strip().splitlines()
-    assert lines[0] == f"murk run: no vehicle on tcp:127.0.0.1:{port}: [Errno 111] Connection refused"
-    assert lines[1] == "check that:" and "murk sim" in lines[2] and "--connect-timeout" in lines[-1]
+    assert lines[0].startswith(f"murk run: tcp:127.0.0.1:{port} refused the connection")  # said at once
+    assert lines[1] == f"murk run: no vehicle on tcp:127.0.0.1:{port}: [Errno 111] Connection refused"
+    assert lines[2] == "check that:" and "murk sim" in lines[3] and "--connect-timeout" in lines[-1]
     assert glob.glob(str(tmp_path / "logs" / "*.mcap")) == []
 
 

@@ -21,7 +21,8 @@ from harness import ROOT
 
 from autonomy import DISTRIBUTION, __version__
 
-SOURCES = ("autonomy", "learning", "vehicle_sim", "missions", "foxglove", "pyproject.toml", "setup.py", "README.md")
+SOURCES = ("autonomy", "learning", "vehicle_sim", "missions", "foxglove", "docs/examples", "pyproject.toml", "setup.py",
+           "README.md")
 BLOCKED = ("torch", "gymnasium", "foxglove", "ray", "numba")  # every extra's big import: the core needs none
 BLOCKER = f'''"""Installed by tests/test_packaging.py: the extras are absent here."""
 import sys
@@ -81,7 +82,8 @@ def run_in(venv, *args, timeout=300):
 def test_the_wheel_carries_the_missions_and_the_layout_and_not_the_tests(venv):
     names = zipfile.ZipFile(venv["wheel"]).namelist()
     assert os.path.basename(venv["wheel"]).startswith(f"{DISTRIBUTION.replace('-', '_')}-{__version__}-")
-    for f in ("autonomy/missions/demo.yaml", "autonomy/missions/rings.yaml", "autonomy/foxglove/murk_layout.json"):
+    for f in ("autonomy/missions/demo.yaml", "autonomy/missions/rings.yaml", "autonomy/foxglove/murk_layout.json",
+              "autonomy/examples/orbit_task.py"):
         assert f in names, f
     assert not any(n.startswith(("tests/", "benchmarks/", "docs/")) for n in names)
     meta = zipfile.ZipFile(venv["wheel"]).read(f"{DISTRIBUTION.replace('-', '_')}-{__version__}.dist-info/METADATA")

@@ -23,6 +23,54 @@ from .read import RunLog  # noqa: E402
 from .summary import estimator_errors, learning_topics  # noqa: E402
 
 ELLIPSE_EVERY_S = 10.0
+FENCE_LABEL = "geofence"
+LABEL_GAP = 0.04  # of the axes' width: task-start labels closer than this share one label ("2-4 goto, hold, ...")
+LABEL_KINDS = 3  # kinds named in a shared label (the rest as "...")
+FAINT = 0.2  # alpha of the episodes a learning run's top view does not highlight
+HIGHLIGHT_COLOURS = ("tab:red", "darkviolet", "k")  # the first, a middle and the last episode (rings are green)
+
+
+def _episodes(log: RunLog) -> list[dict]:
+    """The episodes of the first task that logged them (t_start, t, episode, phase, reached), in order."""
+    for task, topics in learning_topics(log).items():
+        if f"/learning/{task}/episode" in topics:
+            return [d for _, d in log.messages(f"/learning/{task}/episode") if "t_start" in d and "t" in d]
+    return []
+
+
+def _highlighted(episodes: list[dict]) -> list[dict]:
+    """The first, a middle and the last learning episode (of every episode where none is a learning one; fewer
+    when there are fewer): what learning changed."""
+    learning = [e for e in episodes if e.get("phase", "learning") == "learning"] or episodes
+    picks = sorted({0, len(learning) // 2, len(learning) - 1}) if learning else []
+    return [learning[i] for i in picks]
+
+
+def _shown(artist, ax) -> bool:
+    """Whether a labelled artist has anything inside the axes' view (a legend lists only what is drawn)."""
+    from matplotlib.collections import Collection
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    (x0, x1), (y0, y1) = sorted(ax.get_xlim()), sorted(ax.get_ylim())
+    if isinstance(artist, Line2D):
+        x, y = np.asarray(artist.get_xdata(), float), np.asarray(artist.get_ydata(), float)
+        inside = (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1)
+        return bool(inside.any())
+    if isinstance(artist, Patch):
+        box = artist.get_window_extent()
+        return bool(box.overlaps(ax.bbox)) and box.width > 0
+    if isinstance(artist, Collection):
+        return len(artist.get_offsets()) > 0
+    return True
+
+
+def drawn_legend(ax, **kw) -> None:
+    """A legend of the labelled artists that show inside the view; none when nothing labelled does."""
+    handles, labels = ax.get_legend_handles_labels()
+    kept = [(h, lab) for h, lab in zip(handles, labels, strict=True) if _shown(h, ax)]
+    if kept:
+        ax.legend(*zip(*kept, strict=True), **kw)
 
 
 def _origin(log: RunLog) -> Origin | None:
@@ -48,7 +96,7 @@ def plan_markers(log: RunLog, ax) -> tuple[int, np.ndarray]:
     drawn, points = 0, []
     if plan["geofence"]:
         fence = np.array(plan["geofence"])
-        ax.plot(fence[:, 1], fence[:, 0], "-", color="tab:red", lw=1, alpha=0.7, label="geofence")
+        ax.plot(fence[:, 1], fence[:, 0], "-", color="tab:red", lw=1, alpha=0.7, label=FENCE_LABEL)
         drawn += 1
     labelled: set[str] = set()
     for task in plan["tasks"]:
@@ -83,13 +131,32 @@ def _frame_view(ax, *tracks: np.ndarray, margin: float = 0.15, least_m: float = 
     ax.set_ylim(mid[0] - half, mid[0] + half)
 
 
-def task_boundaries(log: RunLog, ax) -> None:
-    """Each task's start as a labelled vertical line on a plot against vehicle time."""
-    for _, d in log.messages("/mission/events"):
-        if d["event"] == "task_start":
-            ax.axvline(d["t"], color="0.5", lw=0.8, ls=":")
-            ax.annotate(f"{d['detail'].get('index', 0) + 1} {d['detail'].get('kind', '')}", (d["t"], 1.0),
-                        xycoords=("data", "axes fraction"), fontsize=7, rotation=90, va="top", ha="right")
+def task_boundaries(log: RunLog, ax) -> list[str]:
+    """Each task's start as a vertical line on a plot against vehicle time, labelled with its number and kind;
+    starts closer than LABEL_GAP of the axes' width share one label ("2-4 goto, hold, survey"). Returns the
+    labels."""
+    starts = [(d["t"], d["detail"].get("index", 0), d["detail"].get("kind", "")) for _, d in
+              log.messages("/mission/events") if d["event"] == "task_start"]
+    if not starts:
+        return []
+    x0, x1 = ax.get_xlim()
+    gap = LABEL_GAP * (x1 - x0 if x1 > x0 else 1.0)
+    groups: list[list[tuple]] = []
+    for start in starts:
+        ax.axvline(start[0], color="0.5", lw=0.8, ls=":")
+        if groups and start[0] - groups[-1][0][0] < gap:
+            groups[-1].append(start)
+        else:
+            groups.append([start])
+    labels = []
+    for group in groups:
+        first, last = group[0][1] + 1, group[-1][1] + 1
+        kinds = [k for _, _, k in group]
+        named = ", ".join(kinds[:LABEL_KINDS]) + (", ..." if len(kinds) > LABEL_KINDS else "")
+        labels.append(f"{first} {named}" if len(group) == 1 else f"{first}-{last} {named}")
+        ax.annotate(labels[-1], (group[0][0], 1.0), xycoords=("data", "axes fraction"), fontsize=7, rotation=90,
+                    va="top", ha="right")
+    return labels
 
 
 def top_view(log: RunLog, ax) -> dict[str, np.ndarray]:
@@ -99,15 +166,27 @@ def top_view(log: RunLog, ax) -> dict[str, np.ndarray]:
     usbl = np.array([origin.to_ne(d["latitude"], d["longitude"]) for _, d in log.messages("/sensors/usbl")]
                     ).reshape(-1, 2) if origin else np.zeros((0, 2))
     dr = np.array([[d["x"], d["y"]] for _, d in log.messages("/mavlink/1/1/LOCAL_POSITION_NED")]).reshape(-1, 2)
-    ax.plot(usbl[:, 1], usbl[:, 0], ".", ms=3, color="0.6", label="USBL fixes")
-    ax.plot(dr[:, 1], dr[:, 0], "-", color="tab:orange", lw=1, label="DVL dead reckoning (autopilot)")
-    ax.plot(truth[:, 1], truth[:, 0], "-", color="k", lw=1.5, label="truth")
-    ax.plot(est[:, 1], est[:, 0], "--", color="tab:blue", lw=1.2, label="estimate")
+    episodes = _episodes(log)
+    shown = _highlighted(episodes)
+    faint = FAINT if episodes else 1.0  # a learning run: every episode faint, three of them highlighted
+    ax.plot(usbl[:, 1], usbl[:, 0], ".", ms=3, color="0.6", alpha=faint, label="USBL fixes")
+    ax.plot(dr[:, 1], dr[:, 0], "-", color="tab:orange", lw=1, alpha=faint, label="DVL dead reckoning (autopilot)")
+    ax.plot(truth[:, 1], truth[:, 0], "-", color="k", lw=1.5 if not episodes else 0.8, alpha=faint,
+            label="truth" if not episodes else f"truth, all {len(episodes)} episodes")
+    ax.plot(est[:, 1], est[:, 0], "--", color="tab:blue", lw=1.2, alpha=faint, label="estimate")
+    tt = np.array([t for t, _ in log.messages("/nav/truth")])
+    for ep, colour in zip(shown, HIGHLIGHT_COLOURS, strict=False):
+        sel = (tt >= ep["t_start"]) & (tt <= ep["t"])
+        ax.plot(truth[sel, 1], truth[sel, 0], "-", color=colour, lw=2.0,
+                label=f"episode {ep['episode'] + 1} ({ep.get('phase', 'learning')}): "
+                      f"{'reached' if ep.get('reached') else 'not reached'}")
     ellipses = []
     last = -math.inf
     for t, d in log.messages("/nav/estimate"):
         if t - last < ELLIPSE_EVERY_S:
             continue
+        if episodes and not any(ep["t_start"] <= t <= ep["t"] for ep in shown):
+            continue  # a learning run: the ellipses of the highlighted episodes only
         last = t
         P = np.array(d["murk"]["covariance"]).reshape(9, 9)[:2, :2]
         vals, vecs = np.linalg.eigh(P)
@@ -120,10 +199,22 @@ def top_view(log: RunLog, ax) -> dict[str, np.ndarray]:
     ax.set_ylabel("north [m]")
     ax.set_aspect("equal", adjustable="box")
     _frame_view(ax, truth, est, planned)
-    ax.legend(loc="best", fontsize=8)
-    ax.set_title("top view (ellipses: 2-sigma, every 10 s)")
+    drawn_legend(ax, loc="best", fontsize=8)
+    off = markers and log.messages("/mission/plan")[0][1]["geofence"] and not _fence_shown(ax)
+    if episodes:
+        numbers = [str(ep["episode"] + 1) for ep in shown]
+        title = (f"top view: episodes {', '.join(numbers[:-1])} and {numbers[-1]} of {len(episodes)} highlighted"
+                 if len(numbers) > 1 else f"top view: episode {numbers[0]} of {len(episodes)} highlighted")
+        title += f"\n2-sigma ellipses every {ELLIPSE_EVERY_S:g} s in them"
+    else:
+        title = f"top view: 2-sigma ellipses every {ELLIPSE_EVERY_S:g} s"
+    ax.set_title(title + ("\n(the geofence lies beyond the axes)" if off else ""))
     return {"truth": truth, "estimate": est, "usbl": usbl, "dead_reckoning": dr, "ellipses": np.array(ellipses),
             "markers": np.array(markers)}
+
+
+def _fence_shown(ax) -> bool:
+    return any(_shown(line, ax) for line in ax.get_lines() if line.get_label() == FENCE_LABEL)
 
 
 def depth_plot(log: RunLog, ax) -> dict[str, np.ndarray]:
@@ -136,8 +227,8 @@ def depth_plot(log: RunLog, ax) -> dict[str, np.ndarray]:
     task_boundaries(log, ax)
     ax.set_xlabel("vehicle time [s]")
     ax.set_ylabel("depth [m] (positive down)")
-    ax.set_title("depth")
-    ax.legend(fontsize=8)
+    ax.set_title("depth (dotted: each task's start, numbered from 1)")
+    drawn_legend(ax, fontsize=8)
     return {"truth": truth, "estimate": est}
 
 
@@ -148,9 +239,9 @@ def error_plot(log: RunLog, ax) -> dict[str, np.ndarray]:
     ax.plot(std[:, 0], 2 * std[:, 1], ":", color="tab:blue", label="2-sigma (filter)")
     task_boundaries(log, ax)
     ax.set_xlabel("vehicle time [s]")
-    ax.set_ylabel("m")
+    ax.set_ylabel("horizontal error [m]")
     ax.set_title("estimator error against truth")
-    ax.legend(fontsize=8)
+    drawn_legend(ax, fontsize=8)
     return {"t": t, "error": err, "std": std}
 
 
@@ -161,8 +252,9 @@ def learning_curve(log: RunLog, task: str, ax) -> dict[str, np.ndarray]:
     if not steps and f"/learning/{task}/trajectory" in log.counts:
         tr = log.messages(f"/learning/{task}/trajectory")
         ret = np.array([[i, d["fix_return"], d["batch"]] for i, (_, d) in enumerate(tr)]).reshape(-1, 3)
-        ax.scatter(ret[:, 0], ret[:, 1], c=ret[:, 2], cmap="viridis")
-        ax.set_xlabel("trajectory (colour: batch)")
+        dots = ax.scatter(ret[:, 0], ret[:, 1], c=ret[:, 2], cmap="viridis")
+        ax.figure.colorbar(dots, ax=ax, label="batch")
+        ax.set_xlabel("trajectory")
         ax.set_ylabel("return on the fixes")
         ax.set_title(f"{task}: trajectory returns")
         return {"reward": ret}
@@ -192,8 +284,7 @@ def episode_curve(log: RunLog, task: str, ax) -> dict[str, np.ndarray]:
     ax.set_xlabel("episode")
     ax.set_ylabel("return (sum of rewards)")
     ax.set_title(f"{task}: learning curve")
-    if len(rows):
-        ax.legend(fontsize=8)
+    drawn_legend(ax, fontsize=8)
     return {"episodes": rows}
 
 
@@ -260,7 +351,7 @@ def spgp_value_maps(log: RunLog, ax_mean, ax_std, resolution: int = 40, speed: f
     extent = (es[0], es[-1], ns[0], ns[-1])
     for ax, img, title in ((ax_mean, vmean, "value mean"), (ax_std, vstd, "value std")):
         im = ax.imshow(img, origin="lower", extent=extent, aspect="equal")
-        ax.figure.colorbar(im, ax=ax)
+        ax.figure.colorbar(im, ax=ax, label=f"{title} (max over actions)")
         ax.plot(learner.Z[:, 1], learner.Z[:, 0], "rx", label="pseudo inputs")
         ax.plot(goal[1], goal[0], "w*", ms=12, label="goal")
         ax.set_xlim(es[0], es[-1])
@@ -268,7 +359,7 @@ def spgp_value_maps(log: RunLog, ax_mean, ax_std, resolution: int = 40, speed: f
         ax.set_title(f"learn_spgp: {title} (heading to goal, u = {speed} m/s)")
         ax.set_xlabel("east [m]")
         ax.set_ylabel("north [m]")
-    ax_mean.legend(fontsize=7, loc="lower right")
+    drawn_legend(ax_mean, fontsize=7, loc="lower right")
     return {"north": ns, "east": es, "value_mean": vmean, "value_std": vstd, "Z": learner.Z.copy()}
 
 

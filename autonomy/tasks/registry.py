@@ -13,20 +13,27 @@ no learner (neither scipy nor torch). Built-in kinds are the `KIND`/`KINDS` of t
   (`orbit = my_package.orbit:KIND`), loaded the first time a mission names the kind;
 - a mission task's `module:` field: a Python module name, or a .py file relative to the mission file, whose
   `KIND`/`KINDS` are registered before the task is validated (`load_module`).
-A plug-in that fails to load, or that would replace a built-in kind, is a PluginError (one line).
+A plug-in that fails to load, or that would replace a built-in kind, is a PluginError (one line). A plug-in's
+task class is flown guarded (`_guarded`): an exception out of its own code ends the mission as a PluginFailed that
+names the plug-in's file and line (`aborted: NameError: name 'Comand' is not defined (orbit_task.py:52, in tick,
+the orbit plug-in)`), its traceback on the log's /log topic; and its summary() always starts with kind and done.
 """
 
 from __future__ import annotations
 
+import functools
 import importlib
 import importlib.util
 import math
 import os
 import sys
+import traceback
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from importlib import metadata
 from typing import Any
+
+from .api import TaskFailed
 
 # option types, as mission files write them
 NUM, INT, STR, BOOL = "number", "integer", "string", "boolean"
@@ -39,6 +46,10 @@ ENTRY_POINT_GROUP = "murk.tasks"
 
 class PluginError(RuntimeError):
     """A task plug-in could not be loaded: one line saying which and why."""
+
+
+class PluginFailed(TaskFailed):
+    """A plug-in task's own code raised: the exception, and where in the plug-in (file:line, the method)."""
 
 
 @dataclass(frozen=True)
@@ -87,11 +98,14 @@ class TaskKind:
 
     def load(self) -> type:
         module, _, cls = self.target.partition(":")
-        return getattr(importlib.import_module(module), cls)
+        found = getattr(importlib.import_module(module), cls)
+        return _guarded(found, self.name) if self.name in _PLUGINS else found
 
 
 _KINDS: dict[str, TaskKind] = {}
 _BUILTIN: set[str] = set()
+_PLUGINS: set[str] = set()  # the kinds plug-ins registered (their task classes are flown _guarded)
+GUARDED_CALLS = ("__init__", "start", "tick", "summary", "headline", "markers", "on_event", "close")
 _loaded = False
 _entry_points: dict[str, metadata.EntryPoint] | None = None
 
@@ -201,6 +215,47 @@ def _add_plugin(kind: TaskKind, where: str) -> None:
     if kind.name in _BUILTIN and _KINDS[kind.name] is not kind:
         raise PluginError(f"{where} declares {kind.name!r}, a built-in kind (a plug-in adds kinds, it replaces none)")
     register(kind)
+    _PLUGINS.add(kind.name)
+
+
+def _where(exc: BaseException, cls: type) -> str:
+    """file:line and function of the innermost frame of the traceback in the plug-in's own module (else the
+    innermost frame: where it called into something that raised)."""
+    frames = traceback.extract_tb(exc.__traceback__)
+    module_file = getattr(sys.modules.get(cls.__module__), "__file__", None)
+    own = [f for f in frames if module_file and os.path.abspath(f.filename) == os.path.abspath(module_file)]
+    frame = (own or frames or [None])[-1]
+    return "unknown place" if frame is None else f"{frame.filename}:{frame.lineno}, in {frame.name}"
+
+
+@functools.cache
+def _guarded(cls: type, kind: str) -> type:
+    """`cls` (a plug-in's task class) with each call the executor makes (GUARDED_CALLS) guarded: a TaskFailed it
+    raises passes as it is; any other exception becomes a PluginFailed naming the plug-in's file and line, with
+    the traceback on /log (the task's context's log). summary() always starts with the task's kind and done."""
+
+    def guard(name: str, call):
+        @functools.wraps(call)
+        def guarded(self, *args, **kwargs):
+            try:
+                return call(self, *args, **kwargs)
+            except TaskFailed:
+                raise
+            except Exception as exc:  # whatever a plug-in's code raises: one line that says where
+                ctx = getattr(self, "ctx", None) or (args[1] if name == "__init__" and len(args) > 1 else None)
+                if ctx is not None:
+                    ctx.log("error", f"the {kind} plug-in's {name}() raised:\n{traceback.format_exc()}")
+                raise PluginFailed(f"{type(exc).__name__}: {exc} ({_where(exc, cls)}, the {kind} plug-in)") from exc
+        return guarded
+
+    body = {name: guard(name, getattr(cls, name)) for name in GUARDED_CALLS if hasattr(cls, name)}
+    summary = body.get("summary")
+    if summary is not None:
+        def with_kind(self):
+            own = summary(self)
+            return {"kind": self.kind, "done": self.done, **own} if isinstance(own, dict) else own
+        body["summary"] = functools.wraps(summary)(with_kind)
+    return type(cls.__name__, (cls,), {**body, "__module__": cls.__module__, "__qualname__": cls.__qualname__})
 
 
 # ---------------------------------------------------------------------- common checks

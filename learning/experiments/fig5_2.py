@@ -73,12 +73,19 @@ def main(argv: list[str] | None = None) -> list[Claim]:
     before = [[b for m_, b, _ in res if m_ == m] for m in ms]
     after = [[a for m_, _, a in res if m_ == m] for m in ms]
     pos = np.arange(len(ms))
-    ax.boxplot(before, positions=pos - 0.15, widths=0.25)
-    ax.boxplot(after, positions=pos + 0.15, widths=0.25)
+    for values, shift, colour, label in ((before, -0.15, "tab:orange", "before optimising Z"),
+                                         (after, 0.15, "tab:blue", "after optimising Z")):
+        drawn = ax.boxplot(values, positions=pos + shift, widths=0.25, patch_artist=True)
+        for box in drawn["boxes"]:
+            box.set(facecolor=colour, alpha=0.5)
+        drawn["boxes"][0].set_label(label)
     ax.set_xticks(pos, [str(m) for m in ms])
-    ax.axhline(1.0, color="k", lw=0.8)
-    ax.set_xlabel("pseudo inputs m (left: before, right: after optimising Z)")
+    ax.axhline(1.0, color="k", lw=0.8, label="exact GP-Sarsa (ratio 1)")
+    ax.legend(fontsize=8)
+    ax.set_xlabel("pseudo inputs m")
     ax.set_ylabel("L_sparse / L_exact")
+    ax.set_title(f"Fig. 5.2: SPGP-Sarsa's log likelihood relative to the exact\nGP-Sarsa's ({subsets} random subsets "
+                 "of the inputs per m)", fontsize=10)
     from scipy import stats
 
     med_a = [float(np.median(v)) for v in after]

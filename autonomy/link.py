@@ -753,7 +753,9 @@ class Link:
                 self._boot_s = msg.time_boot_ms / 1000.0
             if clock_event is not None:
                 self.events.append(clock_event)
-                if clock_event.kind == "reboot":  # the vehicle murk armed is not the one answering any more
+                # after murk armed it, the vehicle murk armed is not the one answering any more; before, a reboot
+                # is only a reboot (and the first stamp, which the clock takes unchecked, may have been a forgery)
+                if clock_event.kind == "reboot" and self.armed_by_murk:
                     self._note_change("boot", clock_event.text)
                     if self.armed_by_murk and not self.armed:
                         self._note_change("disarmed", "it answers disarmed; murk had armed its vehicle")

@@ -17,9 +17,12 @@ machine at a load average of 9 the largest gap between its wake-ups fell from ab
 between frames and uses a few per cent of a core; RLIMIT_RTTIME bounds what a runaway loop could take (the kernel
 stops it, and the parent's keepalive thread carries on). Without the permission it runs as a normal process.
 
-It dies with `murk run`: the kernel kills it when its parent dies (PR_SET_PDEATHSIG), and it exits when the socket
-pair closes. The child touches nothing another thread could hold at the fork (no printing, no logging, no clock
-lock, no recorder): its clock, listeners and send path are its own. Where the connection is of a kind it cannot
+It speaks only for an executor that makes progress: the executor's lease (autonomy/lease.py) comes over the socket
+pair, and the child asks its `LeaseGuard` before each send (neutral sticks once a renewal is overdue, silence once
+the lease has expired, latched until the executor resumes it). It dies with `murk run`: the kernel kills it when its
+parent dies (PR_SET_PDEATHSIG), and it exits when the socket pair closes. The child touches nothing another
+thread could hold at the fork (no printing, no logging, no clock lock, no recorder): its clock, listeners and send
+path are its own. Where the connection is of a kind it cannot
 write (anything but TCP, UDP and serial) the link keeps the in-process keepalive thread.
 
 The keepalive's frames carry their own MAVLink sequence numbers (a receiver counting sequence gaps per link sees two

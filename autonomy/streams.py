@@ -15,14 +15,15 @@ from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-# message -> Hz murk asks for, and why
+# message -> Hz murk asks for, and why: never below ArduSub's own default (a ground station sharing the channel
+# sees what it would without murk)
 NEEDED: dict[str, float] = {
-    "ATTITUDE": 10.0,  # the filter's heading
-    "SCALED_PRESSURE2": 2.0,  # the filter's depth (Bar30; its noise model is for ArduSub's default rate)
-    "LOCAL_POSITION_NED": 5.0,  # the autopilot's estimate: the GUIDED drift offset, the filter's fallback
-    "SYSTEM_TIME": 1.0,  # the vehicle clock's reboot check
-    "SYS_STATUS": 1.0,  # the battery
-    "EKF_STATUS_REPORT": 1.0,  # whether the vehicle has a position (preflight)
+    "ATTITUDE": 10.0,  # the filter's heading (ArduSub: 10)
+    "SCALED_PRESSURE2": 2.0,  # the filter's depth (Bar30; ArduSub: 2, the rate the filter's noise model is for)
+    "LOCAL_POSITION_NED": 5.0,  # the GUIDED drift offset, the filter's fallback (ArduSub: 3)
+    "SYSTEM_TIME": 3.0,  # the vehicle clock's reboot check (ArduSub: 3)
+    "SYS_STATUS": 2.0,  # the battery (ArduSub: 2)
+    "EKF_STATUS_REPORT": 3.0,  # whether the vehicle has a position (preflight; ArduSub: 3)
 }
 WINDOW_S = 10.0  # vehicle s over which a stream's rate is measured in flight
 LOW_FRACTION = 0.5  # a stream below this fraction of its asked rate has been changed under us

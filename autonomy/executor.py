@@ -31,7 +31,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from .estimator import HISTORY_S, Estimator, EstimatorConfig
 from .identity import IdentityRefused, check_identity, describe
 from .lease import Lease, freeze_plan
-from .link import Link, LinkError, Received, VehicleChange
+from .link import Link, LinkError, Received, VehicleChange, result_name
 from .logs import plan
 from .logs.write import Recorder, stamp
 from .mission import Mission, MissionError, auto_capacity_problem, check_targets
@@ -846,8 +846,7 @@ class Executor:
             except LinkError:
                 answers[kind] = StreamAnswer(hz, "no answer")
                 continue
-            entry = mavlink.enums["MAV_RESULT"].get(result)
-            answers[kind] = StreamAnswer(hz, entry.name if entry is not None else str(result))
+            answers[kind] = StreamAnswer(hz, result_name(result))
             if result == mavlink.MAV_RESULT_ACCEPTED:
                 self.streams.asked[kind] = hz
         self.event("streams", **{kind: {"hz": a.hz, "result": a.result} for kind, a in answers.items()})

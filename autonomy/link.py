@@ -282,7 +282,7 @@ def _describe_identity(identity: tuple[int, int, int]) -> str:
             f"{AUTOPILOT_NAMES.get(autopilot, f'MAV_AUTOPILOT {autopilot}')})")
 
 
-def _result_name(result: int) -> str:
+def result_name(result: int) -> str:
     """MAV_RESULT_FAILED for 4: pymavlink's name of a COMMAND_ACK result."""
     entry = mavlink.enums["MAV_RESULT"].get(result)
     return entry.name if entry is not None else f"MAV_RESULT {result}"
@@ -737,10 +737,10 @@ class Link:
         recent.append(buf)
         recent_set.add(buf)
         self._sequence(src, msg.get_seq())
-        if not finite_fields(msg, USED_FLOAT_FIELDS.get(kind, ())):
-            self.stats.hostile += 1
-            return
-        if not finite_fields(msg):
+        if not finite_fields(msg):  # one scan for the common case; the fields murk uses only for a NaN frame
+            if not finite_fields(msg, USED_FLOAT_FIELDS.get(kind, ())):
+                self.stats.hostile += 1
+                return
             self.stats.unknown_values += 1
         self.stats.received += 1
         time_ok = True
@@ -1098,7 +1098,7 @@ class Link:
             self.send(mavlink.MAVLink_set_mode_message(self.target_system, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
                                                        number))
         elif result != mavlink.MAV_RESULT_ACCEPTED:
-            raise LinkError(f"mode change to {name} refused ({_result_name(result)})"
+            raise LinkError(f"mode change to {name} refused ({result_name(result)})"
                             f"{self._refusal_text(asked)}")
         accepted = MODE_CONFIRMED_BY.get(name, (name,))
         try:

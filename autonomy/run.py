@@ -16,7 +16,6 @@ from __future__ import annotations
 import ctypes
 import dataclasses
 import datetime as dt
-import errno
 import hashlib
 import ipaddress
 import logging
@@ -46,6 +45,7 @@ from .logs.write import (
     LOG_BYTES_PER_VEHICLE_HOUR,
     LOG_SPACE_MARGIN_BYTES,
     Recorder,
+    errno_text,
     free_bytes,
     required_log_bytes,
 )
@@ -215,8 +215,7 @@ def log_dir_problem(log_dir: str) -> str | None:
     except (FileExistsError, NotADirectoryError):
         return f"--log-dir {log_dir}: is a file, not a directory (or lies under a file)"
     except OSError as exc:
-        name = errno.errorcode.get(exc.errno, "") if exc.errno is not None else ""
-        return f"--log-dir {log_dir}: cannot write there: {exc.strerror or exc}{f' ({name})' if name else ''}"
+        return f"--log-dir {log_dir}: cannot write there: {errno_text(exc)}"
     return None
 
 

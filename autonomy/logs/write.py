@@ -21,6 +21,7 @@ import errno
 import json
 import math
 import os
+import shutil
 import sys
 import threading
 import time
@@ -51,11 +52,10 @@ def required_log_bytes(max_duration_s: float) -> int:
 
 def free_bytes(directory: str) -> int:
     """Bytes an unprivileged writer may still use on the filesystem holding `directory` (statvfs f_bavail)."""
-    st = os.statvfs(directory)
-    return st.f_bavail * st.f_frsize
+    return shutil.disk_usage(directory).free
 
 
-def _errno_text(exc: OSError) -> str:
+def errno_text(exc: OSError) -> str:
     """'No space left on device (ENOSPC)': the error's own text and its errno name."""
     name = errno.errorcode.get(exc.errno, str(exc.errno)) if exc.errno is not None else type(exc).__name__
     return f"{exc.strerror or exc} ({name})"
@@ -166,8 +166,8 @@ class Recorder:
             self.write_failures += 1
             if self._failure is None:
                 self._failure = (f"the log's disk is full (ENOSPC) at {self.path}" if exc.errno == errno.ENOSPC
-                                 else f"the log could not be written at {self.path}: {_errno_text(exc)}")
-                self._say(f"log {self.path}: writing failed while {what}: {_errno_text(exc)}; messages from here "
+                                 else f"the log could not be written at {self.path}: {errno_text(exc)}")
+                self._say(f"log {self.path}: writing failed while {what}: {errno_text(exc)}; messages from here "
                           "on are not recorded (the log stays as far as it was flushed)")
             return False
 

@@ -19,7 +19,16 @@ from dataclasses import dataclass
 from typing import Any
 
 from .codehash import FORMAT, CodeHash
-from .store import CODE_FILE, IDENTITY_FIELDS, CompactError, Contents, TrialStore, record_of, write_bytes_whole
+from .store import (  # noqa: F401 - canonical is part of cache's interface (the engine, rekey, the tests)
+    CODE_FILE,
+    IDENTITY_FIELDS,
+    CompactError,
+    Contents,
+    TrialStore,
+    canonical,
+    record_of,
+    write_bytes_whole,
+)
 
 log = logging.getLogger(__name__)
 KEY_HEX = 16  # hex digits of a trial key (64 bits); the record also holds the identity, which is checked on read
@@ -35,11 +44,6 @@ def manifest(figure: str, code: CodeHash) -> str:
     """The text of a folder's CODE_FILE."""
     return json.dumps({"format": FORMAT, "figure": figure, "code_hash": code.digest, "modules": code.modules},
                       indent=1, sort_keys=True) + "\n"
-
-
-def canonical(value: Any) -> str:
-    """One JSON text per value: sorted keys, no spaces (floats as repr, which round-trips exactly)."""
-    return json.dumps(value, sort_keys=True, separators=(",", ":"), allow_nan=True)
 
 
 @dataclass(frozen=True)

@@ -101,10 +101,14 @@ def record_of(line: str) -> dict:
     return record
 
 
+def canonical(value) -> str:
+    """One JSON text per value: sorted keys, no spaces (floats as repr, which round-trips exactly)."""
+    return json.dumps(value, sort_keys=True, separators=(",", ":"), allow_nan=True)
+
+
 def canonical_identity(record: dict) -> str:
-    """A record's identity as one JSON text (sorted keys, no spaces): the order of the compact file."""
-    return json.dumps([record.get(k) for k in IDENTITY_FIELDS], sort_keys=True, separators=(",", ":"),
-                      allow_nan=True)
+    """A record's identity as one JSON text: the order of the compact file."""
+    return canonical([record.get(k) for k in IDENTITY_FIELDS])
 
 
 def stream_texts(lines: dict[str, str]) -> list[bytes]:

@@ -41,7 +41,6 @@ from .streams import NEEDED as NEEDED_STREAMS
 from .streams import StreamAnswer, StreamWatch, message_id
 from .tasks import build_task
 from .tasks.api import (
-    NEUTRAL_STICKS,
     Command,
     Leg,
     Observation,
@@ -54,10 +53,10 @@ from .tasks.api import (
 from .tasks.jobs import JobRunner
 from .tick_watchdog import TickInterrupted, TickOverrun, TickWatchdog
 from .usbl_noise import LearnedUsblNoise
+from .wire import NEUTRAL_STICKS
 
 TICK_S = 1.0
 WP_SPEED_PARAMS = (("WPNAV_SPEED", 0.01), ("WP_SPD", 1.0))  # the vehicle's waypoint speed by name, to m/s (4.5, 4.7)
-NEUTRAL_AXES = NEUTRAL_STICKS  # x, y, z, r
 AXIS_RANGES = ((-1000, 1000), (-1000, 1000), (0, 1000), (-1000, 1000))
 SURFACED_DEPTH = 0.3  # m
 GROUND_PRESSURE_PARAM = "BARO2_GND_PRESS"  # Pa: the ground pressure of baro instance 2, SCALED_PRESSURE2's (Bar30)
@@ -332,7 +331,7 @@ class Executor:
             return tuple(axes)
         k = self._gain_reference / self._gain
         return tuple(neutral + (v - neutral) * k if isinstance(v, int | float) else v
-                     for v, neutral in zip(axes, NEUTRAL_AXES, strict=True))
+                     for v, neutral in zip(axes, NEUTRAL_STICKS, strict=True))
 
     def _simstate(self, rec: Received, t: float) -> None:
         """ArduPilot SITL's own truth (SIMSTATE, 164): position and attitude, no altitude. Used where the vehicle
@@ -957,7 +956,7 @@ class Executor:
         connection that dropped is reopened by the link meanwhile (a failed try is more silence); a vehicle that
         answers but is not the one murk armed (rebooted, a new process on the port) ends the mission."""
         link, ll = self.link, self.m.safety.link_loss
-        link.manual_axes = NEUTRAL_AXES
+        link.manual_axes = NEUTRAL_STICKS
         lost_at = link.clock.now()
         self.event("link_lost", silent_s=LINK_SILENT_S)
         checks = 0  # ticks waited on a reopened connection for the vehicle's boot time and heartbeat
@@ -1052,7 +1051,7 @@ class Executor:
 
     def _neutral(self) -> None:
         """Neutral sticks; a keepalive that went silent on an expired lease speaks again (with them)."""
-        self.link.manual_axes = NEUTRAL_AXES
+        self.link.manual_axes = NEUTRAL_STICKS
         self._expected_mode = None
         silence = self.link.keepalive_silence
         if silence is not None and self.lease is not None:
@@ -1178,7 +1177,7 @@ def manual_axes(axes) -> tuple[int, int, int, int]:
     """A task's MANUAL_CONTROL axes, clamped to what MANUAL_CONTROL carries and ArduSub reads (x, y, r in
     -1000..1000; z 0..1000); a non-finite axis is neutral."""
     out = []
-    for v, (lo, hi), neutral in zip(axes, AXIS_RANGES, NEUTRAL_AXES, strict=True):
+    for v, (lo, hi), neutral in zip(axes, AXIS_RANGES, NEUTRAL_STICKS, strict=True):
         out.append(int(min(max(v, lo), hi)) if isinstance(v, int | float) and math.isfinite(v) else neutral)
     return tuple(out)
 

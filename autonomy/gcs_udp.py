@@ -18,7 +18,8 @@ from dataclasses import dataclass
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
-from .link import DECODE_ERRORS, LOCKSTEP_CMD, Link, Received  # noqa: E402
+from .link import DECODE_ERRORS, Link, Received  # noqa: E402
+from .wire import LOCKSTEP_CMD  # noqa: E402
 
 RECV_SIZE = 65536
 

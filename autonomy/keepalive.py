@@ -1,407 +1,99 @@
-"""Heartbeats and MANUAL_CONTROL from a process of their own, so that nothing murk does can delay them.
+"""The keepalive's schedule: which HEARTBEAT and MANUAL_CONTROL frames are due at a vehicle instant, and whose the
+sticks are. ArduSub disarms when MANUAL_CONTROL stops for FS_PILOT_TIMEOUT and acts when heartbeats stop for
+FS_GCS_TIMEOUT, so murk sends a heartbeat every 1/HEARTBEAT_HZ and sticks every 1/MANUAL_HZ of vehicle time.
 
-ArduSub disarms when MANUAL_CONTROL stops for FS_PILOT_TIMEOUT (3 s of vehicle time) and holds, surfaces or disarms
-when heartbeats stop for FS_GCS_TIMEOUT. At a speed-up of 20, 3 s of vehicle time are 150 ms of wall time: a
-keepalive thread inside `murk run` shares the interpreter lock with the executor, the recorder and the learners, and
-one that waits while a busy thread is descheduled under load misses that (the failure issue 20 measured). So the
-keepalive is a forked child process with its own interpreter and its own timer on vehicle time (wall time x the
-vehicle's measured rate, re-anchored on the parent's vehicle clock every CLOCK_PUSH_WALL_S): it runs the link's own
-`Link.keepalive` on its copy of the link and writes the frames to the vehicle on the same connection (the inherited
-socket or serial port). What it sent comes back to the parent over a socket pair, record by record, for the log and
-the link's counts; errors it survived come back as troubles. The parent pushes what changes: the sticks, a pilot's
-override, the target system, the clock, and a new socket after pymavlink reconnects.
-
-Where the OS allows it (root, or CAP_SYS_NICE / RLIMIT_RTPRIO), the child runs under real-time scheduling (SCHED_RR,
-the lowest real-time priority), so that a machine whose cores are all busy still wakes it on time: on a 2-core
-machine at a load average of 9 the largest gap between its wake-ups fell from about 120-200 ms to 13 ms. It blocks
-between frames and uses a few per cent of a core; RLIMIT_RTTIME bounds what a runaway loop could take (the kernel
-stops it, and the parent's keepalive thread carries on). Without the permission it runs as a normal process.
-
-It speaks only for an executor that makes progress: the executor's lease (autonomy/lease.py) comes over the socket
-pair, and the child asks its `LeaseGuard` before each send (neutral sticks once a renewal is overdue, silence once
-the lease has expired, latched until the executor resumes it). It dies with `murk run`: the kernel kills it when its
-parent dies (PR_SET_PDEATHSIG), and it exits when the socket pair closes. The child touches nothing another
-thread could hold at the fork (no printing, no logging, no clock lock, no recorder): its clock, listeners and send
-path are its own. Where the connection is of a kind it cannot
-write (anything but TCP, UDP and serial) the link keeps the in-process keepalive thread.
-
-The keepalive's frames carry their own MAVLink sequence numbers (a receiver counting sequence gaps per link sees two
-interleaved streams from murk's sysid/compid); frames are written whole, one system call each.
+One `Keepalive` is owned by whoever sends: the link (its keepalive thread, or the lockstep stepping loop) and, where
+there is one, the forked keepalive process (autonomy/keepalive_process.py), which takes a copy with its own send
+path at the fork and hears what changes (sticks, a pilot's override, the target, a hand-over) as records. Whether
+a frame may go at all is the executor's lease's call (autonomy/lease.py), asked by the sender before each tick.
 """
 
 from __future__ import annotations
 
-import ctypes
 import math
-import os
-import pickle
-import resource
-import select
-import signal
-import socket
-import time
-import traceback
-from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
 
-from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from .lease import KeepaliveState
+from .wire import HEARTBEAT_HZ, MANUAL_HZ, NEUTRAL_STICKS, PILOT_DEADBAND
 
-if TYPE_CHECKING:
-    from .link import Link
+PILOT_RELEASE_S = 3.0  # vehicle s of the other pilot's sticks neutral (or silent) before we take them back (default)
 
-MANUAL_HZ = 4.0  # MANUAL_CONTROL frames per vehicle second (Link.keepalive schedules them; link.py re-exports it)
+Send = Callable[[mavlink.MAVLink_message, float], None]  # (frame, the vehicle time it goes out at)
 
-KEEPALIVE_LINK_ID = 2  # MAVLink 2 signing link_id of the keepalive process: a stream of its own beside the link's
-PR_SET_PDEATHSIG = 1
-RT_PRIORITY = 1  # the lowest SCHED_RR priority: above every normal process, below every real-time one
-RT_CPU_LIMIT_US = (200_000, 500_000)  # RLIMIT_RTTIME soft / hard: CPU us without blocking before the kernel stops it
-CLOCK_PUSH_WALL_S = 0.2  # how often the parent re-anchors the child's vehicle clock
-RECORD_MAX = 4096  # bytes of one record on the socket pair
-IDLE_WALL_S = 0.05  # the longest the child waits between looks
-PUSH_WAIT_S = 0.5  # wall s the parent waits for room on the socket pair
-REPORTS_PER_LOOK = 256  # records taken in at one look
-PAIR_BUFFER = 1 << 20  # bytes asked for on each side of the socket pair (the OS may cap it)
+
+def _no_send(msg: mavlink.MAVLink_message, at: float) -> None:
+    raise RuntimeError("this Keepalive has no send path (Keepalive.with_send)")
+
+
+def is_pilot_input(msg, sysid: int, compid: int, target_system: int) -> bool:
+    """MANUAL_CONTROL the vehicle obeys from someone else: its GCS sysid (ours) from another component, aimed at our
+    vehicle, with a stick outside PILOT_DEADBAND or a button pressed. A neutral stream (QGroundControl sends one
+    whenever a joystick is connected) is no input."""
+    if msg.get_srcSystem() != sysid or msg.get_srcComponent() == compid or msg.target != target_system:
+        return False
+    sticks = (msg.x - NEUTRAL_STICKS[0], msg.y - NEUTRAL_STICKS[1], msg.z - NEUTRAL_STICKS[2],
+              msg.r - NEUTRAL_STICKS[3])
+    return any(abs(v) > PILOT_DEADBAND for v in sticks) or msg.buttons != 0
 
 
 @dataclass
-class ChildClock:
-    """The child's vehicle clock: the parent's vehicle time at a wall instant, run on at the vehicle's measured
-    rate (`speedup`); `fastest` is the rate the vehicle may run at (its stated speed-up), which bounds the wall time
-    between two MANUAL_CONTROL frames."""
+class Keepalive:
+    """Heartbeats at HEARTBEAT_HZ and MANUAL_CONTROL at MANUAL_HZ of vehicle time, with the sticks' owner."""
 
-    vehicle: float = 0.0
-    wall: float = 0.0
-    speedup: float = 1.0
-    fastest: float = 1.0
+    target_system: int = 1
+    axes: tuple[int, int, int, int] = NEUTRAL_STICKS  # murk's sticks (x, y, z, r)
+    pilot_hold_s: float = PILOT_RELEASE_S  # an override lasts this long after the pilot's last input
+    hands_off: bool = False  # handed over to an operator: no MANUAL_CONTROL at all
+    override: bool = False  # another ground station's pilot has the sticks
+    pilot_seen_at: float = -math.inf  # vehicle s of the pilot's last input
+    released_at: float | None = None  # vehicle s at which the last override's hold ran out
+    next_heartbeat: float = 0.0
+    next_manual: float = 0.0
+    send: Send = field(default=_no_send, repr=False)
 
-    def now(self) -> float:
-        return self.vehicle + (time.monotonic() - self.wall) * self.speedup
+    def with_send(self, send: Send) -> Keepalive:
+        """A copy with the same schedule and state that sends through `send` (the keepalive process's own)."""
+        return replace(self, send=send)
 
-    def wall_for(self, vehicle_seconds: float) -> float:
-        return vehicle_seconds / self.speedup if self.speedup > 0 else vehicle_seconds
+    # ------------------------------------------------------------------ whose the sticks are
+    def pilot_input(self, now: float) -> None:
+        """A pilot's input was seen at vehicle time `now`: the sticks are theirs for pilot_hold_s."""
+        self.pilot_seen_at = now
+        self.override = True
 
-    def manual_period_wall(self, vehicle_period: float) -> float:
-        """The longest wall time between two MANUAL_CONTROL frames: `vehicle_period` at the fastest rate."""
-        return vehicle_period / max(self.fastest, self.speedup, 1e-9)
+    def pilot_override(self, now: float) -> bool:
+        """Whether the other pilot still has the sticks; the hold runs out pilot_hold_s after their last input."""
+        if self.override and now - self.pilot_seen_at > self.pilot_hold_s:
+            self.released_at = self.pilot_seen_at + self.pilot_hold_s  # murk's sticks resume from here
+            self.override = False
+        return self.override
 
-    def anchor(self, vehicle: float, wall: float, speedup: float, fastest: float | None = None) -> None:
-        ahead = self.now()
-        self.speedup = speedup
-        if fastest is not None:
-            self.fastest = fastest
-        self.vehicle, self.wall = vehicle, wall
-        if self.now() < ahead:  # never backwards: hold the extrapolation until the parent's clock has caught up
-            self.vehicle += ahead - self.now()
+    def holds_sticks(self, now: float) -> bool:
+        """murk's MANUAL_CONTROL is the vehicle's: no other pilot has the sticks and nobody was handed them."""
+        return not self.hands_off and not self.pilot_override(now)
 
+    # ------------------------------------------------------------------ the schedule
+    def hurry_sticks(self, now: float) -> None:
+        """The next MANUAL_CONTROL is due now at the latest (a vehicle running faster than measured)."""
+        self.next_manual = min(self.next_manual, now)
 
-def writer_kind(conn) -> str | None:
-    """How the child can write on this pymavlink connection: "tcp", "udp", "serial", or None (keep the thread)."""
-    if isinstance(conn, mavutil.mavtcp):
-        return "tcp"
-    if isinstance(conn, mavutil.mavudp):
-        return "udp"
-    if isinstance(conn, mavutil.mavserial):
-        return "serial"
-    return None
-
-
-def _udp_state(conn) -> dict:
-    """A copy of where pymavlink's UDP connection sends (its peers): copied, so a later look sees what changed."""
-    return {k: (set(v) if isinstance(v, set) else dict(v) if isinstance(v, dict) else v)
-            for k, v in ((k, getattr(conn, k)) for k in ("clients", "clients_last_alive", "destination_addr",
-                                                          "last_address", "broadcast") if hasattr(conn, k))}
-
-
-def _send_record(sock: socket.socket, record: tuple, fds: list[int] | None = None) -> bool:
-    """One record on the socket pair, whole or not at all (SOCK_SEQPACKET); False when it would block."""
-    data = pickle.dumps(record)
-    try:
-        if fds:
-            socket.send_fds(sock, [data], fds)
-        else:
-            sock.send(data)
-    except (BlockingIOError, InterruptedError):
-        return False
-    return True
-
-
-class KeepaliveProcess:
-    """The parent's handle on the forked keepalive."""
-
-    def __init__(self, pid: int, sock: socket.socket, kind: str):
-        self.pid = pid
-        self.sock = sock
-        self.kind = kind
-        self.ready = False
-        self.realtime: bool | None = None  # whether the child runs under real-time scheduling (known once ready)
-        self.exit_code: int | None = None
-        self.dropped_reports = 0
-        self._conn_port = None
-        self._udp: dict = {}
-        self._last_clock_push = -math.inf
-        self._pushed_speedup: float | None = None  # the stated speed-up the child last heard
-
-    @classmethod
-    def fork(cls, link: Link) -> KeepaliveProcess | None:
-        """Fork the keepalive for `link`; None where the connection is of a kind the child cannot write."""
-        kind = writer_kind(link.conn)
-        if kind is None:
-            return None
-        parent_sock, child_sock = socket.socketpair(socket.AF_UNIX, socket.SOCK_SEQPACKET)
-        for sock, opt in ((child_sock, socket.SO_SNDBUF), (parent_sock, socket.SO_RCVBUF)):
-            sock.setsockopt(socket.SOL_SOCKET, opt, PAIR_BUFFER)  # room for the reports of a parent that lags
-        parent_pid = os.getpid()
-        clock = ChildClock(link.clock.now(), time.monotonic(), link.clock.rate,  # read before: no lock after
-                           link.clock.speedup)
-        pid = os.fork()
-        if pid == 0:  # the child: never returns
-            code = 0
-            try:
-                parent_sock.close()
-                _child_main(link, child_sock, kind, parent_pid, clock)
-            except BaseException:  # noqa: BLE001 - whatever ends the child, it must leave through os._exit
-                code = 1
-            finally:
-                os._exit(code)
-        child_sock.close()
-        parent_sock.setblocking(False)
-        handle = cls(pid, parent_sock, kind)
-        handle._conn_port = getattr(link.conn, "port", None)
-        if kind == "udp":
-            handle._udp = _udp_state(link.conn)
-        return handle
-
-    # ------------------------------------------------------------------ parent -> child
-    def push(self, *record) -> bool:
-        """Send a record to the child, waiting up to PUSH_WAIT_S for room; False if it could not go."""
-        try:
-            if _send_record(self.sock, record):
-                return True
-            _, writable, _ = select.select([], [self.sock], [], PUSH_WAIT_S)
-            return bool(writable) and _send_record(self.sock, record)
-        except (OSError, ValueError):
-            return False
-
-    def push_clock(self, link: Link) -> None:
-        """Re-anchor the child's clock on the link's now (any thread may: one record, one system call)."""
-        now = time.monotonic()
-        speedup = link.clock.speedup
-        self._last_clock_push, self._pushed_speedup = now, speedup
-        self.push("clock", link.clock.now(), now, link.clock.rate, speedup)
-
-    def sync(self, link: Link) -> None:
-        """Keep the child's clock anchored and its connection current (a reconnected socket, UDP peers). A new
-        stated speed-up goes at once: until it arrives the child paces its sticks for the old one (at 1x where the
-        vehicle runs at 20x, one MANUAL_CONTROL every 5 vehicle s: the start-up gap a vehicle armed into)."""
-        if time.monotonic() - self._last_clock_push >= CLOCK_PUSH_WALL_S or \
-                link.clock.speedup != self._pushed_speedup:
-            self.push_clock(link)
-        conn = link.conn
-        port = getattr(conn, "port", None)  # read once: the receive thread may drop it (a lost connection) meanwhile
-        if self.kind == "tcp" and port is not None and port is not self._conn_port:
-            self._conn_port = port
-            try:
-                _send_record(self.sock, ("fd",), [port.fileno()])
-            except (OSError, ValueError) as exc:  # closed between the look and the send: the next sync sends the next
-                link._trouble("handing the keepalive process the reopened socket", exc)
-                self._conn_port = None
-        if self.kind == "udp":
-            state = _udp_state(conn)
-            if state != self._udp:
-                self._udp = state
-                self.push("udp", state)
-
-    # ------------------------------------------------------------------ child -> parent
-    def reports(self, timeout: float) -> list[tuple]:
-        """The records the child sent (waiting up to `timeout` wall s for the first)."""
+    def due(self, now: float, neutral: bool = False) -> list[mavlink.MAVLink_message]:
+        """The frames due at vehicle time `now`, in order, with the schedule moved on past them (`neutral`: neutral
+        sticks instead of murk's, for an overdue lease)."""
         out = []
-        try:
-            ready, _, _ = select.select([self.sock], [], [], timeout)
-        except (OSError, ValueError):
-            return out
-        while ready and len(out) < REPORTS_PER_LOOK:
-            try:
-                data = self.sock.recv(RECORD_MAX)
-            except (BlockingIOError, InterruptedError):
-                break
-            except OSError:
-                break
-            if not data:
-                break
-            try:
-                out.append(pickle.loads(data))
-            except (pickle.UnpicklingError, EOFError, ValueError):
-                continue
-        for rec in out:
-            if rec[0] == "ready":
-                self.ready, self.realtime = True, bool(rec[1])
-            elif rec[0] == "dropped":
-                self.dropped_reports = rec[1]
+        if now >= self.next_heartbeat:
+            self.next_heartbeat = max(self.next_heartbeat + 1.0 / HEARTBEAT_HZ, now)
+            out.append(mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
+                                                         mavlink.MAV_STATE_ACTIVE, 3))
+        if now >= self.next_manual and self.holds_sticks(now):
+            self.next_manual = max(self.next_manual + 1.0 / MANUAL_HZ, now)
+            x, y, z, r = NEUTRAL_STICKS if neutral else self.axes
+            out.append(mavlink.MAVLink_manual_control_message(self.target_system, x, y, z, r, 0))
         return out
 
-    @property
-    def alive(self) -> bool:
-        if self.exit_code is not None:
-            return False
-        try:
-            pid, status = os.waitpid(self.pid, os.WNOHANG)
-        except ChildProcessError:
-            self.exit_code = -1
-            return False
-        if pid == 0:
-            return True
-        self.exit_code = os.waitstatus_to_exitcode(status)
-        return False
-
-    def stop(self, timeout: float = 2.0) -> None:
-        self.push("stop")
-        deadline = time.monotonic() + timeout
-        while self.alive and time.monotonic() < deadline:
-            time.sleep(0.01)
-        if self.alive:
-            try:
-                os.kill(self.pid, signal.SIGKILL)
-                os.waitpid(self.pid, 0)
-            except (ProcessLookupError, ChildProcessError):
-                pass
-            self.exit_code = -signal.SIGKILL
-        self.sock.close()
-
-
-# ---------------------------------------------------------------------- the child
-class _ChildWriter:
-    """Writes one frame with one system call on the inherited connection."""
-
-    def __init__(self, conn, kind: str):
-        self.conn, self.kind = conn, kind
-        self.sock = conn.port if kind == "tcp" else None
-
-    def write(self, frame: bytes) -> None:
-        if self.kind == "tcp":
-            sent = self.sock.send(frame)  # OSError (a dead socket) is the caller's trouble
-            if sent != len(frame):
-                raise OSError(f"partial write of a {len(frame)}-byte frame ({sent} bytes): the socket is full")
-        elif self.kind == "udp":
-            self.conn.write(frame)
-        else:
-            self.conn.port.write(frame)
-
-
-def _realtime() -> bool:
-    """SCHED_RR at the lowest real-time priority, bounded by RLIMIT_RTTIME; False where the OS refuses."""
-    try:
-        resource.setrlimit(resource.RLIMIT_RTTIME, RT_CPU_LIMIT_US)
-        os.sched_setscheduler(0, os.SCHED_RR, os.sched_param(RT_PRIORITY))
-    except (OSError, ValueError, AttributeError):
-        return False
-    return True
-
-
-def _child_main(link: Link, sock: socket.socket, kind: str, parent_pid: int, clock: ChildClock) -> None:
-    try:
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
-    except OSError:
-        pass
-    if os.getppid() != parent_pid:  # the parent died before the death signal was set
-        return
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's: it stops us through the socket pair
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    realtime = _realtime()
-    sock.setblocking(False)
-    writer = _ChildWriter(link.conn, kind)
-    enc = mavlink.MAVLink(None, srcSystem=link.sysid, srcComponent=link.compid)
-    parent_signing = link.conn.mav.signing
-    if parent_signing.secret_key is not None:  # signed as the parent signs, on a stream of its own (link_id)
-        enc.signing.secret_key, enc.signing.sign_outgoing = parent_signing.secret_key, True
-        enc.signing.timestamp, enc.signing.link_id = parent_signing.timestamp, KEEPALIVE_LINK_ID
-    dropped = [0, 0]  # records the parent's full socket refused; the count last told
-
-    def report(record: tuple) -> None:
-        if not _send_record(sock, record):
-            dropped[0] += 1
-
-    last_manual_wall = [time.monotonic()]
-
-    def child_send(msg) -> None:
-        frame = bytes(msg.pack(enc))
-        enc.seq = (enc.seq + 1) % 256
-        writer.write(frame)
-        sent = time.monotonic()
-        if msg.get_type() == "MANUAL_CONTROL":
-            last_manual_wall[0] = sent
-        report(("sent", sent, frame, clock.now()))
-
-    # the child's own copy of the link: its clock, send path and no listeners (the log is the parent's)
-    link.clock = clock
-    link.send = child_send
-    link.listeners = []
-    link._ka_child = None
-    report(("ready", realtime))
-    manual_s = 1.0 / MANUAL_HZ
-    told_silence = False
-    while True:
-        period_wall = clock.manual_period_wall(manual_s)
-        try:
-            readable, _, _ = select.select([sock], [], [], max(0.002, min(IDLE_WALL_S, period_wall / 4.0)))
-        except InterruptedError:
-            readable = []
-        if readable:
-            if _child_commands(link, sock, clock, writer) == "stop":
-                return
-        if time.monotonic() - last_manual_wall[0] >= clock.manual_period_wall(manual_s):
-            # the vehicle may be running faster than measured (a starved simulator catching up): the sticks go
-            # out at least every 1/MANUAL_HZ of vehicle time at its fastest rate, not only by the measured clock
-            link._next_manual = min(link._next_manual, clock.now())
-        state = link.lease_guard.step(clock.now(), time.monotonic(), link.holds_sticks)
-        if state is KeepaliveState.SILENT:  # the executor stopped renewing its lease: nothing from murk's sysid
-            if not told_silence:
-                s = link.lease_guard.silence
-                told_silence = _send_record(sock, ("silenced", s.expired_at, s.silent_at, s.neutral_window))
-            continue
-        told_silence = False
-        try:
-            link.keepalive(neutral=state is KeepaliveState.NEUTRAL)
-        except Exception as exc:  # noqa: BLE001 - a failed send is reported and retried; the child never stops
-            report(("trouble", "sending heartbeat / MANUAL_CONTROL", f"{type(exc).__name__}: {exc}",
-                    "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))[-2000:]))
-        if dropped[0] != dropped[1] and _send_record(sock, ("dropped", dropped[0])):
-            dropped[1] = dropped[0]
-
-
-def _child_commands(link: Link, sock: socket.socket, clock: ChildClock, writer: _ChildWriter) -> str | None:
-    while True:
-        try:
-            data, fds, _flags, _addr = socket.recv_fds(sock, RECORD_MAX, 4)
-        except (BlockingIOError, InterruptedError):
-            return None
-        if not data:
-            return "stop"  # the parent closed its end: it has gone
-        try:
-            rec = pickle.loads(data)
-        except (pickle.UnpicklingError, EOFError, ValueError):
-            continue
-        what = rec[0]
-        if what == "stop":
-            return "stop"
-        if what == "axes":
-            link._manual_axes = tuple(rec[1])
-        elif what == "override":
-            link._override, link._pilot_seen_at = rec[1], rec[2]
-        elif what == "target":
-            link.target_system, link.target_component = rec[1], rec[2]
-        elif what == "clock":
-            clock.anchor(*rec[1:5])
-        elif what == "udp":
-            for k, v in rec[1].items():
-                setattr(link.conn, k, v)
-        elif what == "lease":
-            link.lease_guard.renew(rec[1], rec[2])
-        elif what == "resume":
-            link.lease_guard.resume(rec[1])
-        elif what == "hands_off":
-            link.hands_off = rec[1]
-        elif what == "fd" and fds:
-            writer.sock = socket.socket(fileno=fds[0])
+    def tick(self, now: float, neutral: bool = False) -> None:
+        """Send what is due at vehicle time `now`."""
+        for msg in self.due(now, neutral):
+            self.send(msg, now)

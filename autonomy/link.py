@@ -5,9 +5,10 @@ wait for their COMMAND_ACK, parameters, message intervals and the mission protoc
 Identity is 255/191 by default (ArduSub takes MANUAL_CONTROL only from its GCS sysid 255; QGroundControl is
 255/190). Heartbeats go out at 1 Hz and MANUAL_CONTROL at MANUAL_HZ of *vehicle* time from connect on, neutral
 unless a task commands otherwise, and both keep going while the vehicle is silent, so ArduSub's pilot-input
-failsafe never trips. With a free-running vehicle they come from a keepalive process of their own
-(autonomy/keepalive.py) that the executor, the recorder and the learners cannot delay, watched by the keepalive
-thread, which takes the work over should the process die; in lockstep they go out from the stepping loop. When
+failsafe never trips: the schedule is a `Keepalive` (autonomy/keepalive.py). With a free-running vehicle they
+come from a keepalive process of their own (autonomy/keepalive_process.py) that the executor, the recorder and the
+learners cannot delay, watched by the keepalive thread, which takes the work over should the process die; in
+lockstep they go out from the stepping loop (autonomy/vehicle_time.py). When
 another ground station's MANUAL_CONTROL appears (a pilot taking over), ours stops and `pilot_override` is set until
 the pilot lets go. Broken vehicle data (NaN / infinite fields, exact duplicates) is dropped and counted; a zero time
 field is stamped at receipt.
@@ -20,6 +21,7 @@ import errno
 import fcntl
 import logging
 import math
+import operator
 import os
 import select
 import socket
@@ -39,36 +41,29 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
 from . import signed_receive  # noqa: E402
 from .identity import AUTOPILOT_NAMES, TYPE_NAMES, describe  # noqa: E402
-from .keepalive import KEEPALIVE_LINK_ID, MANUAL_HZ, KeepaliveProcess  # noqa: E402, F401
+from .keepalive import Keepalive, is_pilot_input  # noqa: E402
+from .keepalive_process import KeepaliveProcess  # noqa: E402
 from .lease import KeepaliveState, LeaseGuard, LeaseTerms, Silence  # noqa: E402
-from .tasks.api import NEUTRAL_STICKS  # noqa: E402
-from .vehicle_time import REBOOT_JUMP_S, ClockEvent, FreeTime, VehicleTime  # noqa: E402
+from .link_errors import LinkError  # noqa: E402, F401 - the link's error, imported from here by its users
+from .vehicle_clock import REBOOT_JUMP_S, ClockEvent  # noqa: E402
+from .vehicle_time import FreeTime, VehicleTime  # noqa: E402
+from .wire import FORCE_ARM_MAGIC, FORCE_DISARM_MAGIC, LOCKSTEP_CMD, MANUAL_HZ, MODES, NEUTRAL_STICKS, mode_name  # noqa: E402
 
-HEARTBEAT_HZ = 1.0
-LOCKSTEP_SUB_STEP_MS = 250.0  # vehicle ms of one lockstep step: heartbeats and sticks go out between steps
 OTHER_VEHICLE_WAIT_S = 3.0  # wall s another vehicle may heartbeat before its heartbeat is the answer (1 Hz)
-PILOT_RELEASE_S = 3.0  # vehicle s of the other pilot's sticks neutral (or silent) before we take them back (default)
-PILOT_DEADBAND = 50  # MANUAL_CONTROL units (of 1000) about neutral that are no pilot input: a QGC stream at rest
 TROUBLE_DETAIL = 5  # tracebacks kept per kind of error the link survives (all are counted)
 STALL_S = 0.2  # wall s a partial frame may wait for its next byte
+MAX_FRAME_BYTES = 280  # a MAVLink 2 frame at most: 10 header + 255 payload + 2 CRC + 13 signature
+RECV_CHUNK = 65536  # bytes a TCP read takes at most (the kernel's queue at ArduSub's streams: ~8 kB per vehicle s)
 DUPLICATE_WINDOW = 128  # frames per source searched for an exact repeat: under the 256 of a sequence-number cycle,
 # so a message whose contents do not change (an idle NAV_CONTROLLER_OUTPUT) is never taken for a repeat
 RECEIVE_THREAD, KEEPALIVE_THREAD = "murk-link-rx", "murk-link-tx"
 DECODE_ERRORS = (mavlink.MAVError, struct.error, ValueError, TypeError, IndexError, OverflowError, UnicodeError)
-LOCKSTEP_CMD = mavlink.MAV_CMD_USER_1
 LINK_ID = 1  # MAVLink 2 signing link_id of the link (the keepalive process signs as KEEPALIVE_LINK_ID)
 
 MODE_CONFIRMED_BY = {"SURFACE": ("SURFACE", "ALT_HOLD")}  # ArduSub's SURFACE hands over to ALT_HOLD at the surface
 REFUSAL_TEXT_WAIT_S = 0.5  # wall s a refused command's STATUSTEXT is waited for
-FORCE_ARM_MAGIC, FORCE_DISARM_MAGIC = 2989, 21196  # ArduPilot's param2 values that skip the (pre-)arm checks
-MODE_NAMES = dict(mavutil.mode_mapping_sub)  # ArduSub's custom_mode numbers, as pymavlink knows them
-MODES = {name: number for number, name in MODE_NAMES.items()}
 GCS_LIKE = {mavlink.MAV_TYPE_GCS, mavlink.MAV_TYPE_ONBOARD_CONTROLLER, mavlink.MAV_TYPE_GIMBAL,
             mavlink.MAV_TYPE_ADSB, mavlink.MAV_TYPE_CAMERA}
-
-
-class LinkError(RuntimeError):
-    """Something a person should read: the vehicle did not answer, refused, or the connection string is wrong."""
 
 
 # pymavlink reports connection retries and reconnects with print() ("[Errno 111] Connection refused sleeping",
@@ -133,13 +128,14 @@ class ReconnectingTcp(mavutil.mavtcp):
         self.drop(self.port, "closed by the vehicle")
 
     def recv(self, n: int | None = None) -> bytes:
+        """What the socket has, up to RECV_CHUNK bytes, for pymavlink's parser (which asks for the few bytes its
+        next frame needs: a system call per frame half); nothing, without a system call, while the parser already
+        holds a whole frame's worth."""
         port = self.port
-        if port is None:
+        if port is None or self.mav.buf_len() >= MAX_FRAME_BYTES:
             return b""
-        if n is None:
-            n = self.mav.bytes_needed()
         try:
-            data = port.recv(n)
+            data = port.recv(RECV_CHUNK)
         except (BlockingIOError, InterruptedError):
             return b""
         except OSError as exc:  # a reset, or the socket closed under us: the receive thread logs it and reopens
@@ -229,6 +225,7 @@ class LinkStats:
     handler_errors: int = 0  # murk's own handling of a message raised (a bug: logged with its traceback)
     keepalive_errors: int = 0  # a heartbeat / MANUAL_CONTROL send failed
     keepalive_reports_dropped: int = 0  # what the keepalive process sent but could not report (not logged)
+    keepalive_reports_unreadable: int = 0  # what it reported that did not unpickle (not logged)
     connection_drops: int = 0  # the TCP connection dropped (EOF, a reset): the receive thread reopens it
     reconnects: int = 0  # ... and reopened it
     reconnect_failures: int = 0  # tries to reopen it that failed (each logged as a trouble)
@@ -321,8 +318,35 @@ def _finite(v) -> bool:
     return True
 
 
+_FLOAT_FIELDS: dict[type, tuple[Callable | None, tuple[str, ...]]] = {}  # message class -> float scalars, arrays
+
+
+def _float_fields(msg) -> tuple[Callable | None, tuple[str, ...]]:
+    """The message class's float fields: a getter of its scalar ones (a tuple), and the names of its arrays."""
+    cls = type(msg)
+    found = _FLOAT_FIELDS.get(cls)
+    if found is None:
+        lengths = dict(zip(msg.fieldnames, msg.array_lengths or [0] * len(msg.fieldnames), strict=True))
+        floats = [n for n, t in zip(msg.fieldnames, msg.fieldtypes, strict=True) if t in ("float", "double")]
+        scalars = tuple(n for n in floats if not lengths[n])
+        getter = (lambda m, n=scalars[0]: (getattr(m, n),)) if len(scalars) == 1 else \
+            (operator.attrgetter(*scalars) if scalars else None)
+        found = _FLOAT_FIELDS[cls] = (getter, tuple(n for n in floats if lengths[n]))
+    return found
+
+
 def finite_fields(msg, names: tuple[str, ...] | None = None) -> bool:
-    """Whether every float field (or those `names`) of msg is finite."""
+    """Whether every float field (or those `names`) of msg is finite. For every field, at C speed first: a sum of
+    finite floats is finite unless it overflows, and a NaN or an infinity makes it non-finite; only a sum that is
+    not finite is looked at field by field."""
+    if names is None and not isinstance(msg, mavlink.MAVLink_unknown):
+        getter, arrays = _float_fields(msg)
+        try:
+            total = (sum(getter(msg)) if getter is not None else 0.0) + sum(sum(getattr(msg, n)) for n in arrays)
+        except TypeError:  # a field that is not a number (a message built by hand): the slow look decides
+            total = math.nan
+        if math.isfinite(total):
+            return True
     return all(_finite(getattr(msg, name)) for name in (msg.get_fieldnames() if names is None else names))
 
 
@@ -369,15 +393,12 @@ class Link:
         self.mode_command = "DO_SET_MODE"  # how modes are changed: SET_MODE where the vehicle refuses the command
         self.armed = False
         self.system_status = 0
-        self._override = False
-        self._manual_axes = NEUTRAL_STICKS  # x, y, z, r
-        self._pilot_seen_at = -math.inf
+        # heartbeats and sticks: the schedule and whose the sticks are (the keepalive process takes a copy at the fork)
+        self.schedule = Keepalive(target_system=target_system, send=self._send_at)
         self.override_released_at: float | None = None  # vehicle s at which the last override's hold ran out
-        self.pilot_hold_s = PILOT_RELEASE_S  # set before start(): the keepalive process inherits it
         self._ka_child: KeepaliveProcess | None = None  # the keepalive process, while it runs
         self.lease_guard = LeaseGuard()  # the executor's lease (autonomy/lease.py), as the keepalive thread holds it
         self.keepalive_silence: Silence | None = None  # set when a keepalive went silent on an expired lease
-        self.hands_off = False  # handed over to an operator: no MANUAL_CONTROL from murk at all
         self.before_blocking: Callable[[float], None] | None = None  # told a blocking call's wall bound (the lease)
         self._ka_parser = mavlink.MAVLink(None)  # decodes what the keepalive process reports it sent
         self._send_lock = threading.Lock()
@@ -392,9 +413,6 @@ class Link:
         self._stall: tuple[int, float] = (0, 0.0)  # parser bytes pending, since when
         self._running = False
         self._threads: list[threading.Thread] = []
-        self._next_hb = 0.0
-        self._next_manual = 0.0
-        self._step_seq = 0
         self.events: deque[ClockEvent] = deque()  # reboots and clock corrections, for the executor to log
         self.last_critical_text = ""  # the vehicle's last CRITICAL-or-worse STATUSTEXT (which failsafe)
         # which vehicle murk flies, and the evidence that another one answers now (vehicle_change)
@@ -480,13 +498,14 @@ class Link:
             check(hb)
         self.target_component = hb.get_srcComponent()
         self.identity = (hb.get_srcSystem(), hb.type, hb.autopilot)
+        self.schedule.target_system = self.target_system
         self._to_keepalive("target", self.target_system, self.target_component)
         speedup = self.get_param("SIM_SPEEDUP", timeout=2.0)
         if speedup is not None and speedup > 0:
             self.clock.speedup = speedup
             child = self._ka_child
             if child is not None:  # the sticks paced for this rate from now, not from the next clock push
-                child.push_clock(self)
+                child.push_clock(self.clock)
         return hb
 
     def start_keepalive_thread(self) -> None:
@@ -494,7 +513,8 @@ class Link:
         (autonomy/keepalive.py) where the connection allows, watched by the keepalive thread, which sends them
         itself where it does not or once the process has died."""
         try:
-            self._ka_child = KeepaliveProcess.fork(self)
+            self._ka_child = KeepaliveProcess.fork(self.conn, self.schedule, self.lease_guard, self.clock, self.sysid,
+                                                   self.compid)
         except OSError as exc:  # no fork, no socket pair: the thread does the work
             self._trouble("starting the keepalive process", exc)
             self._ka_child = None
@@ -764,14 +784,13 @@ class Link:
         if not (kind == "COMMAND_ACK" and msg.command == LOCKSTEP_CMD):
             self.stats.last_heard[src] = now  # the simulator's clock machinery is not the vehicle speaking
         if kind == "HEARTBEAT" and src == (self.target_system, self.target_component):
-            self.mode = MODE_NAMES.get(msg.custom_mode, str(msg.custom_mode))
+            self.mode = mode_name(msg.custom_mode)
             self.armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
             self.system_status = msg.system_status
         if kind == "STATUSTEXT" and msg.severity <= mavlink.MAV_SEVERITY_CRITICAL:
             self.last_critical_text = msg.text
         if kind == "MANUAL_CONTROL" and self.is_pilot_input(msg):
-            self._pilot_seen_at = now  # another ground station's pilot has the sticks
-            self._set_override(True)
+            self._pilot_input(now)  # another ground station's pilot has the sticks
         rec = Received(msg, now, time.time(), time_ok)
         self.latest[kind] = rec
         self._tell_listeners(rec, "in")
@@ -842,45 +861,60 @@ class Link:
 
     # ------------------------------------------------------------------ sending
     def send(self, msg) -> None:
+        self._send_at(msg, self.clock.now())
+
+    def _send_at(self, msg, at: float) -> None:
+        """Send, logged at vehicle time `at` (a lockstep frame queued for the sub-step it belongs to)."""
         with self._send_lock:
             self.conn.mav.send(msg)
             self.stats.sent += 1
-        self._tell_listeners(Received(msg, self.clock.now(), time.time()), "out")
+        self._tell_listeners(Received(msg, at, time.time()), "out")
 
     @property
     def manual_axes(self) -> tuple[int, int, int, int]:
         """The sticks our MANUAL_CONTROL carries (x, y, z, r)."""
-        return self._manual_axes
+        return self.schedule.axes
 
     @manual_axes.setter
     def manual_axes(self, axes) -> None:
-        self._manual_axes = tuple(axes)
-        self._to_keepalive("axes", self._manual_axes)
+        self.schedule.axes = tuple(axes)
+        self._to_keepalive("axes", self.schedule.axes)
+
+    @property
+    def pilot_hold_s(self) -> float:
+        """Vehicle s a pilot's override lasts after their last input (set before start(): the process inherits it)."""
+        return self.schedule.pilot_hold_s
+
+    @pilot_hold_s.setter
+    def pilot_hold_s(self, seconds: float) -> None:
+        self.schedule.pilot_hold_s = seconds
+
+    @property
+    def hands_off(self) -> bool:
+        """Handed over to an operator: no MANUAL_CONTROL from murk at all."""
+        return self.schedule.hands_off
 
     def is_pilot_input(self, msg) -> bool:
-        """MANUAL_CONTROL the vehicle obeys from someone else: its GCS sysid (ours) from another component, aimed
-        at our vehicle, with a stick outside PILOT_DEADBAND or a button pressed. A neutral stream (QGroundControl
-        sends one whenever a joystick is connected) is no input."""
-        src = (msg.get_srcSystem(), msg.get_srcComponent())
-        if src[0] != self.sysid or src[1] == self.compid or msg.target != self.target_system:
-            return False
-        sticks = (msg.x - NEUTRAL_STICKS[0], msg.y - NEUTRAL_STICKS[1], msg.z - NEUTRAL_STICKS[2],
-                  msg.r - NEUTRAL_STICKS[3])
-        return any(abs(v) > PILOT_DEADBAND for v in sticks) or msg.buttons != 0
+        """MANUAL_CONTROL from another station's pilot that the vehicle obeys (autonomy/keepalive.py)."""
+        return is_pilot_input(msg, self.sysid, self.compid, self.target_system)
 
     @property
     def pilot_override(self) -> bool:
         """Another ground station's pilot has the sticks (until pilot_hold_s of vehicle time without their input)."""
-        if self._override and self.clock.now() - self._pilot_seen_at > self.pilot_hold_s:
-            self.override_released_at = self._pilot_seen_at + self.pilot_hold_s  # murk's sticks resume from here
-            self._set_override(False)
-        return self._override
+        return self._check_override(self.clock.now())
 
-    def _set_override(self, on: bool) -> None:
-        changed = on != self._override
-        self._override = on
-        if on or changed:
-            self._to_keepalive("override", on, self._pilot_seen_at)
+    def _check_override(self, now: float) -> bool:
+        ka = self.schedule
+        was = ka.override
+        on = ka.pilot_override(now)
+        if was and not on:  # the hold ran out: murk's sticks resume (the process hears it too)
+            self.override_released_at = ka.released_at
+            self._to_keepalive("override", False, ka.pilot_seen_at)
+        return on
+
+    def _pilot_input(self, now: float) -> None:
+        self.schedule.pilot_input(now)
+        self._to_keepalive("override", True, now)
 
     def _to_keepalive(self, *record) -> None:
         child = self._ka_child
@@ -898,21 +932,15 @@ class Link:
         pauses."""
         if not self.is_pilot_input(msg):
             return
-        self._pilot_seen_at = self.clock.now()
-        self._set_override(True)
+        self._pilot_input(self.clock.now())
 
-    def keepalive(self, neutral: bool = False) -> None:
+    def keepalive(self, neutral: bool = False, at: float | None = None) -> None:
         """Heartbeat at 1 Hz and MANUAL_CONTROL at MANUAL_HZ of vehicle time, whatever the vehicle is doing
-        (`neutral`: neutral sticks instead of murk's, for an overdue lease)."""
-        now = self.clock.now()
-        if now >= self._next_hb:
-            self._next_hb = max(self._next_hb + 1.0 / HEARTBEAT_HZ, now)
-            self.send(mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
-                                                        mavlink.MAV_STATE_ACTIVE, 3))
-        if now >= self._next_manual and self.holds_sticks:
-            self._next_manual = max(self._next_manual + 1.0 / MANUAL_HZ, now)
-            x, y, z, r = NEUTRAL_STICKS if neutral else self.manual_axes
-            self.send(mavlink.MAVLink_manual_control_message(self.target_system, x, y, z, r, 0))
+        (`neutral`: neutral sticks instead of murk's, for an overdue lease; `at`: the vehicle time they are for,
+        by default now)."""
+        now = self.clock.now() if at is None else at
+        self._check_override(now)  # a pilot's hold that ran out gives the sticks back (and says so) first
+        self.schedule.tick(now, neutral)
 
     def _keepalive_loop(self) -> None:
         """The keepalive thread: it watches the keepalive process and takes in what it reports; without one (or
@@ -921,10 +949,11 @@ class Link:
             child = self._ka_child
             if child is not None and child.alive:
                 try:
-                    child.sync(self)
+                    child.sync(self.conn, self.clock, self._trouble)
                     for rec in child.reports(0.05):
                         self._keepalive_report(rec)
                     self.stats.keepalive_reports_dropped = child.dropped_reports
+                    self.stats.keepalive_reports_unreadable = child.unreadable_reports
                 except Exception as exc:  # noqa: BLE001 - the process goes on sending whatever we fail at here
                     self._trouble("watching the keepalive process", exc)
                     time.sleep(0.05)
@@ -994,7 +1023,7 @@ class Link:
 
     def hand_over(self) -> None:
         """The vehicle is an operator's from now on: murk sends no MANUAL_CONTROL at all (heartbeats go on)."""
-        self.hands_off = True
+        self.schedule.hands_off = True
         self._to_keepalive("hands_off", True)
 
     def _lease_allows(self) -> bool:
@@ -1005,35 +1034,6 @@ class Link:
             return False
         self.keepalive(neutral=state is KeepaliveState.NEUTRAL)
         return True
-
-    def sync(self) -> None:
-        """Lockstep: a zero-length step. Its ACK comes after everything the vehicle sent before it, so what our
-        earlier messages caused (a mode-change HEARTBEAT) has been received when this returns: no wall-clock race."""
-        self._step_seq += 1
-        seq = self._step_seq
-        cmd = mavlink.MAVLink_command_long_message(self.target_system, self.target_component, LOCKSTEP_CMD, 0, 0.0,
-                                                   seq, 0, 0, 0, 0, 0)
-        if self.request(cmd, lambda m: m.get_type() == "COMMAND_ACK" and m.command == LOCKSTEP_CMD
-                        and m.result_param2 == seq, timeout=10.0, retries=3, advance=False) is None:
-            raise LinkError("the simulator did not acknowledge a lockstep sync")
-
-    def step(self, ms: float, sub_ms: float = LOCKSTEP_SUB_STEP_MS) -> None:
-        """Lockstep: advance the vehicle clock by ms, keeping heartbeats and sticks going every sub_ms."""
-        done = 0.0
-        while done < ms - 1e-9:
-            span = min(sub_ms, ms - done)
-            self.keepalive()
-            self._step_seq += 1
-            seq = self._step_seq
-            self.clock.expect_step(self.clock.now() + span / 1000.0)
-            cmd = mavlink.MAVLink_command_long_message(self.target_system, self.target_component, LOCKSTEP_CMD, 0,
-                                                       span, seq, 0, 0, 0, 0, 0)
-            ack = self.request(cmd, lambda m, s=seq: m.get_type() == "COMMAND_ACK" and m.command == LOCKSTEP_CMD
-                               and m.result_param2 == s, timeout=10.0, retries=3, advance=False)
-            if ack is None:
-                raise LinkError("the simulator did not acknowledge a lockstep step")
-            done += span
-            self.clock.set_stepped(self.clock.now() + span / 1000.0)
 
     # ------------------------------------------------------------------ commands
     def from_vehicle(self, m) -> bool:

@@ -3,114 +3,85 @@ time, a real vehicle at 1x) or `LockstepTime` (a simulator whose clock moves onl
 the executor and the tasks ask this object to wait, step, sleep or collect a background job; none of them asks
 which kind it is (docs/architecture.md, "Time").
 
-Both keep the clock the same way (`VehicleClock`): vehicle time is the last plausible time_boot_ms heard from
-the autopilot, never running backwards. A stamp advances the clock only by what the link can justify: at most
-RATE_SLACK x speed-up x the wall time since the last accepted stamp, plus FORWARD_SLACK_S (in lockstep: no further
-than the step in flight). A stamp that jumps further ahead, or back by more than REBOOT_JUMP_S, is *implausible*:
-the message is still logged, but its time field is not used (the estimator stamps it at receipt) and it is
-counted. One implausible stamp never moves the clock (a bit flip under a valid CRC, a forged frame). If
-CONFIRM_STAMPS further stamps, from at least two message types, all agree with the new timeline and none agrees
-with the old, the new timeline is real: backwards, a vehicle reboot (the clock re-anchors so murk's time carries
-on); forwards, a clock correction. When the vehicle streams SYSTEM_TIME (ArduSub does), one of the confirming
-stamps must be a SYSTEM_TIME. Either is a ClockEvent that the executor logs.
+Both keep the clock the same way (autonomy/vehicle_clock.py: stamps, plausibility, reboots). The link is reached
+through the small protocols below (`PacedLink`), so this module imports nothing of the link.
 
 What differs:
 - FreeTime extrapolates the last stamp by wall time x the vehicle's measured rate (vehicle seconds per wall second
   over the last RATE_WINDOW_S of stamps, at most its stated speed-up: a simulator starved of CPU runs slower than
   it says, as ArduPilot SITL does), also while the vehicle is silent (so timeouts fire during a link loss);
   heartbeats and MANUAL_CONTROL go out from a keepalive process of their own (on a timer of vehicle time,
-  autonomy/keepalive.py), watched by the link's keepalive thread; waiting is sleeping; a background job is
+  autonomy/keepalive_process.py), watched by the link's keepalive thread; waiting is sleeping; a background job is
   collected when it is done; a task that overruns its tick is a deadline miss.
-- LockstepTime is the time murk has stepped to; heartbeats and sticks go out from the stepping loop; waiting is
-  stepping; a background job is waited for where it is collected (a fixed tick: runs are deterministic); there
-  are no deadlines (wall time says nothing about vehicle time).
+- LockstepTime is the time murk has stepped to, by the lockstep protocol (MAV_CMD_USER_1: param1 vehicle ms,
+  param2 a sequence number the ACK's result_param2 returns); heartbeats and sticks go out from its stepping
+  loop; waiting is stepping; a background job is waited for where it is collected (a fixed tick: runs are
+  deterministic); there are no deadlines (wall time says nothing about vehicle time).
 """
 
 from __future__ import annotations
 
 import concurrent.futures as cf
-import threading
 import time
-from abc import ABC, abstractmethod
+from abc import abstractmethod
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import Protocol
 
-if TYPE_CHECKING:
-    from .link import Link
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-REBOOT_JUMP_S = 3.0  # a stamp this far behind the last one is not reordering
-FORWARD_SLACK_S = 2.0  # vehicle s a stamp may run ahead of what wall time justifies
-RATE_SLACK = 2.0  # the vehicle may run this much faster than its stated speed-up
-AGREE_BEHIND_S = 0.5  # stamps of one timeline may arrive this far out of order
-CONFIRM_STAMPS = 3  # stamps that must agree with a new timeline before the clock follows it
+from .link_errors import LinkError
+from .vehicle_clock import FORWARD_SLACK_S, RATE_SLACK, VehicleClock
+from .wire import LOCKSTEP_CMD
+
 POLL_WALL_S = 0.02  # FreeTime: wall s between looks while waiting for something the vehicle does
 POLL_STEP_MS = 100.0  # LockstepTime: vehicle ms stepped between looks
 RETRY_STEP_MS = 600.0  # LockstepTime: vehicle ms stepped before a request is re-sent (lets latency pass)
 RATE_WINDOW_S = 2.0  # FreeTime: wall s of stamps the vehicle's rate is measured over
 RATE_MIN_SPAN_S = 0.5  # FreeTime: wall s of stamps needed before the measured rate replaces the stated speed-up
+LOCKSTEP_SUB_STEP_MS = 250.0  # vehicle ms of one lockstep step: heartbeats and sticks go out between steps
+LOCKSTEP_ACK_WAIT_S = 10.0  # wall s a step's ACK is waited for before the step is re-sent
+LOCKSTEP_TRIES = 3  # sends of one step (the simulator never steps twice on one sequence number)
 
 
-@dataclass(frozen=True)
-class ClockEvent:
-    kind: str  # "reboot" | "correction"
-    jump_s: float  # new stamp - old stamp (vehicle s; negative for a reboot)
-    text: str
+class PacedLink(Protocol):
+    """What a pacer needs of the link (autonomy/link.py's Link has it)."""
+
+    target_system: int
+    target_component: int
+
+    @property
+    def keepalive_running(self) -> bool: ...
+
+    def start_keepalive_thread(self) -> None: ...
+
+    def keepalive(self, neutral: bool = False, at: float | None = None) -> None: ...
+
+    def request(self, msg, pred: Callable[[mavlink.MAVLink_message], bool], timeout: float = 1.5,
+                retries: int = 3, advance: bool = True) -> mavlink.MAVLink_message | None: ...
 
 
-@dataclass
-class _Candidate:
-    stamp: float  # the first stamp of the new timeline (vehicle s)
-    wall: float  # when it arrived (monotonic s)
-    latest: float
-    kinds: set[str]
-    agree: int = 0
-
-
-class VehicleTime(ABC):
-    """The vehicle clock and the ways of waiting on it. Subclasses say how now() moves and how to wait."""
-
-    def __init__(self):
-        self.speedup = 1.0  # vehicle time / wall time, as the vehicle states it (SIM_SPEEDUP; 1 for a real one)
-        self.reboots = 0
-        self.corrections = 0
-        self.implausible = 0  # stamps refused
-        self._lock = threading.Lock()
-        self._offset = 0.0  # murk time = vehicle stamp + offset (changes only at a reboot)
-        self._stamp: float | None = None  # last accepted vehicle stamp, s
-        self._stamp_wall = time.monotonic()  # before the first stamp the clock runs from our start
-        self._last_out = 0.0
-        self._candidate: _Candidate | None = None
-        self._kinds_seen: set[str] = set()
-
-    # ------------------------------------------------------------------ what differs
-    @abstractmethod
-    def _raw_now(self) -> float:
-        """Vehicle seconds before the never-backwards guard (called with the lock held)."""
+class VehicleTime(VehicleClock):
+    """The vehicle clock and the ways of waiting on it: a pacer says how to wait, step, poll and collect."""
 
     @abstractmethod
-    def _ceiling(self, now_wall: float) -> float:
-        """The largest vehicle stamp that can be true now (called with the lock held)."""
-
-    @abstractmethod
-    def start(self, link: Link) -> None:
+    def start(self, link: PacedLink) -> None:
         """The link has opened: start whatever keeps heartbeats and sticks going."""
 
     @abstractmethod
-    def settle(self, link: Link) -> None:
+    def settle(self, link: PacedLink) -> None:
         """Make sure what our earlier messages caused has been received (lockstep: a zero-length step)."""
 
     @abstractmethod
-    def poll(self, link: Link) -> None:
+    def poll(self, link: PacedLink) -> None:
         """Let a little time pass while waiting for the vehicle to do something (a mode change, an ACK)."""
 
     @abstractmethod
-    def before_retry(self, link: Link) -> None:
+    def before_retry(self, link: PacedLink) -> None:
         """A request went unanswered: let time pass so an answer held back in vehicle time can come."""
 
     @abstractmethod
-    def advance_to(self, link: Link, due: float, keep_waiting: Callable[[], bool]) -> None:
+    def advance_to(self, link: PacedLink, due: float, keep_waiting: Callable[[], bool]) -> None:
         """Wait until vehicle time `due` while keep_waiting() holds."""
 
     @abstractmethod
@@ -122,107 +93,6 @@ class VehicleTime(ABC):
     @abstractmethod
     def measures_deadlines(self) -> bool:
         """Whether a task's wall time against its tick says anything (a deadline miss)."""
-
-    # ------------------------------------------------------------------ stamps
-    def observe(self, boot_s: float, kind: str = "") -> tuple[bool, ClockEvent | None]:
-        """A time_boot_ms stamp (seconds) of a `kind` message from the autopilot.
-
-        Returns (plausible, event): whether the message's own time field may be used, and a ClockEvent when this
-        stamp confirmed a reboot or a clock correction."""
-        with self._lock:
-            now_wall = time.monotonic()
-            self._kinds_seen.add(kind)
-            if self._stamp is None:
-                self._anchor(boot_s, now_wall)
-                return True, None
-            if self._stamp - REBOOT_JUMP_S <= boot_s <= self._ceiling(now_wall):
-                if boot_s >= self._stamp:
-                    self._anchor(boot_s, now_wall)
-                    self._candidate = None  # the old timeline goes on: whatever jumped was not real
-                return True, None
-            self.implausible += 1
-            return False, self._consider(boot_s, kind, now_wall)
-
-    def _anchor(self, boot_s: float, now_wall: float) -> None:
-        self._stamp = boot_s
-        self._stamp_wall = now_wall
-        self._on_anchor(boot_s, now_wall)
-
-    def _on_anchor(self, boot_s: float, now_wall: float) -> None:  # noqa: B027 - a hook, empty unless measured
-        """A stamp was accepted (called with the lock held)."""
-
-    def _consider(self, boot_s: float, kind: str, now_wall: float) -> ClockEvent | None:
-        c = self._candidate
-        if c is not None:
-            allowed = (now_wall - c.wall) * self.speedup * RATE_SLACK + FORWARD_SLACK_S
-            if boot_s - c.latest >= -AGREE_BEHIND_S and boot_s - c.stamp <= allowed:
-                c.agree += 1
-                c.kinds.add(kind)
-                c.latest = max(c.latest, boot_s)
-                needs_system_time = "SYSTEM_TIME" in self._kinds_seen
-                if c.agree >= CONFIRM_STAMPS and len(c.kinds) >= 2 and \
-                        (not needs_system_time or "SYSTEM_TIME" in c.kinds):
-                    return self._follow(c, now_wall)
-                return None
-        self._candidate = _Candidate(boot_s, now_wall, boot_s, {kind})
-        return None
-
-    def _follow(self, c: _Candidate, now_wall: float) -> ClockEvent:
-        old = self._stamp
-        jump = c.latest - old
-        agree = f"({c.agree + 1} stamps of {', '.join(sorted(c.kinds))} agree)"
-        if jump < 0:
-            self._offset = self._now_locked() - c.latest
-            self.reboots += 1
-            ev = ClockEvent("reboot", jump, f"vehicle reboot: time_boot_ms went from {old:.1f} s to "
-                                            f"{c.latest:.1f} s {agree}")
-        else:
-            self.corrections += 1
-            ev = ClockEvent("correction", jump, f"vehicle clock jumped ahead {jump:.1f} s {agree}")
-        self._new_timeline()
-        self._anchor(c.latest, now_wall)
-        self._candidate = None
-        return ev
-
-    def _new_timeline(self) -> None:  # noqa: B027 - a hook, empty unless something is measured
-        """A reboot or a correction: what was measured of the old timeline no longer applies."""
-
-    # ------------------------------------------------------------------ reading the clock
-    @property
-    def offset(self) -> float:
-        """murk vehicle time - the vehicle's own boot time (0 until a reboot re-anchors the clock)."""
-        return self._offset
-
-    def _now_locked(self) -> float:
-        t = max(self._raw_now(), self._last_out)
-        self._last_out = t
-        return t
-
-    def now(self) -> float:
-        """Vehicle seconds, monotone."""
-        with self._lock:
-            return self._now_locked()
-
-    def at_wall(self, wall: float) -> float:
-        """Vehicle seconds at a recent wall instant (time.monotonic()), for what another process did then (the
-        keepalive process's frames): here, now; a free-running clock maps it from its newest stamp."""
-        return self.now()
-
-    def plausible_time(self, t: float, history_s: float) -> bool:
-        """Whether a measurement time (murk vehicle s) carried in a message's own field can be true now: not in
-        the future beyond the slack, not older than history_s."""
-        now = self.now()
-        return now - history_s <= t <= now + FORWARD_SLACK_S
-
-    @property
-    def rate(self) -> float:
-        """Vehicle seconds per wall second (the stated speed-up unless a subclass measures better)."""
-        return self.speedup
-
-    def wall_for(self, vehicle_seconds: float) -> float:
-        """Wall seconds that a span of vehicle time takes at the vehicle's rate."""
-        rate = self.rate
-        return vehicle_seconds / rate if rate > 0 else vehicle_seconds
 
 
 class FreeTime(VehicleTime):
@@ -270,19 +140,19 @@ class FreeTime(VehicleTime):
         with self._lock:
             return min(self._raw_at(wall), self._now_locked())
 
-    def start(self, link: Link) -> None:
+    def start(self, link: PacedLink) -> None:
         link.start_keepalive_thread()
 
-    def settle(self, link: Link) -> None:
+    def settle(self, link: PacedLink) -> None:
         """Nothing to do: what the vehicle answers arrives on its own."""
 
-    def poll(self, link: Link) -> None:
+    def poll(self, link: PacedLink) -> None:
         time.sleep(POLL_WALL_S)
 
-    def before_retry(self, link: Link) -> None:
+    def before_retry(self, link: PacedLink) -> None:
         """Nothing to do: the vehicle's clock has been running while we waited."""
 
-    def advance_to(self, link: Link, due: float, keep_waiting: Callable[[], bool]) -> None:
+    def advance_to(self, link: PacedLink, due: float, keep_waiting: Callable[[], bool]) -> None:
         while keep_waiting():
             if not link.keepalive_running:  # the keepalive thread died: its work is done from here
                 link.keepalive()
@@ -306,6 +176,7 @@ class LockstepTime(VehicleTime):
         super().__init__()
         self._stepped = 0.0
         self._step_ceiling = 0.0  # the time the step in flight will reach
+        self._step_seq = 0  # the last step's sequence number
 
     def _raw_now(self) -> float:
         return self._stepped
@@ -324,22 +195,55 @@ class LockstepTime(VehicleTime):
         with self._lock:
             self._step_ceiling = max(self._step_ceiling, t)
 
-    def start(self, link: Link) -> None:
-        """Nothing to start: heartbeats and sticks go out from the stepping loop (Link.step)."""
+    # ------------------------------------------------------------------ the lockstep protocol
+    def _step_command(self, link: PacedLink, ms: float) -> tuple[mavlink.MAVLink_command_long_message, int]:
+        self._step_seq += 1
+        return mavlink.MAVLink_command_long_message(link.target_system, link.target_component, LOCKSTEP_CMD, 0,
+                                                    ms, self._step_seq, 0, 0, 0, 0, 0), self._step_seq
 
-    def settle(self, link: Link) -> None:
-        link.sync()
+    @staticmethod
+    def _acknowledges(seq: int) -> Callable[[mavlink.MAVLink_message], bool]:
+        return lambda m: m.get_type() == "COMMAND_ACK" and m.command == LOCKSTEP_CMD and m.result_param2 == seq
 
-    def poll(self, link: Link) -> None:
-        link.step(POLL_STEP_MS)  # a lockstep vehicle only speaks when stepped
+    def sync(self, link: PacedLink) -> None:
+        """A zero-length step. Its ACK comes after everything the vehicle sent before it, so what our earlier
+        messages caused (a mode-change HEARTBEAT) has been received when this returns: no wall-clock race."""
+        cmd, seq = self._step_command(link, 0.0)
+        if link.request(cmd, self._acknowledges(seq), timeout=LOCKSTEP_ACK_WAIT_S, retries=LOCKSTEP_TRIES,
+                        advance=False) is None:
+            raise LinkError("the simulator did not acknowledge a lockstep sync")
 
-    def before_retry(self, link: Link) -> None:
-        link.step(RETRY_STEP_MS)
+    def step(self, link: PacedLink, ms: float, sub_ms: float = LOCKSTEP_SUB_STEP_MS) -> None:
+        """Advance the vehicle clock by ms, heartbeats and sticks going out before every sub_ms of it."""
+        done = 0.0
+        while done < ms - 1e-9:
+            span = min(sub_ms, ms - done)
+            link.keepalive()
+            cmd, seq = self._step_command(link, span)
+            self.expect_step(self.now() + span / 1000.0)
+            if link.request(cmd, self._acknowledges(seq), timeout=LOCKSTEP_ACK_WAIT_S, retries=LOCKSTEP_TRIES,
+                            advance=False) is None:
+                raise LinkError("the simulator did not acknowledge a lockstep step")
+            done += span
+            self.set_stepped(self.now() + span / 1000.0)
 
-    def advance_to(self, link: Link, due: float, keep_waiting: Callable[[], bool]) -> None:
+    # ------------------------------------------------------------------ pacing
+    def start(self, link: PacedLink) -> None:
+        """Nothing to start: heartbeats and sticks go out from the stepping loop (step)."""
+
+    def settle(self, link: PacedLink) -> None:
+        self.sync(link)
+
+    def poll(self, link: PacedLink) -> None:
+        self.step(link, POLL_STEP_MS)  # a lockstep vehicle only speaks when stepped
+
+    def before_retry(self, link: PacedLink) -> None:
+        self.step(link, RETRY_STEP_MS)
+
+    def advance_to(self, link: PacedLink, due: float, keep_waiting: Callable[[], bool]) -> None:
         remaining = due - self.now()
         if remaining > 1e-6:
-            link.step(remaining * 1000.0)
+            self.step(link, remaining * 1000.0)
 
     def collect(self, future: cf.Future, fixed_tick: bool) -> bool:
         if not fixed_tick:

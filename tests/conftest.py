@@ -1,8 +1,17 @@
 """Fixtures for the tests. Helpers live in harness.py (murk CLI, flying a mission, truth), simclient.py (a
 pymavlink ground station on a simulator process) and logread.py (the plain mcap reader).
 
-Markers: `slow` (more than ~10 s; `make test-fast` leaves them out) and `serial` (free-running timing, load or a
-Ray cluster: `make test` runs these after the rest, alone, since the parallel workers would disturb them)."""
+Markers (the lanes: `make test` and `make test-fast`, see the Makefile):
+- `slow`: more than ~10 s of wall time on the 2-core development machine (the numbers are in docs/benchmarks.md);
+  `make test-fast` leaves them out. Mark the test itself: `@pytest.mark.slow` on the function, or
+  `pytestmark = pytest.mark.slow` at the top of a module whose every test is slow.
+- `serial`: free-running timing, wall-clock counts, load or a Ray cluster: `make test` runs these after the rest,
+  alone, since the parallel workers would disturb them. Mark it the same way: `@pytest.mark.serial` or
+  `pytestmark = pytest.mark.serial`.
+One rule, in pytest_collection_modifyitems below: every `serial` test is also `slow` (so `make test-fast`, which
+leaves out slow tests, never runs a serial one); there is no other marking and no list of test ids here, so a test
+keeps its lane when it is renamed or moved. pyproject.toml's --strict-markers makes a misspelt marker a collection
+error rather than a test silently in the fast lane."""
 
 import os
 import sys
@@ -52,54 +61,7 @@ def sim_client():
         sim.__exit__(None, None, None)
 
 
-# Tests that run alone after the rest in `make test` (the parallel workers would disturb them): free-running
-# timing, wall-clock counts, load, a Ray cluster. A test can also say so itself with @pytest.mark.serial.
-SERIAL = (
-    "test_executor_e2e.py::test_demo_free_running_at_speedup_10",
-    "test_executor_e2e.py::test_kill_9_leaves_a_readable_log_and_no_simulator",
-    "test_link_estimator.py::test_vehicle_clock_extrapolates_and_detects_a_reboot",
-    "test_link_estimator.py::test_heartbeats_and_manual_control_keep_going_and_a_pilot_pauses_ours",
-    "test_sim_robustness.py::test_free_running_speedup_10",
-    "test_sim_robustness.py::test_garbage_and_hostile_frames_on_tcp_and_udp",
-    "test_learn_hetero_pg_task.py::test_free_running_at_10x_one_update_misses_no_deadlines",
-    "test_learn_spgp_task.py::test_free_running_rings_with_fits_has_at_most_one_percent_deadline_misses",
-    "test_runtime_seams.py::test_sigint_mid_mission_stops_safely_at_the_tick_rate",
-    "test_runtime_seams.py::test_a_failing_keepalive_is_logged_and_the_mission_goes_on",
-    "test_safe_stop.py::test_a_dead_receive_thread_is_noticed_and_the_vehicle_is_disarmed",
-    "test_sweep_ray.py::",
-    "test_keepalive_load.py::",  # the demo at 20x under a 2-core burner: load is what it measures
-    "test_kill_external.py::",  # free-running at 5x: the vehicle's failsafe timing after a kill -9
-    "test_udp_flight.py::",  # free-running at 5x over UDP (lockstep cannot start over UDP)
-)
-# The genuinely slow tests (measured: more than ~10 s of wall time each on the 2-core development machine; the
-# numbers are in docs/benchmarks.md). `make test-fast` leaves them out; a test can also mark itself.
-SLOW = (
-    "test_learn_hetero_pg_task.py::", "test_learn_spgp_task.py::test_trained_learner",
-    "test_learn_spgp_task.py::test_replay_of_a_logged_run", "test_drive.py::test_drive_20000_steps",
-    "test_learn_spgp_task.py::test_the_run_ends_with_the_greedy_evaluation",
-    "test_drive.py::test_an_untrained_learner", "test_executor_e2e.py::test_estimator_beats_dead_reckoning",
-    "test_executor_e2e.py::test_lockstep_runs_are_reproducible", "test_distributional.py::test_tabular_qtd_two_state",
-    "test_reproduce.py::test_quick_reproduction", "test_reproduce.py::test_figures_3_6", "test_stream_digests.py::",
-    "test_hardening.py::test_every_parameter",
-    "test_fuzz.py::test_twenty_thousand_hostile_frames_into_the_link", "test_sweep.py::test_a_killed_sweep",
-    "test_executor_e2e.py::test_pilot_input_failsafe", "test_executor_e2e.py::test_link_cut_mid_mission",
-    "test_packaging.py::", "test_task_plugins.py::test_the_orbit_plugin_flies",
-    "test_plan_flight.py::", "test_mission_hostile.py::test_murk_run_gives_hostile_files",
-    "test_pilot_override.py::",  # two lockstep flights whose steps wait for the pilot's thread (12-16 s each, loaded)
-    # ArduSub's autotest replayed with its own timings: each flies 60-400 s of vehicle time (the rest of
-    # test_ardusub_conformance.py stays in the fast set)
-    "test_ardusub_conformance.py::test_dive_mission", "test_ardusub_conformance.py::test_motor_thrust_hover",
-    "test_ardusub_conformance.py::test_altitude_hold", "test_ardusub_conformance.py::test_dive_manual",
-    "test_ardusub_conformance.py::test_guided_wp_relative_alt", "test_ardusub_conformance.py::test_guided_pos_vel",
-    "test_ardusub_conformance.py::test_do_reposition",
-    "test_ch4_convergence.py::test_tabular_split",  # two 100k-step continual runs (the printed budget)
-)
-
-
 def pytest_collection_modifyitems(config, items):
     for item in items:
-        node = item.nodeid.split("/")[-1]
-        if any(node.startswith(s) for s in SERIAL):
-            item.add_marker(pytest.mark.serial)
-        if any(node.startswith(s) for s in SLOW) or item.get_closest_marker("serial"):
+        if item.get_closest_marker("serial"):  # the one rule: serial implies slow
             item.add_marker(pytest.mark.slow)

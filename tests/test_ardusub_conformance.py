@@ -97,6 +97,7 @@ def dive(g: GroundStation, alt: float, mode: str = "MANUAL", timeout: float = 12
 
 
 # ---------------------------------------------------------------------- manual flight
+@pytest.mark.slow
 def test_dive_manual(gcs):
     """ardusub.py DiveManual: MANUAL at the surface, throttle 1600, forward 1600, lateral 1550: 50 m (accuracy 7) within
     200 s; yaw 1550 to heading 0 (wait_heading: accuracy 5, 30 s); 50 m again (100 s); lateral 1100: 75 m (100 s).
@@ -144,6 +145,7 @@ def altitude_hold(g: GroundStation) -> None:
     g.disarm_vehicle()
 
 
+@pytest.mark.slow
 def test_altitude_hold(gcs):
     """ardusub.py AltitudeHold: dive to -5 m in ALT_HOLD; the altitude held within 0.3 m for 5 s
     (watch_altitude_maintained) after each of: throttle 1000 to [-20, -19], 1900 to [-14, -13], 1900 to [-5, -4]
@@ -151,6 +153,7 @@ def test_altitude_hold(gcs):
     altitude_hold(gcs)
 
 
+@pytest.mark.slow
 def test_motor_thrust_hover_parameter_ignored(gcs):
     """ardusub.py MotorThrustHoverParameterIgnore: MOT_THST_HOVER defaults to 0.5, and AltitudeHold passes with it at
     0.25 and at 0.75 (ArduSub ignores it)."""
@@ -261,6 +264,7 @@ DIVE_MISSION = [
 ]
 
 
+@pytest.mark.slow
 def test_dive_mission(gcs):
     """ardusub.py DiveMission: sub_mission.txt (three waypoints at -50 m, a loiter turn at -25 m, a landing), armed,
     AUTO: wait_waypoint(1, 5, max_dist_to_final_wp_m=5) (400 s per waypoint, staying in AUTO)."""
@@ -356,6 +360,7 @@ def test_condition_yaw(gcs, how):
     g.disarm_vehicle()
 
 
+@pytest.mark.slow
 def test_do_reposition(gcs):
     """ardusub.py MAV_CMD_DO_REPOSITION: dive to -25 m, GUIDED; reposition 10 m north and east at -25 m (frame
     GLOBAL_RELATIVE_ALT): wait_location (5 m) within 120 s; then another 10 m each way at 25 m above the sea floor
@@ -399,6 +404,7 @@ def test_set_position_target_global_int(gcs):
     g.disarm_vehicle()
 
 
+@pytest.mark.slow
 def test_guided_pos_vel_accel(gcs):
     """ardusub.py GuidedPosVelAccel: WP_SPD 0.5 m/s, dive to -15 m, GUIDED; SET_POSITION_TARGET_LOCAL_NED with position,
     velocity and acceleration (yaw and yaw rate ignored) 30 m south, then 30 m north, at 15 m depth: within 0.5 m of
@@ -419,6 +425,7 @@ def test_guided_pos_vel_accel(gcs):
     g.disarm_vehicle()
 
 
+@pytest.mark.slow
 def test_guided_wp_relative_alt(gcs):
     """ardusub.py GuidedWP, its first run (the second flies a terrain frame over the Lua synthetic sea floor, which
     murk lacks): WP_SPD 0.5, NAV_CONTROLLER_OUTPUT at 10 Hz, dive to -15 m in ALT_HOLD, GUIDED; a position target 30 m

@@ -24,6 +24,7 @@ THIRTY_TWO = ("32 atoms: no cell of fig4_4's ablation (steps 0.5-8, halving ever
               "tau_i = alpha / 64 per update and the forward path gets ~220 updates. Strict: passes once one does")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("atoms", [4, pytest.param(32, marks=pytest.mark.xfail(strict=True, reason=THIRTY_TWO))])
 def test_tabular_split_atoms_converge_to_the_goal_terminated_returns(atoms):
     alpha, init, halve = SETTINGS[("tabular", atoms)]

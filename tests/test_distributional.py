@@ -102,6 +102,7 @@ def test_policies_refuse_bad_atoms():
         P.ssd(np.zeros((2, 3)), rng, margin=-1.0)
 
 
+@pytest.mark.slow
 def test_tabular_qtd_two_state_chain_recovers_the_analytic_quantiles():
     """s0 -> s1 with reward 0, s1 -> terminal with reward N(1, 0.5^2): the return from s1 has quantiles
     1 + 0.5 Phi^-1(tau_i), from s0 gamma times those. Constant step 0.01 over 60k visits: tolerance 0.06."""

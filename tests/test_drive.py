@@ -5,6 +5,7 @@ is not), and its MCAP reads back through `murk logs summary`."""
 import subprocess
 
 import numpy as np
+import pytest
 from harness import MURK
 
 from autonomy.drive import DriveConfig, evaluate
@@ -13,6 +14,7 @@ from learning.distributional.qtd import LinearQTD
 from learning.worlds.road_network import GAMMA, OBS_DIM, RoadNetwork
 
 
+@pytest.mark.slow
 def test_drive_20000_steps_learns_and_logs(tmp_path):
     log = tmp_path / "drive.mcap"
     saved = tmp_path / "qtd.npz"
@@ -36,6 +38,7 @@ def test_drive_20000_steps_learns_and_logs(tmp_path):
     assert evaluate(q, DriveConfig(progress=False), RoadNetwork(0), seed=9)[0] >= 1.2 * optimal
 
 
+@pytest.mark.slow
 def test_an_untrained_learner_is_not_near_optimal():
     net = RoadNetwork(0)
     optimal = net.value_iteration()[net.start].max()

@@ -22,6 +22,7 @@ RATES = {"SYS_STATUS": 2, "GPS_RAW_INT": 2, "RC_CHANNELS": 2, "SERVO_OUTPUT_RAW"
          "BATTERY_STATUS": 3, "SIM_STATE": 10, "SIMSTATE": 10, "HEARTBEAT": 1}
 
 
+@pytest.mark.serial
 def test_demo_free_running_at_speedup_10(tmp_path):
     # 10x, not 20x: at 20x the executor's navigation feed takes 38-53 ms of each 50 ms tick even on a quiet 2-core
     # machine (profiled), so the flight's outcome measured the machine; the 20x tick timing is a benchmark's goal
@@ -70,6 +71,7 @@ def _lockstep(tmp_path, seed, name):
     return rel_truth, est
 
 
+@pytest.mark.slow
 def test_lockstep_runs_are_reproducible(tmp_path):
     a_truth, a_est = _lockstep(tmp_path, 5, "a")
     b_truth, b_est = _lockstep(tmp_path, 5, "b")
@@ -90,6 +92,7 @@ tasks:
 """
 
 
+@pytest.mark.slow
 def test_pilot_input_failsafe_never_trips_in_guided_or_auto(tmp_path):
     m = tmp_path / "pilot.yaml"
     m.write_text(MISSION_PILOT)
@@ -120,6 +123,7 @@ tasks:
 """
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("action", ["continue", "abort"])
 def test_link_cut_mid_mission(tmp_path, action):
     m = tmp_path / "link.yaml"
@@ -143,6 +147,7 @@ def test_link_cut_mid_mission(tmp_path, action):
         assert "disarmed" in [d["event"] for d in ev]
 
 
+@pytest.mark.serial
 def test_kill_9_leaves_a_readable_log_and_no_simulator(tmp_path):
     from autonomy.logs.read import open_log
 
@@ -166,6 +171,7 @@ def test_kill_9_leaves_a_readable_log_and_no_simulator(tmp_path):
     assert killed_at - last_wall < 2.5
 
 
+@pytest.mark.slow
 def test_estimator_beats_dead_reckoning_and_raw_usbl_over_ten_minutes(tmp_path):
     wps = [[30, 0], [30, 30], [0, 30], [0, 0]] * 3
     m = tmp_path / "long.yaml"

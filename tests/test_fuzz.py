@@ -12,6 +12,7 @@ import threading
 import time
 
 import numpy as np
+import pytest
 from fuzzframes import Mutator
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -194,6 +195,7 @@ class FloodingVehicle:
         self.conn.sendall(data)
 
 
+@pytest.mark.slow
 def test_twenty_thousand_hostile_frames_into_the_link(tmp_path):
     from autonomy.executor import Executor
     from autonomy.mission import load_mission

@@ -192,6 +192,7 @@ def test_origin_anywhere_on_earth_never_crashes_the_sim(client, lat, lon):
         assert any("origin refused" in t for t in texts)
 
 
+@pytest.mark.slow
 def test_every_parameter_at_its_limits_and_beyond(client):
     from vehicle_sim.params import SPECS
 

@@ -9,9 +9,12 @@ import signal
 import subprocess
 import time
 
+import pytest
 from harness import MURK
 from observer import Observer
 from simclient import SimProcess
+
+pytestmark = pytest.mark.serial
 
 SPEEDUP = 5.0
 FS_PILOT_TIMEOUT = 3.0  # ArduSub's default, s of vehicle time

@@ -15,6 +15,8 @@ from intervals import wilson
 
 from learning.policy_gradient import load_policy
 
+pytestmark = pytest.mark.slow
+
 BASE = """
 name: {name}
 safety: {{geofence: {{radius: 150}}, max_depth: 20, max_duration: 3000}}
@@ -62,6 +64,7 @@ def test_batches_update_in_a_separate_process_and_the_policy_round_trips(tmp_pat
     assert "/learning/learn_hetero_pg/noise_map" not in flown
 
 
+@pytest.mark.serial
 def test_free_running_at_10x_one_update_misses_no_deadlines(tmp_path):
     # 10x: at 20x the pilot-input failsafe can trip right after arming (an open keepalive defect at 20x; closing note
     # of 2026-12-16) and the tick loop's margin measures the machine (benchmarks/executor_tick.py)

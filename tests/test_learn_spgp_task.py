@@ -55,6 +55,7 @@ def reached_on_truth(topics, phase: str | None = None) -> list[bool]:
     return out
 
 
+@pytest.mark.slow
 def test_trained_learners_beat_the_untrained_one_from_perturbed_starts(tmp_path):
     """The shipped rings task learns at LEARNING_SEEDS, each then flying K greedy episodes from the evaluation seed's
     perturbed starts; the untrained learner flies the same starts (the starts have their own random stream). Pooled
@@ -90,6 +91,7 @@ def test_trained_learners_beat_the_untrained_one_from_perturbed_starts(tmp_path)
     assert {"state", "action", "reward", "value_mean", "value_var", "next_state"} <= set(steps[0][1])
 
 
+@pytest.mark.slow
 def test_the_run_ends_with_the_greedy_evaluation(tmp_path):
     """`make run`'s last words: the greedy policy's "reached k of n" and the learning curve's PNG, and `murk logs
     summary` shows the evaluation too."""
@@ -121,6 +123,7 @@ def test_eight_demonstrated_transitions_seat_the_pseudo_inputs_and_carry_the_goa
     assert len(r["update_s"]) == DEMO_TRANSITIONS and all(u < 1.0 for u in r["update_s"])
 
 
+@pytest.mark.serial
 def test_free_running_rings_with_fits_has_at_most_one_percent_deadline_misses(tmp_path):
     # 10x: at 20x the vehicle's pilot-input failsafe (3 vehicle s = 150 ms wall) tripped once right after arming on a
     # quiet machine ("Lost manual control"): an open keepalive defect at 20x, in the closing note of 2026-12-16
@@ -133,6 +136,7 @@ def test_free_running_rings_with_fits_has_at_most_one_percent_deadline_misses(tm
     assert np.isfinite([v for _, d in models for v in d["log_params"]]).all()
 
 
+@pytest.mark.slow
 def test_replay_of_a_logged_run_reproduces_the_online_learner(tmp_path):
     from autonomy.logs.read import open_log
     from autonomy.logs.replay import replay

@@ -129,6 +129,7 @@ def test_a_mission_that_is_not_a_file_is_one_line(tmp_path):
     _one_line(str(tmp_path / "nope.yaml"), "no such mission file")
 
 
+@pytest.mark.slow
 def test_murk_run_gives_hostile_files_one_line_and_exit_2(tmp_path):
     (tmp_path / "d.yaml").mkdir()
     (tmp_path / "deep.yaml").write_text(MISSION_CASES["20k_deep_flow"][0])

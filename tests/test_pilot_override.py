@@ -9,6 +9,7 @@ import socket
 import threading
 import time
 
+import pytest
 from fakevehicle import packed
 from harness import murk_run
 from logread import read_all
@@ -17,7 +18,9 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from simclient import SimProcess
 
 from autonomy.executor import TICK_S
-from autonomy.link import LOCKSTEP_SUB_STEP_MS
+from autonomy.vehicle_time import LOCKSTEP_SUB_STEP_MS
+
+pytestmark = pytest.mark.slow
 
 NEUTRAL = (0, 0, 500, 0)
 PUSH = (300, 0, 500, 0)

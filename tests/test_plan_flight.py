@@ -17,6 +17,8 @@ from autonomy.mission import load_mission
 from autonomy.tasks.places import legs
 from vehicle_sim.params import SPECS
 
+pytestmark = pytest.mark.slow
+
 WP_SPD, WP_RADIUS = SPECS["WP_SPD"].default, SPECS["WP_RADIUS_M"].default  # ArduSub's 500 cm/s and 200 cm
 
 PLAN = os.path.join(MISSIONS, "lake_survey.plan")

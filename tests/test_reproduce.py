@@ -24,6 +24,7 @@ def quick_all(tmp_path_factory):
     return out, dict(zip(parts[1::2], parts[2::2], strict=True))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("figure", ["fig5_2", "fig5_3", "fig5_5", "fig5_6", "fig5_6_optimism", "fig6_3", "fig6_4",
                                     "fig6_5", "fig6_6", "fig3_3", "fig3_4", "fig3_5", "fig3_6", "fig3_7", "fig8_1",
                                     "fig8_3", "fig4_5", "fig4_7", "fig4_8", "fig5_7"])
@@ -39,6 +40,7 @@ def test_quick_reproduction_writes_png_csv_and_claims(quick_all, figure):
     assert re.search(r"trials: \d+ computed, \d+ cached, 0 failed", stdout[figure])
 
 
+@pytest.mark.slow
 def test_figures_3_6_3_7_and_8_3_share_their_trials(quick_all):
     _, stdout = quick_all
     assert re.search(r"ch3_control: 20 trials: 20 computed, 0 cached", stdout["fig3_6"])

@@ -11,9 +11,11 @@ import sys
 import time
 
 import psutil
+import pytest
 from harness import MURK
 from logread import events, read_all
 
+from autonomy.keepalive import Keepalive
 from autonomy.link import Link
 from autonomy.run import RunOptions, run_mission
 from autonomy.tasks import registry
@@ -23,6 +25,7 @@ from autonomy.tasks.registry import NUM, Option, TaskKind, positive
 ROOT = os.path.dirname(os.path.dirname(__file__))
 
 
+@pytest.mark.serial
 def test_sigint_mid_mission_stops_safely_at_the_tick_rate(tmp_path):
     proc = subprocess.Popen([MURK, "run", os.path.join(ROOT, "missions", "demo.yaml"), "--speedup", "2",
                              "--log-dir", str(tmp_path)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -59,8 +62,9 @@ def test_sigint_mid_mission_stops_safely_at_the_tick_rate(tmp_path):
     assert max(depths) > 1.0 and depths[-1] < 0.3  # it had dived, and surfaced before disarming
 
 
+@pytest.mark.serial
 def test_a_failing_keepalive_is_logged_and_the_mission_goes_on(tmp_path, monkeypatch):
-    real = Link.keepalive
+    real = Keepalive.tick  # the schedule's send: the keepalive process's (forked after the patch) and the thread's
     calls = [0]
 
     def flaky(self, *args, **kw):
@@ -69,7 +73,7 @@ def test_a_failing_keepalive_is_logged_and_the_mission_goes_on(tmp_path, monkeyp
             raise OSError("injected: the socket refused a write")
         real(self, *args, **kw)
 
-    monkeypatch.setattr(Link, "keepalive", flaky)
+    monkeypatch.setattr(Keepalive, "tick", flaky)
     m = tmp_path / "m.yaml"
     m.write_text("name: flaky\nsafety: {geofence: {radius: 50}}\ntasks:\n  - {kind: hold, duration: 5, depth: 1}\n")
     res = run_mission(RunOptions(mission=str(m), speedup=5.0, log_dir=str(tmp_path / "logs"), quiet=True),
@@ -181,11 +185,11 @@ def test_the_keepalive_paces_the_sticks_for_the_stated_speedup_as_soon_as_the_li
     start() returns stays under half of FS_PILOT_TIMEOUT (3 s), the bound of tests/test_keepalive_load.py."""
     from simclient import SimProcess
 
-    from autonomy import keepalive
+    from autonomy import keepalive_process
     from autonomy.vehicle_time import FreeTime
 
     speedup = 20.0
-    monkeypatch.setattr(keepalive, "CLOCK_PUSH_WALL_S", 60.0)  # only a change of speed-up re-anchors the child
+    monkeypatch.setattr(keepalive_process, "CLOCK_PUSH_WALL_S", 60.0)  # only a change of speed-up re-anchors the child
     with SimProcess(lockstep=False, speedup=speedup) as sim:
         link = Link(f"tcp:127.0.0.1:{sim.port}", clock=FreeTime(), connect_timeout=10)
         sent: list[float] = []

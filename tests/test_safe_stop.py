@@ -107,6 +107,7 @@ class ThreadDeath(BaseException):
 
 
 @pytest.mark.slow
+@pytest.mark.serial
 @pytest.mark.filterwarnings("ignore::pytest.PytestUnhandledThreadExceptionWarning")
 def test_a_dead_receive_thread_is_noticed_and_the_vehicle_is_disarmed(tmp_path, monkeypatch):
     real = Link._on_message

@@ -72,6 +72,7 @@ def answering(c: Client) -> bool:
 
 
 @pytest.mark.slow
+@pytest.mark.serial
 def test_garbage_and_hostile_frames_on_tcp_and_udp():
     rng = random.Random(7)
     udp = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -111,6 +112,7 @@ def test_garbage_and_hostile_frames_on_tcp_and_udp():
     udp.close()
 
 
+@pytest.mark.serial
 def test_free_running_speedup_10():
     with SimProcess(seed=1, lockstep=False, speedup=10) as sim:
         c = Client(sim.port)

@@ -11,6 +11,8 @@ import json
 import pytest
 import stream_digest
 
+pytestmark = pytest.mark.slow
+
 
 def test_lockstep_streams_match_the_recorded_digests(tmp_path):
     with open(stream_digest.DIGESTS) as fh:

@@ -106,6 +106,7 @@ def test_an_edit_to_the_experiment_invalidates_its_cached_trials(tmp_path):
     assert _csv(tmp_path / "out", "fig6_3") == first
 
 
+@pytest.mark.slow
 def test_a_killed_sweep_resumes_with_only_the_missing_trials(tmp_path):
     # fig5_6 --quick with 3 seeds: 9 trials (3 learners x 3 seeds) of a few hundred ms each, in this process
     cache = tmp_path / "trials"

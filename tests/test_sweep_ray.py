@@ -19,6 +19,8 @@ import psutil
 import pytest
 from sweeprun import counts, reproduce
 
+pytestmark = pytest.mark.serial
+
 HEAD_START_TIMEOUT_S = 60
 # Ray (2.61 on) authenticates with a token; given one, it writes none to ~/.ray/auth_token
 AUTH_TOKEN = secrets.token_hex(32)

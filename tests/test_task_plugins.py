@@ -27,6 +27,7 @@ tasks:
 """
 
 
+@pytest.mark.slow
 def test_the_orbit_plugin_flies_through_murk_run(tmp_path):
     (tmp_path / "orbit.yaml").write_text(ORBIT)
     proc, log = murk_run(tmp_path / "orbit.yaml", tmp_path / "logs", "--lockstep")

@@ -9,9 +9,12 @@ from __future__ import annotations
 
 import socket
 
+import pytest
 from harness import murk
 from simclient import SimProcess
 from test_kill_external import Observer
+
+pytestmark = pytest.mark.serial
 
 SPEEDUP = 5.0
 MISSION = """

@@ -17,7 +17,8 @@ from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
-NEUTRAL_STICKS = (0, 0, 500, 0)  # MANUAL_CONTROL x, y, z, r with no input (z 500: neutral throttle)
+from ..wire import NEUTRAL_STICKS  # noqa: F401 - a task's neutral sticks: MANUAL_CONTROL x, y, z, r with no input
+
 AUTO_HOME_ITEMS = 1  # an AUTO mission's seq 0 is home (ArduPilot's convention), before the legs' items
 MISSION_COUNT_MAX = 2 ** 16 - 1  # items: MISSION_COUNT.count (and every mission seq) is a MAVLink uint16
 

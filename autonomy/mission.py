@@ -53,7 +53,7 @@ from .tasks.registry import NUMBERS, POINTS, RECORDS, CheckEnv, TaskKind
 from .yaml_check import BOOL, FLOAT32_MAX, INT, NUM, STR, Checker, MissionError, compose, read_text, shown
 
 if TYPE_CHECKING:
-    from .link import MissionProbe
+    from .vehicle_protocol import MissionProbe
 
 __all__ = ["AutoMission", "Geofence", "Mission", "MissionError", "PlanFlight", "Safety", "TaskSpec", "VehicleSpec",
            "auto_capacity_problem", "auto_missions", "check_targets", "is_plan", "load_mission", "mission_from_plan"]

@@ -3,9 +3,9 @@ of wall time) while a bounded burner keeps both cores busy: the largest gap in v
 as the vehicle received them while armed, stays under half of FS_PILOT_TIMEOUT.
 
 The keepalive process can promise that only where the OS runs it under real-time scheduling (root, or CAP_SYS_NICE /
-RLIMIT_RTPRIO: autonomy/keepalive_process.py); elsewhere a full machine may leave it unscheduled for 100-200 ms, 2-4 vehicle
-s at 20x, and the test says so and skips. Whether the demo itself completes is not asserted: at 20x under the burner
-murk's receive thread falls behind the streams (docs/benchmarks.md), which this test does not measure."""
+RLIMIT_RTPRIO: autonomy/keepalive_process.py); elsewhere a full machine may leave it unscheduled for 100-200 ms,
+2-4 vehicle s at 20x, and the test says so and skips. Whether the demo itself completes is not asserted: at 20x under
+the burner murk's receive thread falls behind the streams (docs/benchmarks.md), which this test does not measure."""
 
 import pytest
 from loadrun import cpu_burner, fly_demo

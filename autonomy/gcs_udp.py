@@ -13,6 +13,7 @@ from __future__ import annotations
 import os
 import socket
 import threading
+import time
 from dataclasses import dataclass
 
 os.environ.setdefault("MAVLINK20", "1")
@@ -22,6 +23,7 @@ from .link import DECODE_ERRORS, Link, Received  # noqa: E402
 from .wire import LOCKSTEP_CMD  # noqa: E402
 
 RECV_SIZE = 65536
+READ_RETRY_S = 0.05  # wall s before the relay reads again after a failed read
 
 
 class GcsUdpError(ValueError):
@@ -41,6 +43,8 @@ class GcsUdpStats:
     ignored: int = 0  # station messages dropped (telemetry only)
     passed: int = 0  # station messages sent to the vehicle (--gcs-udp-commands)
     send_errors: int = 0  # sends the network refused
+    read_errors: int = 0  # reads the socket failed (the relay goes on reading)
+    last_read_error: str = ""
 
 
 class GcsUdp:
@@ -75,8 +79,13 @@ class GcsUdp:
                 data, _ = self.sock.recvfrom(RECV_SIZE)
             except TimeoutError:
                 continue
-            except OSError:
-                return
+            except OSError as exc:  # a closed socket at close(); while running, counted and logged with the stats
+                if not self._running:
+                    return
+                self.stats.read_errors += 1
+                self.stats.last_read_error = f"{type(exc).__name__}: {exc}"
+                time.sleep(READ_RETRY_S)
+                continue
             try:
                 msgs = [m for m in self._parser.parse_buffer(data) or [] if m.get_type() != "BAD_DATA"]
             except DECODE_ERRORS:  # hostile bytes from the station: counted as ignored, the parser starts over

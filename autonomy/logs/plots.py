@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import os
+import sys
 
 import matplotlib
 
@@ -363,8 +364,12 @@ def spgp_value_maps(log: RunLog, ax_mean, ax_std, resolution: int = 40, speed: f
     return {"north": ns, "east": es, "value_mean": vmean, "value_std": vstd, "Z": learner.Z.copy()}
 
 
+DEFAULT_RING_GOAL = (10.0, 0.0)  # m north, east: learn_spgp's default goal (autonomy/tasks/learn_spgp.py)
+
+
 def _learn_spgp_goal(log: RunLog) -> np.ndarray:
-    """The goal ring's centre from the mission attached to the log (the default if it cannot be read)."""
+    """The goal ring's centre from the mission attached to the log; the default, with one warning line on stderr
+    naming the attachment, if it cannot be read."""
     import yaml
 
     for name, data in log.attachments.items():
@@ -373,10 +378,12 @@ def _learn_spgp_goal(log: RunLog) -> np.ndarray:
                 doc = yaml.safe_load(data.decode())
                 for task in doc.get("tasks", []):
                     if task.get("kind") == "learn_spgp":
-                        return np.array(task.get("goal", [10.0, 0.0]), dtype=float)
-            except (yaml.YAMLError, AttributeError, UnicodeDecodeError):
-                pass
-    return np.array([10.0, 0.0])
+                        return np.array(task.get("goal", DEFAULT_RING_GOAL), dtype=float)
+            except (yaml.YAMLError, AttributeError, UnicodeDecodeError, TypeError, ValueError) as exc:
+                why = " ".join(str(exc).split())  # one line (YAML's errors span several)
+                print(f"murk logs plot: the attached mission {name} cannot be read ({type(exc).__name__}: {why}); "
+                      f"the goal ring is drawn at the default {DEFAULT_RING_GOAL}", file=sys.stderr)
+    return np.array(DEFAULT_RING_GOAL)
 
 
 def plot_all(log: RunLog, out_dir: str) -> dict[str, str]:

@@ -191,13 +191,9 @@ def main(argv: list[str] | None = None) -> list[Claim]:
     learned = [r for r in res if r["policy"] == "learner"]
     ref = next((r for r in res if r["policy"] == "demonstrator"), None)
     mode = f"{mode_name(args)}, {len(learned)} repetitions x {evaluate} starts"
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(2, 2, figsize=(11, 9))
+    fig = draw(learned[0], ref, len(learned)) if learned else nothing_learned()
     rows, claims = [], []
     if learned:
-        first = learned[0]
-        _draw(axes, first, ref)
         for r in learned:  # every episode, demonstration included (quick mode flies only those)
             for phase in ("demonstration", "evaluation"):
                 ep = [e for e in r["episodes"] if e["phase"] == phase]
@@ -246,18 +242,23 @@ def _claims(learned: list[dict], ref: dict | None, mode: str, quick: bool) -> li
     return claims
 
 
-def _draw(axes, r: dict, ref: dict | None) -> None:
-    """Fig. 5.7's layout: the demonstration (top-left), the rings (bottom-left), value (top-right), greedy policy
-    (bottom-right); trajectory and pseudo inputs in gold."""
+def draw(r: dict, ref: dict | None, repetitions: int):
+    """Fig. 5.7's layout for one repetition: the demonstration (top-left), the rings (bottom-left), value
+    (top-right), greedy policy (bottom-right); trajectory and pseudo inputs in gold."""
     import matplotlib.patches as mpatches
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import BoundaryNorm, ListedColormap
 
+    fig, axes = plt.subplots(2, 2, figsize=(11, 9.4))
+    fig.suptitle(f"Fig. 5.7: SPGP-Sarsa (m = {M}) from {DEMO_TRANSITIONS} demonstrated transitions between two rings, "
+                 f"the simulated BlueROV\n(repetition with seed {r['seed']}, the first of {repetitions})", fontsize=10)
     extent = (MAP_E[0], MAP_E[1], MAP_N[0], MAP_N[1])
     track = np.array(r["demo_track"]).reshape(-1, 2)
     Z = np.array(r["Z"])
     (a_demo, a_val), (a_rings, a_pol) = axes
     for ax in (a_demo, a_rings, a_val, a_pol):
-        for c, label in ((START, "start ring"), (GOAL, "goal ring")):
-            ax.add_patch(mpatches.Circle((c[1], c[0]), RADIUS, fill=False, ls="--", color="k", label=label))
+        for c, label, colour in ((START, "start ring", "k"), (GOAL, "goal ring", "tab:red")):
+            ax.add_patch(mpatches.Circle((c[1], c[0]), RADIUS, fill=False, ls="--", color=colour, label=label))
         ax.plot(track[:, 1], track[:, 0], "-o", color="gold", ms=3, label="demonstration")
         ax.plot(Z[:, 1], Z[:, 0], "*", color="gold", ms=14, mec="k", label="pseudo inputs")
         ax.set_xlim(*MAP_E)
@@ -265,22 +266,35 @@ def _draw(axes, r: dict, ref: dict | None) -> None:
         ax.set_aspect("equal")
         ax.set_xlabel("east [m]")
         ax.set_ylabel("north [m]")
-    a_demo.set_title(f"demonstration: {r['transitions']} transitions (seed {r['seed']})")
+    a_demo.set_title(f"demonstration: {r['transitions']} transitions", fontsize=9)
     a_demo.legend(fontsize=7, loc="lower right")
     reached = sum(e["reached"] for e in r["episodes"] if e["phase"] == "evaluation")
     n = sum(1 for e in r["episodes"] if e["phase"] == "evaluation")
     ref_txt = f"; demonstrator {sum(e['reached'] for e in ref['episodes'])}/{len(ref['episodes'])}" if ref else ""
-    a_rings.set_title(f"greedy from perturbed starts: {reached}/{n} reached (truth){ref_txt}")
+    a_rings.set_title(f"greedy from perturbed starts: {reached}/{n} reached (truth){ref_txt}", fontsize=9)
     im = a_val.imshow(np.array(r["value"]), origin="lower", extent=extent, aspect="equal", cmap="viridis")
-    a_val.figure.colorbar(im, ax=a_val)
-    a_val.set_title(f"value (max over actions, heading to goal, u = {MAP_SPEED} m/s)")
-    pol = np.array(r["greedy"])
-    im = a_pol.imshow(pol, origin="lower", extent=extent, aspect="equal", cmap="tab10", vmin=0, vmax=9)
-    names = r["actions"]
-    a_pol.legend(handles=[mpatches.Patch(color=im.cmap(im.norm(k)), label=names[k]) for k in np.unique(pol)],
-                 fontsize=7, loc="lower right")
-    a_pol.set_title("greedy policy")
+    a_val.figure.colorbar(im, ax=a_val).set_label("learned value, max over actions")
+    a_val.set_title(f"value (heading to the goal, u = {MAP_SPEED} m/s)", fontsize=9)
+    names = r["actions"]  # one colour per action, named on the colour bar
+    cmap = ListedColormap([plt.get_cmap("tab10")(k) for k in range(len(names))])
+    norm = BoundaryNorm(np.arange(len(names) + 1) - 0.5, len(names))
+    im = a_pol.imshow(np.array(r["greedy"]), origin="lower", extent=extent, aspect="equal", cmap=cmap, norm=norm)
+    bar = a_pol.figure.colorbar(im, ax=a_pol, ticks=range(len(names)))
+    bar.ax.set_yticklabels(names)
+    bar.set_label("greedy action")
+    a_pol.set_title("greedy policy (heading to the goal)", fontsize=9)
+    return fig
 
+
+def nothing_learned():
+    """The figure when no learner trial finished (the failed ones are reported): a titled, empty panel."""
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    ax.set_title("Fig. 5.7: no learner trial finished (the sweep reports the failed ones)", fontsize=9)
+    ax.set_xlabel("east [m]")
+    ax.set_ylabel("north [m]")
+    return fig
 
 if __name__ == "__main__":
     main()

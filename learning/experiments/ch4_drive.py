@@ -193,6 +193,32 @@ def converged_only(rs: list[dict]) -> tuple[list[dict], bool]:
 
 
 # ---------------------------------------------------------------------- fig4_7 / fig4_8
+def draw_tpr(name: str, atoms: int, by: dict, rng: np.random.Generator):
+    """fig4_7 / fig4_8: box plots of the SSD true-positive rate per atom (twenty subsamples of five trials, 4.3.3),
+    the linear learner left and the tabular one right; a learner without trials says so in its panel."""
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4), sharey=True)
+    number = name.removeprefix("fig").replace("_", ".")
+    fig.suptitle(f"Fig. {number}: SSD true-positive rates at the split, {atoms} atoms", fontsize=10)
+    for ax, lr in zip(axes, ("linear", "tabular"), strict=True):
+        rs = by[(lr, "base")]
+        ax.set_xlabel("atom index j")
+        ax.set_ylabel("true-positive rate of (3.5) at j")
+        ax.yaxis.set_tick_params(labelleft=True)
+        if rs:
+            ax.boxplot(tpr_subsamples(np.array([r["tpr"] for r in rs]), rng), positions=range(1, atoms + 1),
+                       widths=0.6)
+            ax.set_title(f"{lr}, {atoms} atoms ({len(rs)} trial{'s' * (len(rs) != 1)})", fontsize=9)
+        else:
+            ax.set_title(f"{lr}, {atoms} atoms: no trials in this mode", fontsize=9)
+        ticks = range(1, atoms + 1, 1 if atoms <= 8 else 4)  # labelled again: boxplot's labels are by position
+        ax.set_xlim(0.5, atoms + 0.5)
+        ax.set_xticks(ticks, [str(j) for j in ticks])
+    axes[0].set_ylim(-0.05, 1.05)
+    return fig
+
+
 def tpr_figure(name: str, atoms: int, argv, doc: str, reduced: bool):
     from .common import Claim, finish, parse
 
@@ -203,30 +229,17 @@ def tpr_figure(name: str, atoms: int, argv, doc: str, reduced: bool):
     configs = [chosen(lr, "ssd", atoms, args.seed + s, cw, steps) for cw in variants for lr in learners
                for s in range(seeds)]
     res, report = run_configs(name, configs, args.sweep)
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8), sharey=True)
-    rng = np.random.default_rng(args.seed)
     rows, claims, mode = [], [], mode_line(args, seeds)
     by = {(lr, cw): [r for r in res if r["cfg"]["learner"] == lr and r["cfg"]["crosswalk"] == cw]
           for lr in ("linear", "tabular") for cw in variants}
-    tpr_mean = {}
-    for ax, lr in zip(axes, ("linear", "tabular"), strict=True):
-        rs = by[(lr, "base")]
-        if not rs:
+    fig = draw_tpr(name, atoms, by, np.random.default_rng(args.seed))
+    for lr in ("linear", "tabular"):
+        if not by[(lr, "base")]:
             continue
-        T = np.array([r["tpr"] for r in rs])
-        ax.boxplot(tpr_subsamples(T, rng), positions=range(1, atoms + 1), widths=0.6)
-        ax.set_xticks(range(1, atoms + 1, 1 if atoms <= 8 else 4))
-        ax.set_xlabel("atom index j")
-        ax.set_title(f"{lr}, {atoms} atoms")
         for cw in variants:
             Tc = np.array([r["tpr"] for r in by[(lr, cw)]])
             if len(Tc):
                 rows += [[lr, cw, j + 1, float(v)] for j, v in enumerate(Tc.mean(0))]
-        tpr_mean[lr] = T
-    axes[0].set_ylabel("true-positive rate of (3.5) at j")
-    axes[0].set_ylim(-0.05, 1.05)
     conv = {k: converged_only(v) for k, v in by.items()}
     summary = {k: convergence_summary(v)[2] for k, v in by.items() if v}
     lin_ok, tab_ok = conv[("linear", "base")][1], conv[("tabular", "base")][1]

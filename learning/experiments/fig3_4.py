@@ -36,6 +36,33 @@ def tune_score(rs: list[dict]) -> float:
     return float(np.mean([r["mean_err"] ** 2 + r["std_err"] ** 2 for r in rs]))
 
 
+def draw(res: list[dict], atoms, chosen: dict, trials: int):
+    """Violins of the per-trial absolute error of the learned mean (left) and std (right) per atom count, QR and
+    WGF side by side; the legend gives each method's tuned steps."""
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+    fig.suptitle(f"Fig. 3.4: QR vs WGF regression of a five-component Gaussian mixture ({trials} trials per method "
+                 "and atom count)", fontsize=10)
+    pos = np.arange(len(atoms))
+    for ax, moment in zip(axes, ("mean", "std"), strict=True):
+        for k, (m, dx) in enumerate(zip(METHODS, (-0.18, 0.18), strict=True)):
+            errs = [[abs(r[f"{moment}_err"]) for r in res if r["method"] == m and r["n"] == n] for n in atoms]
+            if not all(len(e) > 0 for e in errs):
+                continue
+            bodies = ax.violinplot(errs, positions=pos + dx, widths=0.32, showmedians=True)
+            for b in bodies["bodies"]:
+                b.set_facecolor(f"C{k}")
+            bodies["bodies"][0].set_label(f"{m.upper()} (steps " + ", ".join(f"{chosen[m, n]:g}" for n in atoms)
+                                          + ")")
+        ax.set_xticks(pos, [str(n) for n in atoms])
+        ax.set_title(f"the learned {moment}", fontsize=9)
+        ax.set_xlabel("atoms")
+        ax.set_ylabel(f"|error| of the {moment} (truth {TRUE_MEAN if moment == 'mean' else TRUE_STD:.2f})")
+        ax.legend(fontsize=7)
+    return fig
+
+
 def main(argv: list[str] | None = None) -> list[Claim]:
     import argparse
 
@@ -68,21 +95,11 @@ def main(argv: list[str] | None = None) -> list[Claim]:
     jobs = [(m, n, chosen[m, n], EPS, rounds, 50, args.seed + 1000 * n + k) for m in METHODS for n in atoms
             for k in range(trials)]
     res, report = run_trials("fig3_4", regression_trial, [Trial(j, seed=j[-1]) for j in jobs], args.sweep)
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
+    fig = draw(res, atoms, chosen, trials)
     rows, claims = [], []
-    for ax, moment in zip(axes, ("mean", "std"), strict=True):
-        pos = np.arange(len(atoms))
+    for moment in ("mean", "std"):
         comps, parts = [], []
-        for k, (m, dx) in enumerate(zip(METHODS, (-0.18, 0.18), strict=True)):
-            errs = [[abs(r[f"{moment}_err"]) for r in res if r["method"] == m and r["n"] == n] for n in atoms]
-            if all(len(e) > 0 for e in errs):
-                parts_v = ax.violinplot(errs, positions=pos + dx, widths=0.32, showmedians=True)
-                for b in parts_v["bodies"]:
-                    b.set_facecolor(f"C{k}")
-            ax.plot([], [], color=f"C{k}", label=f"{m.upper()} (steps " + ", ".join(
-                f"{chosen[m, n]:g}" for n in atoms) + ")")
+        for m in METHODS:
             rows += [[moment, m, n, chosen[m, n], rmse([r for r in res if r["method"] == m and r["n"] == n], moment)]
                      for n in atoms]
         for n in atoms:
@@ -96,10 +113,6 @@ def main(argv: list[str] | None = None) -> list[Claim]:
             q = rmse([r for r in res if r["method"] == "qr" and r["n"] == n], moment)
             w = rmse([r for r in res if r["method"] == "wgf" and r["n"] == n], moment)
             parts.append(f"{n}: RMSE WGF {w:.3f} / QR {q:.3f}, abs err WGF - QR {c.text()}")
-        ax.set_xticks(pos, [str(n) for n in atoms])
-        ax.set_xlabel("atoms")
-        ax.set_ylabel(f"|error| of the {moment} (truth {TRUE_MEAN if moment == 'mean' else TRUE_STD:.2f})")
-        ax.legend(fontsize=7)
         margin = MARGIN * TRUE_STD
         verdict = T.no_difference_verdict(comps, margin) if comps else T.TIE
         claims.append(Claim(f"3.8.1 (Fig. 3.4): \"no statistical difference between QR and WGF regression\" in the "

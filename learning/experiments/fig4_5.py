@@ -38,6 +38,34 @@ def forward_share(rs: list[dict]) -> tuple[int, int]:
     return sum(b == 1 for b in branches), len(branches)
 
 
+def curve(rs: list[dict]) -> tuple[list[int], np.ndarray, np.ndarray]:
+    """The evaluation return over the run: its steps, the mean over trials and the standard error."""
+    ts = [e[0] for e in rs[0]["evals"]]
+    ev = np.array([[e[1] for e in r["evals"]] for r in rs])
+    se = ev.std(0, ddof=1) / np.sqrt(len(rs)) if len(rs) > 1 else np.zeros(len(ts))
+    return ts, ev.mean(0), se
+
+
+def draw(by: dict[str, list[dict]], opt: float, learner: str, atoms: int):
+    """Each target policy's mean evaluation return (+- one standard error) over the run, beside the optimum."""
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.4, 4))
+    ts = []
+    for p, style in (("greedy", "o-"), ("ssd", "s--"), ("tolerance", "^:")):
+        n = len(by.get(p, ()))
+        if n:
+            ts, mean, se = curve(by[p])
+            ax.errorbar(ts, mean, yerr=se, fmt=style, capsize=2, label=f"{p} ({n} trial{'s' * (n != 1)})")
+    if len(ts):  # the optimum across the evaluations' steps, in data coordinates
+        ax.plot([ts[0], ts[-1]], [opt, opt], color="k", lw=0.8, label="optimal (value iteration)")
+    ax.set_title(f"Fig. 4.5: greedy vs SSD target policies, {learner} QTD, {atoms} atoms", fontsize=10)
+    ax.set_xlabel("step")
+    ax.set_ylabel("evaluation return (discounted, to a goal)")
+    ax.legend(fontsize=8)
+    return fig
+
+
 def main(argv: list[str] | None = None) -> list[Claim]:
     args = parse("fig4_5", argv, __doc__, full="fifty seeds per policy as printed (the default: 3)",
                  extra=add_learners)
@@ -53,25 +81,10 @@ def main(argv: list[str] | None = None) -> list[Claim]:
 
     net = RoadNetwork(0, observing=False)
     opt = float(net.value_iteration()[net.start].max())
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6, 3.8))
-    rows, by = [], {}
-    for p, style in (("greedy", "o-"), ("ssd", "s--"), ("tolerance", "^:")):
-        rs = [r for r in res if r["cfg"]["learner"] == lr_p and r["cfg"]["policy"] == p]
-        by[p] = rs
-        if not rs:
-            continue
-        ts = [e[0] for e in rs[0]["evals"]]
-        ev = np.array([[e[1] for e in r["evals"]] for r in rs])
-        se = ev.std(0, ddof=1) / np.sqrt(len(rs)) if len(rs) > 1 else np.zeros(len(ts))
-        ax.errorbar(ts, ev.mean(0), yerr=se, fmt=style, capsize=2, label=p)
-        rows += [[p, t, float(m), float(s)] for t, m, s in zip(ts, ev.mean(0), se, strict=True)]
+    by = {p: [r for r in res if r["cfg"]["learner"] == lr_p and r["cfg"]["policy"] == p] for p in POLICIES}
+    fig = draw(by, opt, lr_p, atoms_p)
+    rows = [[p, t, float(m), float(s)] for p in POLICIES if by[p] for t, m, s in zip(*curve(by[p]), strict=True)]
     by["tabular"] = [r for r in res if r["cfg"]["learner"] == "tabular" and r["cfg"]["policy"] == "ssd"]
-    ax.axhline(opt, color="k", lw=0.8, label="optimal (value iteration)")
-    ax.set_xlabel("step")
-    ax.set_ylabel("evaluation return (discounted, to a goal)")
-    ax.legend()
     mode = mode_line(args, seeds, "" if lr_p == "linear" else "; the policies on the tabular learner, 4 atoms")
     claims = []
     final = {p: [final_eval(r)[0] for r in by[p]] for p in POLICIES}

@@ -17,11 +17,8 @@ from ..kernels import Featurizer, SEKernel
 from ..lowrank_gp_sarsa import LowRankGPSarsa
 from ..transition import Transition
 from ..worlds.mountain_car import MountainCar
-from .common import Claim, finish, parse
-from .sweep import Trial, run_trials
 
 NUS = np.logspace(-6, 0, 13)
-LOW, HIGH = 10.0, 90.0  # percent retained: between them, retention is adjustable
 
 
 def mc_trajectory(seed: int, steps: int) -> list[Transition]:
@@ -64,41 +61,11 @@ def retention(job) -> dict:
     return {"kind": kind, "seed": seed, "retained": out}
 
 
-def main(argv: list[str] | None = None) -> list[Claim]:
-    args = parse("fig5_3", argv, __doc__)
-    n, steps = (8, 60) if args.quick else (100, 200)
-    mode = f"{'quick' if args.quick else 'full'}, {n} trajectories of {steps} steps"
-    jobs = [(kind, args.seed + i, steps) for kind in ("mountain_car", "prior") for i in range(n)]
-    res, report = run_trials("fig5_3", retention, [Trial(j, seed=j[1]) for j in jobs], args.sweep)
-    import matplotlib.pyplot as plt
+def main(argv: list[str] | None = None) -> list:
+    """The figure: its sweep, claim table and drawing (figures/fig5_3.py, outside this trial's code hash)."""
+    from .figures import fig5_3 as figure
 
-    fig, axes = plt.subplots(2, 1, figsize=(6, 6), sharex=True)
-    from scipy import stats
-
-    rows, claims = [], []
-    for ax, name, kind in zip(axes, ("Mountain Car", "prior"), ("mountain_car", "prior"), strict=True):
-        data = np.array([r["retained"] for r in res if r["kind"] == kind]).reshape(-1, len(NUS))
-        ax.boxplot(data, positions=np.log10(NUS), widths=0.3)
-        ax.set_title(f"{name}: retained experience vs nu")
-        ax.set_ylabel("% retained")
-        med = np.median(data, axis=0)
-        mean, sem = data.mean(0), stats.sem(data, axis=0)
-        half = np.where(sem > 0, stats.t.ppf(0.975, len(data) - 1) * sem, 0.0)
-        lo, hi = mean - half, mean + half
-        middle = int(((lo > LOW) & (hi < HIGH)).sum())
-        extreme = int(((hi < LOW) | (lo > HIGH)).sum())
-        open_ = len(NUS) - middle - extreme
-        verdict = ("holds" if middle + open_ < len(NUS) / 3 else "does not hold" if middle >= len(NUS) / 3
-                   else "not separated")
-        claims.append(Claim(f"{name}: \"the adjustable range can be limited to only extreme amounts of data "
-                            f"retention or rejection\" (5.5.2, Fig. 5.3)",
-                            f"of {len(NUS)} nu (1e-6..1): {middle} intermediate (95% interval of the mean retention "
-                            f"within {LOW:.0f}-{HIGH:.0f}%), {extreme} extreme, {open_} open; median retention "
-                            f"{med[0]:.0f}% at nu=1e-6 -> {med[-1]:.0f}% at nu=1", verdict == "holds", mode, verdict))
-        rows += [[name, float(nu), float(m), float(np.percentile(data[:, j], 25)), float(np.percentile(data[:, j], 75))]
-                 for j, (nu, m) in enumerate(zip(NUS, med, strict=True))]
-    axes[-1].set_xlabel("log10 nu")
-    return finish("fig5_3", args.out, fig, ["data", "nu", "median_retained_pct", "p25", "p75"], rows, claims, [report])
+    return figure.main(argv)
 
 
 if __name__ == "__main__":

@@ -18,13 +18,9 @@ from ..kernels import Featurizer, SEKernel
 from ..spgp_sarsa import SPGPSarsa
 from ..transition import Transition
 from ..worlds.mountain_car import MountainCar
-from .common import Claim, finish, parse
-from .sweep import Trial, run_trials
 
 FEAT = Featurizer(2, n_actions=3)
 LENGTHS = [0.3, 0.02, 1.0]
-TRIALS = 10
-REPLICATES = 0.9  # the landscape correlation read as "nearly replicates"
 
 
 def experience(seed: int, n: int) -> list[Transition]:
@@ -73,58 +69,11 @@ def trial(job) -> dict:
     return {"exact": v_exact, "before": v_before, "after": v_after, "z": sparse.Z, "fit_iterations": fit.iterations}
 
 
-def compare(v: np.ndarray, v_exact: np.ndarray) -> tuple[float, float]:
-    """Correlation with the exact landscape and the RMS difference normalised by its std."""
-    corr = float(np.corrcoef(v.ravel(), v_exact.ravel())[0, 1])
-    nrmse = float(np.sqrt(np.mean((v - v_exact) ** 2)) / (v_exact.std() + 1e-12))
-    return corr, nrmse
+def main(argv: list[str] | None = None) -> list:
+    """The figure: its sweep, claim table and drawing (figures/fig5_5.py, outside this trial's code hash)."""
+    from .figures import fig5_5 as figure
 
-
-def main(argv: list[str] | None = None) -> list[Claim]:
-    from scipy import stats
-
-    args = parse("fig5_5", argv, __doc__)
-    n, res, trials = (150, 15, 1) if args.quick else (300, 40, TRIALS)
-    mode = f"{'quick' if args.quick else 'full'}, {n} transitions, {trials} seeds"
-    out, report = run_trials("fig5_5", trial, [Trial((n, res, args.seed + k), seed=args.seed + k)
-                                                for k in range(trials)], args.sweep)
-    xs, vs = np.linspace(-1.2, 0.6, res), np.linspace(-0.07, 0.07, res)
-    v_exact, v_before, v_after, Z = (np.asarray(out[0][k]) for k in ("exact", "before", "after", "z"))
-    before = np.array([compare(np.asarray(o["before"]), np.asarray(o["exact"])) for o in out])
-    after = np.array([compare(np.asarray(o["after"]), np.asarray(o["exact"])) for o in out])
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, 3, figsize=(12, 3.6))
-    for ax, v, title in zip(axes, (v_exact, v_before, v_after), (f"GP-Sarsa ({n}x{n} inversion)",
-                                                                  "SPGP-Sarsa m=5, before", "SPGP-Sarsa m=5, after"),
-                            strict=True):
-        im = ax.imshow(v, origin="lower", extent=(-1.2, 0.6, -0.07, 0.07), aspect="auto")
-        ax.set_title(title)
-        ax.set_xlabel("x")
-        fig.colorbar(im, ax=ax)
-    axes[0].set_ylabel("x_dot")
-    axes[2].plot(Z[:, 0], Z[:, 1], "rx")  # pseudo inputs that moved off the plot stay off it
-    axes[2].set_xlim(-1.2, 0.6)
-    axes[2].set_ylim(-0.07, 0.07)
-    ca, cb = after[:, 0], before[:, 0]
-    if len(ca) >= 2 and ca.std() > 0:
-        lo, hi = stats.t.interval(0.95, len(ca) - 1, loc=ca.mean(), scale=stats.sem(ca))
-        verdict = "holds" if lo > REPLICATES else "does not hold" if hi < REPLICATES else "not separated"
-        gain = stats.ttest_rel(ca, cb)
-        test = (f"95% t interval [{lo:.2f}, {hi:.2f}] against {REPLICATES}; after - before {np.mean(ca - cb):+.2f}, "
-                f"paired t p={gain.pvalue:.2g}")
-    else:
-        verdict, test = "not separated", "one seed: no interval"
-    claims = [Claim("\"With only a 5x5 matrix inversion, SPGP-Sarsa nearly replicates the true value landscape\" "
-                    "(Fig. 5.5; after optimising the pseudo inputs)",
-                    f"landscape correlation with GP-Sarsa's, mean over seeds {ca.mean():.2f} (before optimising "
-                    f"{cb.mean():.2f}), normalised RMS difference {after[:, 1].mean():.2f} (before "
-                    f"{before[:, 1].mean():.2f}); {test}; like the seed's, our pseudo inputs move beyond the plot",
-                    verdict == "holds", mode, verdict)]
-    rows = [[x, v, a, b, c] for j, v in enumerate(vs) for i, x in enumerate(xs)
-            for a, b, c in [(v_exact[j, i], v_before[j, i], v_after[j, i])]]
-    return finish("fig5_5", args.out, fig, ["x", "x_dot", "gp_sarsa", "spgp_before", "spgp_after"], rows, claims,
-                  [report])
+    return figure.main(argv)
 
 
 if __name__ == "__main__":

@@ -22,6 +22,28 @@ from .sweep import Trial, run_trials
 TEMPERATURES = (0.01, 0.1, 0.2, 0.25, 0.5, 0.9)
 STEPS = (0.01, 0.1, 0.5, 1.0, 10.0)
 ATOMS, TRIALS = 10, 50
+MOMENTS = ("mean", "std")
+
+
+def draw(grids: dict[str, np.ndarray], temps, steps, trials: int):
+    """One heat map per moment (name -> RMSE over beta^-1 x h), each cell's RMSE written in it."""
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(grids), figsize=(11, 4.2))
+    fig.suptitle(f"Fig. 8.1: WGF's minimum temperature and step size ablated ({ATOMS} atoms, {trials} trials per "
+                 "cell)", fontsize=10)
+    for ax, (moment, grid) in zip(axes, grids.items(), strict=True):
+        im = ax.imshow(grid, cmap="viridis", aspect="auto")
+        for i in range(len(temps)):
+            for j in range(len(steps)):
+                ax.text(j, i, f"{grid[i, j]:.2f}", ha="center", va="center", color="w", fontsize=7)
+        ax.set_xticks(range(len(steps)), [f"{h:g}" for h in steps])
+        ax.set_yticks(range(len(temps)), [f"{e:g}" for e in temps])
+        ax.set_xlabel("step size h")
+        ax.set_ylabel("minimum temperature beta^-1")
+        ax.set_title(f"RMSE of the {moment} (truth {TRUE_MEAN if moment == 'mean' else TRUE_STD:.2f})", fontsize=9)
+        fig.colorbar(im, ax=ax).set_label(f"RMSE of the learned {moment}")
+    return fig
 
 
 def main(argv: list[str] | None = None) -> list[Claim]:
@@ -41,22 +63,10 @@ def main(argv: list[str] | None = None) -> list[Claim]:
     jobs = [("wgf", ATOMS, h, e, rounds, 50, args.seed + k) for e in temps for h in steps for k in range(trials)]
     res, report = run_trials("fig8_1", regression_trial, [Trial(j, seed=j[-1]) for j in jobs], args.sweep)
     cell = {(e, h): [r for r in res if r["eps"] == e and r["step"] == h] for e in temps for h in steps}
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    grids = {moment: np.array([[rmse(cell[e, h], moment) for h in steps] for e in temps]) for moment in MOMENTS}
+    fig = draw(grids, temps, steps, trials)
     rows, claims = [], []
-    for ax, moment in zip(axes, ("mean", "std"), strict=True):
-        grid = np.array([[rmse(cell[e, h], moment) for h in steps] for e in temps])
-        im = ax.imshow(grid, cmap="viridis", aspect="auto")
-        for i in range(len(temps)):
-            for j in range(len(steps)):
-                ax.text(j, i, f"{grid[i, j]:.2f}", ha="center", va="center", color="w", fontsize=7)
-        ax.set_xticks(range(len(steps)), [f"{h:g}" for h in steps])
-        ax.set_yticks(range(len(temps)), [f"{e:g}" for e in temps])
-        ax.set_xlabel("step size h")
-        ax.set_ylabel("minimum temperature beta^-1")
-        ax.set_title(f"RMSE of the {moment} (truth {TRUE_MEAN if moment == 'mean' else TRUE_STD:.2f})", fontsize=9)
-        fig.colorbar(im, ax=ax)
+    for moment, grid in grids.items():
         rows += [[moment, e, h, grid[i, j]] for i, e in enumerate(temps) for j, h in enumerate(steps)]
         if not np.isfinite(grid).any():
             continue

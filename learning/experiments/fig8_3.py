@@ -19,6 +19,9 @@ from .common import Claim, finish
 
 FREQUENT = 0.01  # "often enough": SSD acts on a tie at 1 in 100 decisions
 EVENTS = ("ties", "ssd_breaks", "near_ties")
+TITLES = {"ties": "exact ties (actions sharing the highest mean)",
+          "ssd_breaks": "SSD breaks (dominance resolves a tie)",
+          "near_ties": f"near ties (top two means within {C.NEAR_TIE:.1e})"}
 
 
 def claims_for(res, mode: str) -> list[Claim]:
@@ -42,26 +45,40 @@ def claims_for(res, mode: str) -> list[Claim]:
     return claims
 
 
-def main(argv: list[str] | None = None) -> list[Claim]:
-    args, trials, wgf_trials = C.parse_control("fig8_3", argv, __doc__)
-    res, _, chosen, mode, reports = C.run(args, args.quick, args.full, trials, wgf_trials)
+def draw(res: list[dict]):
+    """Each event's mean count per episode over the trials, one panel per event, every learner and behaviour."""
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, len(EVENTS), figsize=(14, 3.8), squeeze=False)
-    rows = []
+    fig, axes = plt.subplots(1, len(EVENTS), figsize=(14, 4), squeeze=False)
+    fig.suptitle("Fig. 8.3: multiple-solution events in the control experiment of Figs. 3.6 and 3.7 (mean over "
+                 "trials)", fontsize=10)
     for ax, key in zip(axes[0], EVENTS, strict=True):
         for lr, style in zip(C.LEARNERS, ("-", "--"), strict=True):
             for b in C.BEHAVIOURS:
                 rs = C.select(res, lr, b)
-                if not rs:
-                    continue
-                m, h = C.ci95([r[key] for r in rs])
-                ax.plot(np.arange(1, len(m) + 1), m, style, label=f"{lr.upper()} {b}")
-                rows += [[lr, b, key, e + 1, mv, hv] for e, (mv, hv) in enumerate(zip(m, h, strict=True))]
+                if rs:
+                    m, _ = C.ci95([r[key] for r in rs])
+                    ax.plot(np.arange(1, len(m) + 1), m, style, label=f"{lr.upper()} {b}")
+        ax.set_title(TITLES[key], fontsize=9)
         ax.set_xlabel("episode")
         ax.set_ylabel(f"{key.replace('_', ' ')} per episode")
         ax.set_yscale("symlog", linthresh=1.0)
     axes[0, 0].legend(fontsize=6, ncol=2)
+    return fig
+
+
+def main(argv: list[str] | None = None) -> list[Claim]:
+    args, trials, wgf_trials = C.parse_control("fig8_3", argv, __doc__)
+    res, _, chosen, mode, reports = C.run(args, args.quick, args.full, trials, wgf_trials)
+    fig = draw(res)
+    rows = []
+    for key in EVENTS:
+        for lr in C.LEARNERS:
+            for b in C.BEHAVIOURS:
+                rs = C.select(res, lr, b)
+                if rs:
+                    m, h = C.ci95([r[key] for r in rs])
+                    rows += [[lr, b, key, e + 1, mv, hv] for e, (mv, hv) in enumerate(zip(m, h, strict=True))]
     return finish("fig8_3", args.out, fig, ["learner", "policy", "event", "episode", "mean", "ci95"], rows,
                   claims_for(res, mode), reports)
 

@@ -3,7 +3,8 @@ transitively, read from disk and walked by their import statements (function-loc
 
 The walk follows only modules of the `learning` package (numpy, torch and the rest are not ours to hash; a new
 library version is a reason for `--fresh`), and it does not enter the sweep machinery (ENGINE_MODULES: the
-figure plumbing and this engine decide which trials run, not what a trial computes; a change to how the engine
+figure plumbing, this engine and the figures' presentation in `learning/experiments/figures/` decide which trials
+run and how they are shown, not what a trial computes; a change to how the engine
 encodes results bumps FORMAT instead). A parent package's `__init__.py` is hashed only where a trial's code
 imports a name from it, so adding a figure to `learning/experiments/__init__.py` keeps every cached trial.
 An edit to another figure's file, or to anything in `autonomy/`, changes nothing here.
@@ -20,7 +21,7 @@ import sys
 from dataclasses import dataclass
 
 PACKAGE = "learning"
-ENGINE_MODULES = ("learning.experiments.common", "learning.experiments.sweep")
+ENGINE_MODULES = ("learning.experiments.common", "learning.experiments.sweep", "learning.experiments.figures")
 FORMAT = "murk-trial-1"  # the cache files' format and the result encoding; bump it when either changes
 DIGEST_HEX = 16  # hex digits of the code hash kept in folder names (64 bits)
 

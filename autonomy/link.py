@@ -80,6 +80,7 @@ RECONNECT_MAX_WAIT_S = 2.0  # wall s between tries at most (the wait doubles fro
 RECONNECT_CONNECT_S = 1.0  # wall s one connect may take (loopback refuses at once; a routed peer may not answer)
 CLOSE_JOIN_S = 2.0  # wall s close() waits for each link thread (a reconnect try takes at most RECONNECT_CONNECT_S)
 RECONNECT_POLL_S = 0.05  # wall s the receive thread sleeps at a time while waiting for the next try (close() joins)
+HAND_OVER_WAIT_S = 1.0  # wall s hand_over() waits for the keepalive process to confirm that it sends nothing more
 
 
 def _pymavlink_print(*args, sep: str | None = " ", end: str | None = "\n", file=None, flush: bool = False) -> None:
@@ -311,7 +312,7 @@ def _float_fields(msg) -> tuple[Callable | None, tuple[str, ...]]:
     cls = type(msg)
     found = _FLOAT_FIELDS.get(cls)
     if found is None:
-        lengths = dict(zip(msg.fieldnames, msg.array_lengths or [0] * len(msg.fieldnames), strict=True))
+        lengths = dict(zip(msg.ordered_fieldnames, msg.array_lengths, strict=True))  # pymavlink's: in wire order
         floats = [n for n, t in zip(msg.fieldnames, msg.fieldtypes, strict=True) if t in ("float", "double")]
         scalars = tuple(n for n in floats if not lengths[n])
         getter = (lambda m, n=scalars[0]: (getattr(m, n),)) if len(scalars) == 1 else \
@@ -370,6 +371,8 @@ class Link(VehicleProtocol):
         self.before_blocking: Callable[[float], None] | None = None  # told a blocking call's wall bound (the lease)
         self._ka_parser = mavlink.MAVLink(None)  # decodes what the keepalive process reports it sent
         self._send_lock = threading.Lock()
+        self._keepalive_lock = threading.Lock()  # one keepalive tick at a time here, and none across a hand-over
+        self._handed_over = threading.Event()  # the keepalive process confirmed a hand-over (its "handed_over")
         self._waiters: list[_Waiter] = []
         self._waiters_lock = threading.Lock()
         self._recent: dict[tuple[int, int], deque[bytes]] = {}  # per source: its last DUPLICATE_WINDOW frames
@@ -920,7 +923,8 @@ class Link(VehicleProtocol):
         by default now)."""
         now = self.clock.now() if at is None else at
         self._check_override(now)  # a pilot's hold that ran out gives the sticks back (and says so) first
-        self.schedule.tick(now, neutral)
+        with self._keepalive_lock:
+            self.schedule.tick(now, neutral)
 
     def _keepalive_loop(self) -> None:
         """The keepalive thread: it watches the keepalive process and takes in what it reports; without one (or
@@ -964,6 +968,8 @@ class Link(VehicleProtocol):
         elif rec[0] == "trouble":
             self.stats.keepalive_errors += 1
             self._record_trouble(rec[1], rec[2].split(":")[0], rec[2], lambda: rec[3])
+        elif rec[0] == "handed_over":  # the process has taken the hand-over in: nothing more from it
+            self._handed_over.set()
         elif rec[0] == "silenced":  # ("silenced", Silence fields): the process let the lease run out
             silence = Silence(*rec[1:])
             self.lease_guard.latch(silence)  # should the process die now, the thread stays silent too
@@ -1001,10 +1007,25 @@ class Link(VehicleProtocol):
         self._to_keepalive("resume", terms)
         self.keepalive_silence = None
 
-    def hand_over(self) -> None:
-        """The vehicle is an operator's from now on: murk sends no MANUAL_CONTROL at all (heartbeats go on)."""
-        self.schedule.hands_off = True
-        self._to_keepalive("hands_off", True)
+    def hand_over(self, wait_s: float = HAND_OVER_WAIT_S) -> bool:
+        """The vehicle is an operator's from now on: nothing more from murk's keepalive, latched, neither
+        MANUAL_CONTROL (ArduSub takes sticks from any sender with its GCS sysid: ours would overwrite the operator's
+        joystick) nor heartbeats (they would keep its failsafes quiet for an operator who streams nothing). The
+        keepalive thread's and the stepping loop's ticks stop here at once; the keepalive process is told and its
+        answer waited for (up to `wait_s` wall s), after which no frame of its can still be on its way. Returns
+        whether that is known (True without a process)."""
+        with self._keepalive_lock:
+            self.schedule.hand_over()
+        child = self._ka_child
+        if child is None or not child.alive:
+            return True
+        self._to_keepalive("hand_over")
+        return self._handed_over.wait(wait_s)
+
+    @property
+    def handed_over(self) -> bool:
+        """The vehicle was handed over to an operator (hand_over): murk's keepalive sends nothing."""
+        return self.schedule.handed_over
 
     def _lease_allows(self) -> bool:
         """The keepalive thread's send, as the lease allows (the process has its own look, keepalive.py)."""

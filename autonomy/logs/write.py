@@ -13,6 +13,13 @@ file or directory removed underneath it): the first failure is said on stderr in
 (`write_failures`), and `problem` says what went wrong in a sentence the executor aborts on. About once a wall
 second it also checks the free space of the log's filesystem (below LOG_FREE_FLOOR_BYTES is a `problem`, so the
 mission ends while the safe stop can still be written) and that the open file is still the one at its path.
+
+Every MAVLink message murk receives or sends comes through `Recorder.mavlink`, so that path is kept cheap with the
+bytes unchanged: the payload from a per-type template (logs/mavlink_json.py; its reference is
+`json.dumps(mavlink_dict(msg), separators=(",", ":"), allow_nan=False)`), the topic, schema and metadata made once
+per (sysid, compid, type, direction), one clock reading per message for the flush and the watch. mcap's own
+`add_message` writes the record (a private fast path would save ~2 us a message: not worth reading its internals).
+tests/test_recorder_encoding.py holds a whole log to the bytes of the plain path.
 """
 
 from __future__ import annotations
@@ -31,6 +38,7 @@ os.environ.setdefault("MAVLINK20", "1")
 from mcap.writer import CompressionType, Writer  # noqa: E402
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
+from . import mavlink_json  # noqa: E402
 from .channels import FOXGLOVE_SCHEMAS  # noqa: E402
 
 FLUSH_WALL_S = 1.0
@@ -43,6 +51,9 @@ LOG_BYTES_PER_VEHICLE_HOUR = 28_000_000  # B per vehicle hour (measured: 27.9 MB
 LOG_SPACE_MARGIN_BYTES = 50_000_000  # B free beyond the run's own log that a run needs before it arms
 LOG_FREE_FLOOR_BYTES = 20_000_000  # B: less free than this during a run is a `problem` (the mission ends)
 WATCH_WALL_S = 1.0  # wall s between the checks of free space and of the file (statvfs, stat, fstat)
+_REAL_TYPES = (int, float)  # what a vehicle time may be (by isinstance, as `int | float` said)
+# json.dumps(data, separators=(",", ":"), allow_nan=False) makes this encoder anew on every call; one does
+_JSON = json.JSONEncoder(separators=(",", ":"), allow_nan=False)
 
 
 def required_log_bytes(max_duration_s: float) -> int:
@@ -64,27 +75,15 @@ def errno_text(exc: OSError) -> str:
 def mavlink_schema(msg_type: str) -> dict:
     cls = mavlink.mavlink_map[getattr(mavlink, f"MAVLINK_MSG_ID_{msg_type}")]
     props = {}
-    for name, ftype, length in zip(cls.fieldnames, cls.fieldtypes, cls.array_lengths, strict=True):
+    lengths = dict(zip(cls.ordered_fieldnames, cls.array_lengths, strict=True))  # pymavlink's are in wire order
+    for name, ftype in zip(cls.fieldnames, cls.fieldtypes, strict=True):  # ... its types in the definition's
+        length = lengths[name]
         if ftype == "char":
             props[name] = {"type": "string"}
             continue
         item = {"type": "number" if ftype in ("float", "double") else "integer"}
         props[name] = {"type": "array", "items": item} if length else item
     return {"type": "object", "title": f"mavlink.{msg_type}", "properties": props}
-
-
-def mavlink_dict(msg) -> dict:
-    out = {}
-    for name in msg.get_fieldnames():
-        v = getattr(msg, name)
-        if isinstance(v, bytes):
-            v = v.decode("utf-8", errors="replace")
-        elif isinstance(v, float) and not math.isfinite(v):
-            v = None
-        elif isinstance(v, list):
-            v = [None if isinstance(x, float) and not math.isfinite(x) else x for x in v]
-        out[name] = v
-    return out
 
 
 def stamp(t_ns: int) -> dict:
@@ -107,6 +106,7 @@ class Recorder:
         opened = os.fstat(self._fh.fileno())
         self._ino = (opened.st_ino, opened.st_dev)  # the file at `path` must stay this one
         self._w = Writer(self._fh, chunk_size=256 * 1024, compression=CompressionType.ZSTD)
+        self._add_message = self._w.add_message
         self._lock = threading.Lock()
         self.write_failures = 0  # OSErrors from the file (a full disk, EIO): the log is damaged from the first
         self.messages_dropped = 0  # messages not written because the file had failed
@@ -117,6 +117,8 @@ class Recorder:
         self._schemas: dict[str, int] = {}
         self._channels: dict[tuple[str, str], int] = {}
         self._seq: dict[int, int] = {}
+        # (sysid, compid, type, direction) -> (topic, schema name, schema, channel metadata) of a MAVLink message
+        self._mavlink_routes: dict[tuple[int, int, str, str], tuple[str, str, dict, dict[str, str]]] = {}
         self.wall_start = time.time() if wall_start is None else wall_start
         self._last_flush = time.monotonic()
         self.messages = 0
@@ -163,21 +165,17 @@ class Recorder:
             step(*args)
             return True
         except OSError as exc:
-            self.write_failures += 1
-            if self._failure is None:
-                self._failure = (f"the log's disk is full (ENOSPC) at {self.path}" if exc.errno == errno.ENOSPC
-                                 else f"the log could not be written at {self.path}: {errno_text(exc)}")
-                self._say(f"log {self.path}: writing failed while {what}: {errno_text(exc)}; messages from here "
-                          "on are not recorded (the log stays as far as it was flushed)")
+            self._failed(what, exc)
             return False
 
-    def _watch(self) -> None:
-        """About once a wall second: the file is still the one at its path, and the disk has room."""
-        now = time.monotonic()
-        if now - self._last_watch < WATCH_WALL_S:
-            return
-        self._last_watch = now
-        self._check()
+    def _failed(self, what: str, exc: OSError) -> None:
+        """An OSError while `what`: counted; the first one said and kept as the problem."""
+        self.write_failures += 1
+        if self._failure is None:
+            self._failure = (f"the log's disk is full (ENOSPC) at {self.path}" if exc.errno == errno.ENOSPC
+                             else f"the log could not be written at {self.path}: {errno_text(exc)}")
+            self._say(f"log {self.path}: writing failed while {what}: {errno_text(exc)}; messages from here "
+                      "on are not recorded (the log stays as far as it was flushed)")
 
     def _check(self) -> None:
         """Check now that the file at `path` is still ours and the free space is above LOG_FREE_FLOOR_BYTES."""
@@ -213,7 +211,7 @@ class Recorder:
     def log_time_ns(self, vehicle_time: float) -> int:
         """Vehicle time -> MCAP log time. An impossible time (non-finite, beyond MAX_VEHICLE_S) never reaches the
         writer: the last good one stands in, and it is counted."""
-        if not (isinstance(vehicle_time, int | float) and math.isfinite(vehicle_time)
+        if not (isinstance(vehicle_time, _REAL_TYPES) and math.isfinite(vehicle_time)
                 and -MAX_VEHICLE_S < vehicle_time < MAX_VEHICLE_S):
             self.bad_times += 1
             vehicle_time = self._last_good_t
@@ -236,36 +234,48 @@ class Recorder:
     def write(self, topic: str, schema_name: str, schema: dict, data: dict, vehicle_time: float,
               wall_time: float | None = None, metadata: dict[str, str] | None = None) -> None:
         try:
-            payload = json.dumps(data, separators=(",", ":"), allow_nan=False).encode()
+            payload = _JSON.encode(data).encode()
         except (ValueError, TypeError) as exc:  # NaN or a non-JSON value: keep a record that says so
-            self.unwritable += 1
-            payload = json.dumps({"unwritable": f"{type(exc).__name__}: {exc}"}).encode()
+            payload = self._unwritable(exc)
+        self._put(topic, schema_name, schema, metadata, payload, vehicle_time, wall_time)
+
+    def _unwritable(self, exc: ValueError | TypeError) -> bytes:
+        """The record that stands in for a message whose contents JSON cannot hold (counted)."""
+        self.unwritable += 1
+        return json.dumps({"unwritable": f"{type(exc).__name__}: {exc}"}).encode()
+
+    def _put(self, topic: str, schema_name: str, schema: dict, metadata: dict[str, str] | None, payload: bytes,
+             vehicle_time: float, wall_time: float | None) -> None:
+        """One encoded message into the file (unless it has failed) and the live view."""
         with self._lock:
             if self.closed:
                 return
             wall = wall_time if wall_time is not None else time.time()
             pub = min(max(int(wall * 1e9), 0), MAX_TIME_NS) if math.isfinite(wall) else 0
             log_ns = self.log_time_ns(vehicle_time)
+            now = time.monotonic()  # one clock reading for the flush and the watch
             if self._failure is None:
-                self._attempt("adding a message", self._add, topic, schema_name, schema, metadata, payload,
-                              log_ns, pub)
+                try:
+                    cid = self._channels.get((topic, schema_name))
+                    if cid is None:
+                        cid = self._channel(topic, schema_name, schema, metadata)
+                    seq = self._seq.get(cid, 0)
+                    self._seq[cid] = seq + 1
+                    self._add_message(cid, log_ns, payload, pub, seq)
+                    if now - self._last_flush >= FLUSH_WALL_S:
+                        self._w.flush()
+                        self._last_flush = time.monotonic()
+                except OSError as exc:
+                    self._failed("adding a message", exc)
             else:
                 self.messages_dropped += 1
             if self.live is not None:  # the live view goes on whatever became of the file
                 self.live.publish(topic, schema_name, schema, payload, log_ns)
             self.messages += 1
             self.payload_bytes += len(payload)
-            self._watch()
-
-    def _add(self, topic: str, schema_name: str, schema: dict, metadata: dict[str, str] | None, payload: bytes,
-             log_ns: int, pub: int) -> None:
-        cid = self._channel(topic, schema_name, schema, metadata)
-        seq = self._seq.get(cid, 0)
-        self._seq[cid] = seq + 1
-        self._w.add_message(cid, log_ns, payload, pub, seq)
-        if time.monotonic() - self._last_flush >= FLUSH_WALL_S:
-            self._w.flush()
-            self._last_flush = time.monotonic()
+            if now - self._last_watch >= WATCH_WALL_S:  # about once a wall second: the file and the free space
+                self._last_watch = now
+                self._check()
 
     # ------------------------------------------------------------------ typed helpers
     def mavlink(self, msg, direction: str, vehicle_time: float, wall_time: float) -> None:
@@ -278,9 +288,19 @@ class Recorder:
                        {"msgid": int(msgid) if msgid.isdigit() else -1, "length": len(frame), "frame_hex": frame.hex()},
                        vehicle_time, wall_time, {"direction": direction})
             return
-        topic = f"/mavlink/{msg.get_srcSystem()}/{msg.get_srcComponent()}/{kind}"
-        self.write(topic, f"mavlink.{kind}", _cached_schema(kind), mavlink_dict(msg), vehicle_time, wall_time,
-                   {"direction": direction})
+        header = msg.get_header()
+        key = (header.srcSystem, header.srcComponent, kind, direction)
+        route = self._mavlink_routes.get(key)
+        if route is None:
+            route = (f"/mavlink/{header.srcSystem}/{header.srcComponent}/{kind}", f"mavlink.{kind}",
+                     _cached_schema(kind), {"direction": direction})
+            self._mavlink_routes[key] = route
+        try:
+            payload = mavlink_json.payload(msg)  # json.dumps(mavlink_dict(msg), ...) to the byte, without the dict
+        except (ValueError, TypeError) as exc:  # a value JSON cannot hold (one murk's own code put in)
+            payload = self._unwritable(exc)
+        topic, schema_name, schema, metadata = route
+        self._put(topic, schema_name, schema, metadata, payload, vehicle_time, wall_time)
 
     def pose(self, topic: str, t: float, n: float, e: float, d: float, yaw: float, extra: dict | None = None) -> None:
         ns = self.log_time_ns(t)

@@ -2,7 +2,12 @@
 MAVLink messages of the default streams, estimates and ticks in their real proportions), then `frame(topic)` for
 every topic. mb_per_s counts decoded payload. Prints one JSON line.
 
-    python benchmarks/log_read.py [--payload-mb 100]
+The same-run reference: the plain way to read it, `json.loads` of every message's payload one by one in Python
+(`json_loads_mb_per_s`, over the same payloads); `over_json_loads` = mb_per_s / that. `cpu` names the machine's CPU.
+
+    python benchmarks/log_read.py [--payload-mb 100] [--smoke]
+
+`--smoke`: 1 MB of payload.
 """
 
 from __future__ import annotations
@@ -19,6 +24,7 @@ sys.path.insert(0, ROOT)
 os.environ.setdefault("MAVLINK20", "1")
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
+from reference import cpu_model  # noqa: E402
 
 from autonomy.logs.read import open_log  # noqa: E402
 from autonomy.logs.write import Recorder  # noqa: E402
@@ -52,13 +58,26 @@ def write_log(path: str, payload_mb: float) -> int:
     return rec.messages
 
 
+PAYLOAD_MB, SMOKE_PAYLOAD_MB = 100.0, 1.0
+
+
+def json_loads_s(datas: list[bytes]) -> float:
+    """Wall s of json.loads over every payload, one by one (the reference)."""
+    t0 = time.perf_counter()
+    for d in datas:
+        json.loads(d)
+    return time.perf_counter() - t0
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--payload-mb", type=float, default=100.0)
+    ap.add_argument("--payload-mb", type=float, default=None, help=f"default {PAYLOAD_MB:g}")
+    ap.add_argument("--smoke", action="store_true", help=f"{SMOKE_PAYLOAD_MB:g} MB of payload")
     args = ap.parse_args()
+    payload_mb = args.payload_mb or (SMOKE_PAYLOAD_MB if args.smoke else PAYLOAD_MB)
     with tempfile.TemporaryDirectory() as tmp:
         path = os.path.join(tmp, "bench.mcap")
-        write_log(path, args.payload_mb)
+        write_log(path, payload_mb)
         file_mb = os.path.getsize(path) / 1e6
         t0 = time.perf_counter()
         log = open_log(path)
@@ -66,9 +85,14 @@ def main() -> None:
         for topic in log.topics:
             n += len(log.frame(topic))
         dt = time.perf_counter() - t0
-        payload = sum(len(d) for c in log.channels.values() for d in c.datas)
+        datas = [d for c in log.channels.values() for d in c.datas]
+        payload = sum(len(d) for d in datas)
+        ref = payload / 1e6 / json_loads_s(datas)
+    mb_per_s = payload / 1e6 / dt
     print(json.dumps({"benchmark": "log_read", "file_mb": round(file_mb, 1), "payload_mb": round(payload / 1e6, 1),
-                      "mb_per_s": round(payload / 1e6 / dt, 1), "messages_per_s": round(n / dt)}))
+                      "mb_per_s": round(mb_per_s, 1), "messages_per_s": round(n / dt),
+                      "json_loads_mb_per_s": round(ref, 1), "over_json_loads": round(mb_per_s / ref, 2),
+                      "cpu": cpu_model()}))
 
 
 if __name__ == "__main__":

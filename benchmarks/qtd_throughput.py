@@ -11,13 +11,18 @@ single-threaded. Three measurements in one run:
 - `obs_gen_us`: observe() alone.
 
 Rates are wall clock (`*_per_s`) and, since the team's machine is shared, per CPU second of this process
-(`cpu_*`: time.process_time). Prints one JSON line.
+(`cpu_*`: time.process_time). The same-run reference is the plain path (`speedup` = steps_per_s /
+plain_steps_per_s); `cpu` names the machine's CPU. Prints one JSON line.
 
-    python benchmarks/qtd_throughput.py
+    python benchmarks/qtd_throughput.py [--smoke]
+
+`--smoke`: 10 updates each way (after the 10 warm-up ones), 10 end-to-end steps, 10 observe() calls, and the
+static scans built as the stream visits their vertices (in its rates), not up front.
 """
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import sys
@@ -27,13 +32,17 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
+from reference import cpu_model  # noqa: E402
+
 from learning.distributional import continual  # noqa: E402
 from learning.distributional.policies import greedy  # noqa: E402
 from learning.distributional.qtd import LinearQTD  # noqa: E402
 from learning.worlds.road_network import GAMMA, OBS_DIM, RoadNetwork  # noqa: E402
 
-STEPS, E2E_STEPS, OBS_CALLS, ATOMS = 3000, 10_000, 3000, 32
+ATOMS = 32
+STEPS, E2E_STEPS, OBS_CALLS = 3000, 10_000, 3000  # updates timed each way, end-to-end steps, observe() calls
 WARMUP = 10  # updates before the clocks start, so the rates leave out the kernels' one-off import (warmup_s)
+SMOKE_STEPS, SMOKE_E2E_STEPS, SMOKE_OBS_CALLS = WARMUP, 10, 10  # the stream holds at least the warm-up's
 
 
 def clocks() -> tuple[float, float]:
@@ -45,10 +54,10 @@ def rates(t0: tuple[float, float], n: int) -> tuple[float, float]:
     return n / (wall - t0[0]), n / (cpu - t0[1])
 
 
-def stream(net: RoadNetwork, rng: np.random.Generator):
+def stream(net: RoadNetwork, rng: np.random.Generator, steps: int):
     o, _ = net.reset(seed=0)
     out = []
-    for _ in range(STEPS):
+    for _ in range(steps):
         a = continual.behaviour_action(rng)
         o2, r, _, _, info = net.step(a)
         out.append((o, a, r, o2, info["goal"]))
@@ -70,14 +79,20 @@ def run_update(q: LinearQTD, data, plain: bool, rng) -> tuple[float, float]:
 
 
 def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--smoke", action="store_true", help="a few hundred steps of each")
+    smoke = ap.parse_args().smoke
+    steps, e2e_steps, obs_calls = (SMOKE_STEPS, SMOKE_E2E_STEPS, SMOKE_OBS_CALLS) if smoke else \
+        (STEPS, E2E_STEPS, OBS_CALLS)
     import torch
 
     torch.set_num_threads(1)  # intra-op threads slow these small gathers down (qtd.py)
     net = RoadNetwork(0)
-    for v in range(len(net.vertices)):  # the world's static scans (per vertex, inside the world) built up front
-        net.static_scan(v)
+    if not smoke:  # the world's static scans (per vertex, inside the world) built up front; --smoke: as visited
+        for v in range(len(net.vertices)):
+            net.static_scan(v)
     rng = np.random.default_rng(0)
-    data = stream(net, rng)
+    data = stream(net, rng, steps)
     active = float(np.mean([len(o) for o, *_ in data]))
     t0 = clocks()  # the compiled row loops' import and load (compiled once, then from numba's disk cache)
     run_update(continual.linear_learner(OBS_DIM, 2, ATOMS, GAMMA, active, 0.5, 0.0), data[:WARMUP], False, rng)
@@ -88,23 +103,23 @@ def main() -> None:
                                   rng)
     net.reset(seed=1)
     t0 = clocks()
-    for _ in range(OBS_CALLS):
+    for _ in range(obs_calls):
         net.observe()
-    obs_per_s, obs_cpu = rates(t0, OBS_CALLS)
+    obs_per_s, obs_cpu = rates(t0, obs_calls)
     world = net.instance(2)
     obs, _ = world.reset(seed=2)
     q = continual.linear_learner(OBS_DIM, 2, ATOMS, GAMMA, float(len(obs)), continual.LINEAR_ALPHA,
                                  continual.ATOM_INIT)
     t0 = clocks()
-    continual.run(q, world, obs, "greedy", 0.0, np.random.default_rng(2), continual.Schedule(E2E_STEPS), GAMMA)
-    e2e, e2e_cpu = rates(t0, E2E_STEPS)
+    continual.run(q, world, obs, "greedy", 0.0, np.random.default_rng(2), continual.Schedule(e2e_steps), GAMMA)
+    e2e, e2e_cpu = rates(t0, e2e_steps)
     print(json.dumps({"benchmark": "qtd_throughput", "obs_dim": OBS_DIM, "active_features": round(active, 1),
                       "atoms": ATOMS, "steps_per_s": round(fast, 1), "plain_steps_per_s": round(plain, 1),
                       "speedup": round(fast / plain, 2), "end_to_end_steps_per_s": round(e2e, 1),
                       "obs_gen_us": round(1e6 / obs_per_s, 1), "cpu_steps_per_s": round(fast_cpu, 1),
                       "cpu_plain_steps_per_s": round(plain_cpu, 1), "cpu_speedup": round(fast_cpu / plain_cpu, 2),
                       "cpu_end_to_end_steps_per_s": round(e2e_cpu, 1), "cpu_obs_gen_us": round(1e6 / obs_cpu, 1),
-                      "warmup_s": round(warmup_s, 3)}))
+                      "warmup_s": round(warmup_s, 3), "cpu": cpu_model()}))
 
 
 if __name__ == "__main__":

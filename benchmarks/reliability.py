@@ -9,6 +9,7 @@ summaries.
     python benchmarks/reliability.py             # 10^6 frames into each side, a 2-hour (vehicle time) soak, 10^5 files
     python benchmarks/reliability.py --missions-only [--quick]   # just the hostile mission files
     python benchmarks/reliability.py --defence-only [--probe frozen ...]   # just the defence probes (~2.5 minutes)
+    python benchmarks/reliability.py --smoke     # seconds: 50 hostile files, the `vanished` probe, the reference
 
 - Into the simulator: CRC-valid mutated frames (tests/fuzzframes.py) from the GCS, QGroundControl, a stranger and
   the vehicle's own ids, over TCP, the simulator stepped (lockstep) between bursts; a crash is the process gone, a
@@ -56,6 +57,8 @@ summaries.
     that could not be set up (never armed, ...): their figures are missing, not good.
 Beside the counts: frames/s into each side, and the same frames through a bare pymavlink parser in this process
 (`parse_frames_per_s`, the reference), as a ratio; `cpu_model`, `cpus` and the load average at the start.
+`--smoke` (the test suite's: tests/test_benchmarks.py) runs SMOKE_MISSION_FILES hostile files, the `vanished` probe
+and a reference of SMOKE_PARSE_FRAMES frames: `missions_*`, `vanished_*`, `defence_*`, `parse_frames_per_s`.
 """
 
 from __future__ import annotations
@@ -92,6 +95,7 @@ from mcap.reader import make_reader  # noqa: E402
 from mcap.records import ChunkIndex  # noqa: E402
 from observer import Observer, act_when_armed  # noqa: E402
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
+from reference import cpu_model  # noqa: E402
 from simclient import Client, SimProcess  # noqa: E402
 from test_lease import PATTERN as FREEZE_MISSION  # noqa: E402  (the probes fly what the tests fly)
 from test_lease import STUCK_TASK  # noqa: E402
@@ -357,6 +361,10 @@ MIN_CHUNKS = 3  # chunks a log needs to be damaged in chunk 1 and mid-file apart
 CLEAN_LOG_CMD_S = 60.0  # wall s one `murk logs summary` may take
 NUMBER = re.compile(r"-?\d+(?:\.\d+)?")
 DEFENCE_SEED = 34
+SMOKE_MISSION_FILES = 50  # --smoke: hostile mission files
+SMOKE_PROBE = "vanished"  # --smoke: the one defence probe (one lockstep flight, a few seconds)
+SMOKE_PARSE_FRAMES = 2000  # --smoke: frames through the bare parser (the reference)
+PARSE_FRAMES = 20_000
 
 STUCK_MISSION = """
 name: stuck
@@ -413,17 +421,6 @@ for f in glob.glob(os.path.join(logs, "*.mcap")):
     shutil.copy(f, out_dir)
 print("RESULT", proc.returncode, flush=True)
 '''.replace("BLOCK", str(FILL_BLOCK_BYTES))
-
-
-def cpu_model() -> str:
-    try:
-        with open("/proc/cpuinfo") as fh:
-            for line in fh:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return "unknown"
 
 
 class MurkRun:
@@ -927,6 +924,7 @@ def main() -> None:
     ap.add_argument("--defence-only", action="store_true", help="only the last-line-of-defence probes (issue 34)")
     ap.add_argument("--probe", action="append", choices=DEFENCE_PROBES,
                     help="with --defence-only: just this probe (repeatable; for working on one)")
+    ap.add_argument("--smoke", action="store_true", help="seconds: a few hostile files and one defence probe")
     args = ap.parse_args()
     n_frames, n_missions, hours = (20_000, 2, 1 / 6) if args.quick else (1_000_000, 10, 2.0)
     n_files = 10_000 if args.quick else 100_000
@@ -938,11 +936,22 @@ def main() -> None:
         print(json.dumps({"benchmark": "reliability", "mode": "missions-only", "tracebacks": hm["missions_tracebacks"],
                           **hm, **machine, "wall_s": round(time.perf_counter() - t0, 1)}))
         return
+    if args.smoke:
+        with tempfile.TemporaryDirectory() as tmp:
+            hm = hostile_missions(SMOKE_MISSION_FILES, args.seed, tmp)
+            t_df = time.perf_counter()
+            df = defence(tmp, (SMOKE_PROBE,))
+            df_wall = time.perf_counter() - t_df
+        ref = parse_reference(SMOKE_PARSE_FRAMES, args.seed)
+        print(json.dumps({"benchmark": "reliability", "mode": "smoke",
+                          "tracebacks": hm["missions_tracebacks"], **hm, **df, "defence_wall_s": round(df_wall, 1),
+                          "parse_frames_per_s": round(ref), **machine, "wall_s": round(time.perf_counter() - t0, 1)}))
+        return
     if args.defence_only:
         with tempfile.TemporaryDirectory() as tmp:
             df = defence(tmp, tuple(args.probe or DEFENCE_PROBES))
         df_wall = time.perf_counter() - t0
-        ref = parse_reference(20_000, args.seed)
+        ref = parse_reference(PARSE_FRAMES, args.seed)
         print(json.dumps({"benchmark": "reliability", "mode": "defence-only", **df, "defence_wall_s": round(df_wall, 1),
                           "parse_frames_per_s": round(ref), **machine, "wall_s": round(time.perf_counter() - t0, 1)}))
         return
@@ -955,7 +964,7 @@ def main() -> None:
         t_df = time.perf_counter()
         df = defence(tmp)
         df_wall = time.perf_counter() - t_df
-    ref = parse_reference(20_000, args.seed)
+    ref = parse_reference(PARSE_FRAMES, args.seed)
     sim_rate = sim["frames"] / sim["seconds"] if sim["seconds"] else 0.0
     link_rate = lk["frames"] / lk["seconds"] if lk["seconds"] else 0.0
     print(json.dumps({

@@ -1,4 +1,4 @@
-"""The keepalive under load (issue 20): `murk run missions/demo.yaml --speedup 20` N times while a bounded burner
+"""The keepalive under load: `murk run missions/demo.yaml --speedup 20` N times while a bounded burner
 keeps every core busy. Prints one JSON line: runs completed, the largest gap between our pilot inputs as the vehicle
 received them while armed (vehicle s; ArduSub's pilot-input failsafe trips at FS_PILOT_TIMEOUT, 3 s), the same
 from murk's side, and the wall time. Goal: every run completes, every gap under FS_PILOT_TIMEOUT / 2. Beside

@@ -1,5 +1,5 @@
 """Reliability: hostile frames into both sides of the wire, missions flown through them, a long soak on a bad
-link, and murk's last line of defence (issue 34, docs/safety.md). Prints one JSON line. Goal: 0 crashes, 0 dead
+link, and murk's last line of defence (docs/safety.md). Prints one JSON line. Goal: 0 crashes, 0 dead
 threads, 0 tracebacks, 0 vehicles left armed, nothing missing from any log, RSS growth of the soak under 10%; of
 the defence: runaway_m < 3 (RUNAWAY_GOAL_M), 0 left armed, 0 logs lost, 0 strangers missed, 0 silently wrong
 summaries.
@@ -336,7 +336,7 @@ def hostile_missions(n: int, seed: int, tmp: str) -> dict:
             "missions_reached": r["reached"], "missions_load_ms": round(1000 * r["seconds"] / max(1, r["tried"]), 2)}
 
 
-# ---------------------------------------------------------------------- murk's last line of defence (issue 34)
+# ---------------------------------------------------------------------- murk's last line of defence (docs/safety.md)
 RUNAWAY_GOAL_M = 3.0  # m: the most a frozen murk may let the vehicle travel (the goal, stated in the output)
 FREEZE_MODES = ("MANUAL", "ALT_HOLD")
 FREEZE_SPEEDUPS = (1.0, 10.0)  # vehicle s per wall s of the free-running simulator
@@ -921,7 +921,7 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="at most 6 minutes, every part")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--missions-only", action="store_true", help="only the hostile mission files")
-    ap.add_argument("--defence-only", action="store_true", help="only the last-line-of-defence probes (issue 34)")
+    ap.add_argument("--defence-only", action="store_true", help="only the last-line-of-defence probes (docs/safety.md)")
     ap.add_argument("--probe", action="append", choices=DEFENCE_PROBES,
                     help="with --defence-only: just this probe (repeatable; for working on one)")
     ap.add_argument("--smoke", action="store_true", help="seconds: a few hostile files and one defence probe")

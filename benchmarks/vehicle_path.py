@@ -1,4 +1,4 @@
-"""The vehicle path (issue 37): how close murk comes to the simulator's own speed, and what murk's processes cost
+"""The vehicle path: how close murk comes to the simulator's own speed, and what murk's processes cost
 per MAVLink message received against pymavlink's bare parse of the same bytes. Prints one JSON line.
 
 - `lockstep_demo_x`: vehicle s per wall s of the whole `murk run demo --lockstep --yes --quiet` (a subprocess:

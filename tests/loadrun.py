@@ -1,4 +1,4 @@
-"""The demo at a speed-up while a bounded CPU burner loads every core: the scenario of issue 20, shared by
+"""The demo at a speed-up while a bounded CPU burner loads every core: the keepalive-under-load scenario, shared by
 tests/test_keepalive_load.py and benchmarks/keepalive_load.py.
 
 The burner is `cores` spinning processes that stop by themselves after `seconds` (and are killed on exit). The

@@ -1,4 +1,4 @@
-"""Chapter 6 mechanisms behind the reproductions (issue 17): the EM stopping rules, each output's fit independent
+"""Chapter 6 mechanisms behind the reproductions: the EM stopping rules, each output's fit independent
 of the others (what kept the AUV's 12-output fit from going astray), the variants' common random numbers, and the
 claim rows' statistical verdicts. The seed's claims themselves are results (docs/results/chapter6.md), not tests."""
 

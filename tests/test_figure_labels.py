@@ -1,4 +1,4 @@
-"""Every `murk reproduce` figure whose drawing issue 39 fixed (figs. 3.3, 3.4, 4.5, 4.7, 4.8, 5.2, 5.3, 5.5, 5.7,
+"""Every `murk reproduce` figure whose drawing was checked (figs. 3.3, 3.4, 4.5, 4.7, 4.8, 5.2, 5.3, 5.5, 5.7,
 8.1, 8.3), drawn from small synthetic results: each Axes titled and labelled, each colour bar labelled, each legend
 entry a drawn artist (test_first_hour.walk). And the figures whose trial shares its module with the figure's entry
 point keep their presentation (learning/experiments/figures/) outside the trial's code hash, so a title or a

@@ -1,4 +1,4 @@
-"""A new user's first hour (issue 39), each stumble through the `murk` command: a missing extra is one line before
+"""A new user's first hour, each stumble through the `murk` command: a missing extra is one line before
 any trial runs; a QGroundControl plan flies by itself with safety limits it prints; a misspelled mission gets the
 nearest names; a plug-in's exception names its file and line, and the plug-in guide's code runs as it stands; the
 drive progress bar counts steps; `murk logs summary` reads as prose (rounded, the finished event's counts in

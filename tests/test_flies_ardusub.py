@@ -1,4 +1,4 @@
-"""murk against what a real ArduSub does (issue 35), on vehicle_sim, which now behaves so by default: modes by
+"""murk against what a real ArduSub does (docs/ardusub.md), on vehicle_sim, which now behaves so by default: modes by
 MAV_CMD_DO_SET_MODE confirmed by the heartbeat (no SET_MODE ACK), SURFACE's own hand-over to ALT_HOLD at the surface
 ending a completed mission, a vehicle without a position waited for in preflight and then refused with what is
 missing, a refused mode read from the ACK and the STATUSTEXT, NaN "unknown" fields counted apart from hostile

@@ -17,7 +17,7 @@ from intervals import wilson
 K = 20
 GOAL, RADIUS = (8.0, 0.0), 2.5
 LEARNING_SEEDS = (0, 1)  # docs/results/vehicle.md's first two; pooled: one of them may fail on a machine
-MAX_TRANSITIONS = 400  # what the learning run took before issue 16 (20 episodes of at most 20 ticks)
+MAX_TRANSITIONS = 400  # what the learning run took before the action-scale prior (20 episodes of at most 20 ticks)
 BASE = """
 name: {name}
 safety: {{geofence: {{radius: 60}}, max_depth: 10, max_duration: 4000}}

@@ -1,4 +1,4 @@
-"""The last line of defence (issue 34): a murk that stops making progress lets the vehicle's failsafes act.
+"""The last line of defence (docs/safety.md): a murk that stops making progress lets the vehicle's failsafes act.
 
 The lease (autonomy/lease.py) as a state machine; then flights against a free-running simulator on loopback, with a
 passive observer (it sends nothing) reading the vehicle's arming and its ground truth, and a proxy recording what

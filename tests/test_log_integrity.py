@@ -1,4 +1,4 @@
-"""`murk logs` never lies about a damaged log (issue 34, part 7): chunk CRCs are checked and a bad chunk is named and
+"""`murk logs` never lies about a damaged log: chunk CRCs are checked and a bad chunk is named and
 left out, never used; `recover` salvages the chunks before and after mid-file damage and says what it kept and
 dropped; CSV export handles nested records; every unreadable file is one line and exit 1, never a traceback.
 

@@ -1,7 +1,7 @@
 """Hostile mission files and plans get one line, never a traceback: bounded reads (a directory, /dev/zero, a pipe,
 a file too large), nesting limits, type checks on every field of a plan, non-scalar keys, numbers beyond what the
 wire carries, long names shortened; a learner's save: lands under the log directory, and only when its task
-finished. A test per kind of hostile file of issue 21, then field-wise mutants by the hundred."""
+finished. A test per kind of hostile file, then field-wise mutants by the hundred."""
 
 import json
 import os

@@ -1,4 +1,4 @@
-"""The last line of defence (issue 34): no failure of the log stops the safe stop, and a run that cannot keep its
+"""The last line of defence (docs/safety.md): no failure of the log stops the safe stop, and a run that cannot keep its
 log is refused before anything is sent.
 
 The full disk is a real one where the machine lets us make it: a tmpfs of a few hundred kB mounted in a private

@@ -1,4 +1,4 @@
-"""vehicle_sim against what murk met on a real ArduSub SITL (issue 35): no answer to SET_MODE (SIM_SET_MODE_ACK 1
+"""vehicle_sim against what murk met on a real ArduSub SITL (docs/ardusub.md): no answer to SET_MODE (SIM_SET_MODE_ACK 1
 brings the old one back), MAV_CMD_DO_SET_MODE acknowledged and refused without the custom-mode flag, the modes that
 need a position refused until the EKF has one (SIM_POS_DELAY), SURFACE handing over to ALT_HOLD at the surface,
 NaN for unknown fields, the PilotGain NAMED_VALUE_FLOAT, SIMSTATE's fields. Lockstep simulator processes over

@@ -1,4 +1,4 @@
-"""Where ground stations look (issue 20): answers only to the link that asked, MAVFTP refused at once, SYS_STATUS and
+"""Where ground stations look: answers only to the link that asked, MAVFTP refused at once, SYS_STATUS and
 NAV_CONTROLLER_OUTPUT as ArduSub fills them, the renamed parameters and their old names, the EKF failsafe on DVL
 loss, the fence on guided targets, and what `murk sim` says about a speed-up (lockstep unless stated)."""
 

@@ -1,4 +1,4 @@
-"""The wire contract of DESIGN section 3, checked with a pymavlink client over loopback TCP (lockstep)."""
+"""The simulator's wire contract (docs/simulator.md), checked with a pymavlink client over loopback TCP (lockstep)."""
 
 from collections import Counter
 

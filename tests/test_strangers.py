@@ -1,4 +1,4 @@
-"""Strangers' changes are events (issue 34): a ground station murk does not know (sysid 42) changes a parameter the
+"""Strangers' changes are events: a ground station murk does not know (sysid 42) changes a parameter the
 mission set, or uploads a mission, while murk flies; murk names what changed and applies safety.strangers.action.
 murk flies an external lockstep simulator; the stranger is a second TCP client of it."""
 

@@ -1,4 +1,4 @@
-"""Losing the vehicle ends cleanly (issue 34, part 5). The TCP connection dropping (the simulator killed) is
+"""Losing the vehicle ends cleanly. The TCP connection dropping (the simulator killed) is
 survived by the receive thread, which reopens it on its own schedule (autonomy/link.py ReconnectingTcp); close()
 never raises; safety.link_loss.timeout decides when to abort, with a sentence for the reason; a vehicle that
 answers on the same port afterwards (a new process: its boot time went back) is recognised as one murk never armed

@@ -1,4 +1,4 @@
-"""What the vehicle does with what it hears: ArduSub's GCS_MAVLink_Sub, for the subset DESIGN section 3 lists.
+"""What the vehicle does with what it hears: ArduSub's GCS_MAVLink_Sub, for the subset docs/simulator.md lists.
 
 Pilot input (MANUAL_CONTROL, RC_CHANNELS_OVERRIDE) only from the GCS sysid (MAV_GCS_SYSID); commands and mode
 changes addressed to another system are ignored without an answer, as ArduPilot does; every COMMAND_LONG /

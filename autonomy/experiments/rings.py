@@ -1,4 +1,4 @@
-"""The rings task (dissertation 5.5.4) measured as a new user meets it (issue 16): the shipped missions/rings.yaml
+"""The rings task (dissertation 5.5.4) measured as a new user meets it: the shipped missions/rings.yaml
 learns (learning seed 0 unless --learn-seeds says more; its `episodes` learning episodes of at most `max_steps`
 ticks, so at most 400 transitions), then
 flies EVAL_STARTS greedy episodes from the perturbed starts of evaluation seed 123 (+-1 m, heading +-25 deg); the
@@ -191,7 +191,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
         ax.errorbar(i, rate, yerr=[[rate - lo], [hi - rate]], color="k", capsize=4)
         for _seed, k, n in p["by_seed"]:
             ax.plot(i, k / n, "o", color="tab:orange", ms=3)
-    ax.axhline(GOAL_KEY / EVAL_STARTS, ls="--", color="tab:red", label=f"issue 16's goal ({GOAL_KEY}/{EVAL_STARTS})")
+    ax.axhline(GOAL_KEY / EVAL_STARTS, ls="--", color="tab:red", label=f"the goal ({GOAL_KEY}/{EVAL_STARTS})")
     ax.plot([], [], "o", color="tab:orange", ms=3, label="one learning seed")
     ax.set_xticks(range(len(results)), [p["name"] for p in results], fontsize=7)
     ax.set_ylabel("reached the goal ring (truth)")

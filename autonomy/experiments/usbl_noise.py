@@ -1,4 +1,4 @@
-"""The learned USBL noise in the navigation filter, measured (issue 16): one lockstep survey on the simulator whose
+"""The learned USBL noise in the navigation filter, measured: one lockstep survey on the simulator whose
 USBL is the linear vendor model (`SIM_USBL_MODEL 1`: sigma = sqrt(0.1^2 + (0.01 r)^2) m), flown three times with the
 filter assuming (a) eq. 6.11 with its default constants (mis-configured: 1.0 m at the beacon, 1.4 m at 60 m), (b)
 the true linear model, (c) `usbl_model: learned` (autonomy/usbl_noise.py: the heteroscedastic GP on fix

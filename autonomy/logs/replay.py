@@ -1,5 +1,5 @@
-"""`murk logs replay`: feed a run's logged transitions to a learner offline (DESIGN section 6: the same learner runs
-on a world, the vehicle, or a log).
+"""`murk logs replay`: feed a run's logged transitions to a learner offline (docs/architecture.md, section 5: the
+same learner runs on a world, the vehicle, or a log).
 
 For `learn_spgp` the log holds the learner's initial model (hyperparameters, Z, featurizer) on
 `/learning/learn_spgp/model` and every transition on `/learning/learn_spgp/step`; later model records say after how

@@ -1,4 +1,4 @@
-"""MCAP recording of a run (DESIGN section 5): JSON messages with jsonschema schemas, one file per run.
+"""MCAP recording of a run (docs/logs.md): JSON messages with jsonschema schemas, one file per run.
 
 Channels: `/mavlink/{sysid}/{compid}/{MSG}` for every MAVLink message received and sent (schema `mavlink.{MSG}`
 generated from the dialect, channel metadata `direction`), Foxglove well-known schemas in ENU for `/nav/estimate`

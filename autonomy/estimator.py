@@ -1,4 +1,5 @@
-"""Navigation filter: a filterpy extended Kalman filter over DVL, USBL, depth and heading, with late-fix replay.
+"""Navigation filter: an extended Kalman filter after filterpy's, over DVL, USBL, depth and heading, with late-fix
+replay.
 
 State (NED, body frame for velocities):  x = [n, e, d, psi, u, v, w, b_u, b_v]
   n, e, d  position, m (d = depth)           psi  heading, rad
@@ -12,7 +13,9 @@ range / 1500 m/s + a processing delay before it arrives: the filter keeps HISTOR
 state after each, rewinds to the fix's own time, applies it there and replays what came after (filterpy has no
 such buffer). With neither DVL nor USBL (a real ArduSub without them) it fuses LOCAL_POSITION_NED instead.
 
-filterpy's ExtendedKalmanFilter holds the state and covariance and makes the nonlinear prediction; every
+`_Ekf` holds the state and covariance and makes the nonlinear prediction as filterpy's ExtendedKalmanFilter
+(filterpy/kalman/EKF.py) does, operation for operation, so the two agree bit for bit (tests compare them); it is
+murk's own because importing filterpy imports scipy.stats and scipy.ndimage, ~0.6 s of every start. Every
 measurement is linear in the state, so the updates are the Kalman update itself (Joseph form, the gain from a
 Cholesky solve, a scalar form for heading and depth): filterpy's general update to rounding (tests), at about half
 the cost, which a free-running tick at speed-up 20 needs (it shares one interpreter with the receive thread).
@@ -30,7 +33,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.linalg
-from filterpy.kalman import ExtendedKalmanFilter
 
 from learning.angles import wrap
 
@@ -112,12 +114,25 @@ class EstimatorStats:
     nis: list[float] = field(default_factory=list)
 
 
-class _Ekf(ExtendedKalmanFilter):
+class _Ekf:
+    """What the estimator uses of filterpy's ExtendedKalmanFilter: the state x (N_STATE x 1), its covariance P, the
+    transition Jacobian F and process noise Q of the step, and predict(): predict_x() (the nonlinear motion model
+    below, which replaced filterpy's linear one), then P = dot(F, P).dot(F.T) + Q, the same numpy calls in the same
+    order as filterpy's predict, so the results are bit-identical (tests/test_link_estimator.py compares them).
+    filterpy's x_prior/P_prior copies, its control input and the update's fields are left out: nothing reads them."""
+
     def __init__(self):
-        super().__init__(dim_x=N_STATE, dim_z=3)
+        self.x = np.zeros((N_STATE, 1))
+        self.P = np.eye(N_STATE)
+        self.F = np.eye(N_STATE)
+        self.Q = np.eye(N_STATE)
         self.dt = 0.0
 
-    def predict_x(self, u=0):
+    def predict(self):
+        self.predict_x()
+        self.P = np.dot(self.F, self.P).dot(self.F.T) + self.Q
+
+    def predict_x(self, u=0):  # u: filterpy's predict passes one (the tests fly this motion model on filterpy's)
         x, dt = self.x[:, 0], self.dt
         c, s = math.cos(x[IPSI]), math.sin(x[IPSI])
         x[IN] += (c * x[IU] - s * x[IV]) * dt

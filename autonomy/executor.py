@@ -10,7 +10,9 @@ Faults: the vehicle silent > LINK_SILENT_S -> task commands stop (heartbeats and
 for the link for safety.link_loss.timeout, then continue or abort; the vehicle reports a failsafe, changes mode
 underneath us or disarms -> the task stops and the mission ends; geofence or max-depth breach -> surface; a task
 raises -> neutral, traceback to the log, clean abort; Ctrl-C / SIGTERM -> the same safe stop. The log is always
-finished.
+finished. A mode murk did not set is the vehicle's own, an operator's or a stranger's (autonomy/mode_change.py):
+an operator's is a hand-over (safety.pilot_override.action, yield by default): murk stops its task and sends
+nothing more, the vehicle stays armed in the operator's mode.
 """
 
 from __future__ import annotations
@@ -35,6 +37,18 @@ from .link import Link, LinkError, Received, VehicleChange, result_name
 from .logs import plan
 from .logs.write import Recorder, stamp
 from .mission import Mission, MissionError, auto_capacity_problem, check_targets
+from .mode_change import (
+    OPERATOR,
+    SURFACE_COMPLETE_MODE,
+    SURFACED,
+    VEHICLE,
+    Evidence,
+    ModeChange,
+    Verdict,
+    handover_text,
+    handover_warning,
+    whose,
+)
 from .nav_feed import NavFeed
 from .strangers import Change, StrangerWatch
 from .streams import NEEDED as NEEDED_STREAMS
@@ -53,7 +67,7 @@ from .tasks.api import (
 from .tasks.jobs import JobRunner
 from .tick_watchdog import TickInterrupted, TickOverrun, TickWatchdog
 from .usbl_noise import LearnedUsblNoise
-from .wire import NEUTRAL_STICKS
+from .wire import NEUTRAL_STICKS, mode_name
 
 TICK_S = 1.0
 WP_SPEED_PARAMS = (("WPNAV_SPEED", 0.01), ("WP_SPD", 1.0))  # the vehicle's waypoint speed by name, to m/s (4.5, 4.7)
@@ -62,7 +76,6 @@ SURFACED_DEPTH = 0.3  # m
 GROUND_PRESSURE_PARAM = "BARO2_GND_PRESS"  # Pa: the ground pressure of baro instance 2, SCALED_PRESSURE2's (Bar30)
 PA_PER_HPA = 100.0
 MAX_DEPTH_OFFSET_M = 5.0  # the autopilot's depth and murk's (both from the pressure sensor) may differ by this much
-SURFACE_COMPLETE_MODE = "ALT_HOLD"  # ArduSub's SURFACE hands over to it at the surface (mode_surface.cpp)
 KILLED = "killed"  # stop_requested after a second signal: the finish skips its waits
 LINK_SILENT_S = 3.0
 VEHICLE_CHECK_TICKS = 2  # ticks a reopened connection may take to show whose vehicle answers (SYSTEM_TIME, 3 Hz)
@@ -80,6 +93,7 @@ PILOT_GAIN_NAME = "PilotGain"  # ArduSub's NAMED_VALUE_FLOAT of its live joystic
 TRUTH_PREFERRED_S = 2.0  # vehicle s since the last SIM_STATE (truth with depth) during which SIMSTATE is not used
 DIVERGED_GATED_FIXES = 10  # USBL fixes gated in a row at the end of a mission: the estimate has left them
 UNREAD_WARN_BYTES = 32768  # unread at a tick before the log warns: ~10 vehicle s of ArduSub's default streams
+VEHICLE_TEXTS_KEPT = 32  # the vehicle's last STATUSTEXTs kept for deciding whose a mode change is
 _M = mavlink
 SPEED_TYPE_GROUND = _M.SPEED_TYPE_GROUNDSPEED  # DO_CHANGE_SPEED param1 (ArduSub sets its horizontal WPNAV speed)
 _IGNORE_VEL = _M.POSITION_TARGET_TYPEMASK_VX_IGNORE | _M.POSITION_TARGET_TYPEMASK_VY_IGNORE | \
@@ -128,13 +142,23 @@ class TickStats:
 
 class Executor:
     def __init__(self, mission: Mission, link: Link, recorder: Recorder, progress=None,
-                 say: Callable[[str], None] | None = None, relay_commands: bool = False):
+                 say: Callable[[str], None] | None = None, relay_commands: bool = False, station=None):
+        """station: the ground station relayed with its commands (autonomy/gcs_udp.py's GcsUdp with
+        --gcs-udp-commands): its `mode_requests` make a mode change an operator's, `tell(text)` reaches it."""
         self.m = mission
         self.link = link
         self.rec = recorder
         self.progress = progress  # callable(status dict) or None
         self.say = say or (lambda text: None)  # a line for the person running murk (murk run prints it)
         self.relay_commands = relay_commands  # a ground station's commands reach the vehicle (--gcs-udp-commands)
+        self.station = station
+        self.failsafes: dict[str, float | None] = {}  # the vehicle's FAILSAFE_PARAMS as read at preflight
+        self.handover: Verdict | None = None  # whose the vehicle became at an operator's mode change (a hand-over)
+        self._hb_mode: str | None = None  # the mode the vehicle's heartbeats show, and since when (vehicle s)
+        self._hb_mode_at = -math.inf
+        self._mode_seen: tuple[str, float, float] | None = None  # the last change: (mode, first seen, before)
+        self._vehicle_texts: deque[tuple[float, int, str]] = deque(maxlen=VEHICLE_TEXTS_KEPT)
+        self._closed = False  # the finish is done: what arrives now is for the log only (a relay held open)
         self.lease: Lease | None = None  # taken once connected: the keepalive speaks only while we make progress
         self.strangers: StrangerWatch | None = None  # watching once preflight has set the mission's parameters
         self.streams = StreamWatch()  # the vehicle's streams murk asked for (autonomy/streams.py)
@@ -175,7 +199,7 @@ class Executor:
         self._on_vehicle_message = {"LOCAL_POSITION_NED": self._local_position, "SYS_STATUS": self._sys_status,
                                     "MISSION_ITEM_REACHED": self._item_reached, "STATUSTEXT": self._statustext,
                                     "SIM_STATE": self._sim_state, "SIMSTATE": self._simstate,
-                                    "NAMED_VALUE_FLOAT": self._named_value}
+                                    "NAMED_VALUE_FLOAT": self._named_value, "HEARTBEAT": self._heartbeat}
         self._gain_reference: float | None = None  # ArduSub's pilot gain when murk first heard it
         self._gain: float | None = None  # ... and now (a pilot's gain button changes it)
         self._sim_state_at = -math.inf  # vehicle s of the last SIM_STATE (truth with depth)
@@ -189,7 +213,7 @@ class Executor:
     # ------------------------------------------------------------------ plumbing
     def _on_link(self, rec: Received, direction: str) -> None:
         self.rec.mavlink(rec.msg, direction, rec.vehicle_time, rec.wall_time)
-        if direction == "in":
+        if direction == "in" and not self._closed:
             with self._inbox_lock:
                 self._inbox.append(rec)
 
@@ -197,7 +221,8 @@ class Executor:
         t = self.link.clock.now()
         self.rec.record("/mission/events", "murk.MissionEvent", t, {"t": t, "event": what,
                                                                      "detail": _jsonable(data)})
-        self.rec.log(t, "warning" if what in ("abort", "failsafe", "link_lost", "deadline_miss") else "info",
+        self.rec.log(t, "warning" if what in ("abort", "failsafe", "link_lost", "deadline_miss", "handed_over",
+                                              "vehicle_mode_change", "operator_mode_change") else "info",
                      f"{what} {data}" if data else what)
 
     def _msg_time(self, rec: Received) -> float:
@@ -300,6 +325,18 @@ class Executor:
         msg = rec.msg
         level = "warning" if msg.severity <= mavlink.MAV_SEVERITY_WARNING else "info"
         self.rec.log(rec.vehicle_time, level, msg.text, "vehicle")
+        self._vehicle_texts.append((rec.vehicle_time, msg.severity, msg.text))
+
+    def _heartbeat(self, rec: Received, t: float) -> None:
+        """When the autopilot's heartbeats changed mode: between its last one in the old mode and its first in the
+        new (autonomy/mode_change.py dates a change by these)."""
+        msg = rec.msg
+        if msg.get_srcComponent() != self.link.target_component:
+            return
+        mode = mode_name(msg.custom_mode)
+        if mode != self._hb_mode:
+            self._mode_seen = (mode, rec.vehicle_time, self._hb_mode_at)
+        self._hb_mode, self._hb_mode_at = mode, rec.vehicle_time
 
     def _sim_state(self, rec: Received, t: float) -> None:
         msg, origin = rec.msg, self.feed.origin
@@ -433,12 +470,12 @@ class Executor:
             link.manual_axes = manual_axes(self.gain_compensated(cmd.manual))
         if cmd.upload_auto is not None:
             self._upload_auto(cmd.upload_auto, obs)
-        if cmd.mode is not None and link.mode != cmd.mode:
+        if cmd.mode is not None and link.mode != cmd.mode and obs.mode != cmd.mode:
             self._expected_mode = cmd.mode
             link.set_mode(cmd.mode)
             self.event("mode", mode=cmd.mode)
-        elif cmd.mode is not None:
-            self._expected_mode = cmd.mode
+        elif cmd.mode is not None:  # in it; or it was at this tick's check and left it since: someone's change,
+            self._expected_mode = cmd.mode  # never undone here (the next tick's check decides whose it is)
         if cmd.speed is not None and cmd.speed != self._speed:
             self._change_speed(cmd.speed)
         if cmd.position is not None or cmd.velocity is not None:
@@ -641,6 +678,7 @@ class Executor:
         0 or 1), which would leave the vehicle armed and powered with no ground station."""
         link = self.link
         values = {name: link.get_param(name) for name in FAILSAFE_PARAMS}
+        self.failsafes = values
         self.event("vehicle_failsafes", **values)
         self._say_freeze_plan(values)
         gcs, pilot = values["FS_GCS_ENABLE"], values["FS_PILOT_INPUT"]
@@ -889,8 +927,8 @@ class Executor:
         po = self.m.safety.pilot_override
         if obs.t - self._override_since <= po.timeout:
             return
-        self.event("pilot_override_timeout", timeout_s=po.timeout, action=po.action)
-        if po.action == "yield":
+        self.event("pilot_override_timeout", timeout_s=po.timeout, action=po.sticks_action)
+        if po.sticks_action == "yield":
             raise Yielded(f"pilot override for more than {po.timeout:g} s: the vehicle is left to the pilot "
                           "(safety.pilot_override.action: yield)")
         raise Abort(f"pilot override for more than {po.timeout:g} s (safety.pilot_override.action: abort)")
@@ -938,18 +976,52 @@ class Executor:
                 self.event("stranger_change", change="disarmed", text="the vehicle disarmed underneath us",
                            action="abort")
                 raise Abort("the vehicle disarmed underneath us")
+            if self._expected_mode and obs.mode != self._expected_mode:
+                self._mode_changed(obs)
             if self.link.system_status == mavlink.MAV_STATE_CRITICAL:
-                why = self.link.last_critical_text or "system_status CRITICAL"
-                raise Abort(f"the vehicle reports a failsafe: {why}")
-            if self._expected_mode == "SURFACE" and obs.mode == SURFACE_COMPLETE_MODE:
-                self._expected_mode = SURFACE_COMPLETE_MODE  # the vehicle's own end of a surfacing, not a stranger's
-                self.event("surface_complete", depth=float(obs.position[2]))
-                self._vehicle_events.append(("surface_complete", {"depth": float(obs.position[2])}))
-            if self._expected_mode and obs.mode != self._expected_mode and not obs.pilot_override:
-                self.event("stranger_change", change="mode", text=f"the vehicle changed mode to {obs.mode} "
-                           f"(murk had set {self._expected_mode})", action="abort", mode=obs.mode,
-                           expected=self._expected_mode)
-                raise Abort(f"the vehicle changed mode to {obs.mode} underneath us")
+                raise Abort(f"the vehicle reports a failsafe: {self._failsafe_text()}")
+
+    def _failsafe_text(self) -> str:
+        return self.link.last_critical_text or "system_status CRITICAL"
+
+    def _mode_changed(self, obs: Observation) -> None:
+        """A mode murk did not set: whose it is (autonomy/mode_change.py) and what follows. The end of murk's own
+        surfacing goes on; the vehicle's own (a failsafe) ends with the safe stop, which lets it complete; an
+        operator's is the hand-over safety.pilot_override.action says (yield: Yielded, no SURFACE, no disarm); a
+        stranger's is a stranger_change and safety.strangers.action."""
+        link, expected = self.link, self._expected_mode
+        seen = self._mode_seen
+        change = ModeChange(obs.mode, expected, seen[1], seen[2]) if seen is not None and seen[0] == obs.mode \
+            else ModeChange(obs.mode, expected, obs.t)
+        relayed = list(self.station.mode_requests) if self.station is not None else []
+        verdict = whose(change, Evidence(link.system_status, list(self._vehicle_texts), dict(link.stats.last_heard),
+                                         (link.sysid, link.compid), relayed))
+        if verdict.whose == SURFACED:  # the vehicle's own end of a surfacing, not a stranger's
+            self._expected_mode = SURFACE_COMPLETE_MODE
+            self.event("surface_complete", depth=float(obs.position[2]))
+            self._vehicle_events.append(("surface_complete", {"depth": float(obs.position[2])}))
+            return
+        detail = {"mode": obs.mode, "expected": expected, "why": verdict.why, "changed_at": round(change.at, 3)}
+        if verdict.whose == VEHICLE:  # murk stops commanding; the safe stop lets the vehicle's SURFACE complete
+            self.event("vehicle_mode_change", **detail)
+            if link.system_status == mavlink.MAV_STATE_CRITICAL:
+                raise Abort(f"the vehicle reports a failsafe: {self._failsafe_text()}")
+            raise Abort(f"the vehicle changed mode to {obs.mode} by itself: {verdict.why}")
+        if verdict.whose == OPERATOR:
+            action = self.m.safety.pilot_override.mode_action
+            self.event("operator_mode_change", by=verdict.who, action=action, **detail)
+            if action == "yield":
+                self.handover = verdict
+                raise Yielded(f"an operator ({verdict.who}) changed the mode to {obs.mode}: the vehicle is left to "
+                              "them (safety.pilot_override.action: yield)")
+            raise Abort(f"an operator ({verdict.who}) changed the mode to {obs.mode} "
+                        "(safety.pilot_override.action: abort)")
+        action = self.m.safety.strangers.action
+        self.event("stranger_change", change="mode", text=f"the vehicle changed mode to {obs.mode} (murk had set "
+                   f"{expected}): {verdict.why}", action=action, mode=obs.mode, expected=expected)
+        if action == "abort":
+            raise Abort(f"the vehicle changed mode to {obs.mode} underneath us")
+        self._expected_mode = None  # warn: the task's next command sets its mode again
 
     def _ride_out_link_loss(self, due: float) -> float:
         """Neutral sticks, heartbeats go on, wait for the vehicle; continue or abort as the mission says. A
@@ -1004,14 +1076,15 @@ class Executor:
         the keepalive back, should it have gone silent), SURFACE (or POSHOLD for `finish: hold` after a completed
         mission), the tasks' and jobs' close (learners save; bounded, so a slow save never keeps the vehicle
         waiting), the surfacing wait (bounded; skipped when killed or the vehicle cannot be heard), disarm, the
-        final event. A hand-over to a pilot: no sticks from murk at all, no SURFACE, no disarm."""
+        final event. A hand-over to an operator (a pilot's sticks, a mode change): nothing more from murk at all,
+        no neutral sticks, no SURFACE, no disarm (`_hand_over`)."""
         self._finishing = True
-        self._finish_step("neutral sticks", self._neutral)
-        if self.outcome.startswith(YIELDED):  # the pilot has the vehicle: murk neither surfaces nor disarms it
-            self._finish_step("hand-over", self.link.hand_over)
+        if self.outcome.startswith(YIELDED):  # the operator has the vehicle: murk neither surfaces nor disarms it
+            self._finish_step("hand-over", self._hand_over)
             self._close_tasks()
             self.event("finish", action="yield")
         else:
+            self._finish_step("neutral sticks", self._neutral)
             surfacing = self._finish_step("surface", self._surface_or_hold) == "surface"
             self._close_tasks()
             if surfacing:
@@ -1020,6 +1093,30 @@ class Executor:
         self._finish_step("final event", self._final_event)
         if self.watchdog is not None:
             self.watchdog.close()
+        self._closed = True
+
+    def _hand_over(self) -> None:
+        """The vehicle is the operator's: murk's keepalive goes silent (no MANUAL_CONTROL over their joystick, no
+        heartbeats keeping the vehicle's failsafes quiet), latched and confirmed by the keepalive process; then a
+        STATUSTEXT to the vehicle's link (and to a relayed station), murk's last frame; the console and the log say
+        whose the vehicle is and what its failsafes will do."""
+        link = self.link
+        confirmed = link.hand_over()
+        who = self.handover.who if self.handover is not None else "the pilot"
+        warning = handover_warning(self.failsafes)
+        self.event("handed_over", to=who, mode=link.mode, armed=link.armed, keepalive_confirmed=confirmed,
+                   failsafes=warning)
+        if not confirmed:
+            self.rec.log(link.clock.now(), "warning", "hand-over: the keepalive process did not confirm within "
+                         "1 s that it sends nothing more: it was stopped", "executor")
+        self.say(f"murk: handed the vehicle over to {who} ({link.mode}, {'armed' if link.armed else 'disarmed'}): "
+                 "murk stopped its task and sends nothing more to the vehicle")
+        text = handover_text(self.failsafes)
+        try:
+            link.send(mavlink.MAVLink_statustext_message(mavlink.MAV_SEVERITY_WARNING, text.encode()))
+        finally:
+            if self.station is not None:
+                self.station.tell(text)
 
     def _close_tasks(self) -> None:
         """Each task's close, then the background jobs', each within TASK_CLOSE_WALL_S (the watchdog interrupts

@@ -5,25 +5,34 @@ Everything the vehicle sends murk is forwarded as it came (the same bytes, so QG
 own sequence numbers). Telemetry only: what the ground station sends back (heartbeats, parameter reads, an ARM
 command) is counted and dropped, so nothing but murk commands the vehicle during a mission. `--gcs-udp-commands`
 opts in: the station's frames go to the vehicle, and its MANUAL_CONTROL is a pilot taking over (murk pauses the
-task, as for a pilot on the vehicle's own link).
+task, as for a pilot on the vehicle's own link). A mode it asks for (SET_MODE, MAV_CMD_DO_SET_MODE) is kept
+(`mode_requests`): the vehicle changing to it is the operator's change, a hand-over (autonomy/mode_change.py). After
+a hand-over the station reaches the vehicle only through murk, so `murk run` keeps relaying (`hold_open`), with
+nothing of murk's own, until the station has been silent for the vehicle's FS_GCS_TIMEOUT.
 """
 
 from __future__ import annotations
 
+import math
 import os
 import socket
 import threading
 import time
+from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass
 
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
 from .link import DECODE_ERRORS, Link, Received  # noqa: E402
-from .wire import LOCKSTEP_CMD  # noqa: E402
+from .mode_change import ModeRequest  # noqa: E402
+from .wire import LOCKSTEP_CMD, mode_name  # noqa: E402
 
 RECV_SIZE = 65536
 READ_RETRY_S = 0.05  # wall s before the relay reads again after a failed read
+MODE_REQUESTS_KEPT = 16
+HOLD_POLL_S = 0.05  # wall s between looks while the relay is held open after a hand-over
 
 
 class GcsUdpError(ValueError):
@@ -57,6 +66,9 @@ class GcsUdp:
         self._parser = mavlink.MAVLink(None)
         self._parser.robust_parsing = True
         self._running = True
+        self.mode_requests: deque[ModeRequest] = deque(maxlen=MODE_REQUESTS_KEPT)  # what the station asked for
+        self.heard_at: tuple[float, float] | None = None  # (murk's vehicle s, monotonic wall s) of its last frame
+        self._encoder: mavlink.MAVLink | None = None  # murk's own words to the station (tell), made at first use
         link.listeners.append(self._forward)
         self._thread = threading.Thread(target=self._read, name="murk-gcs-udp", daemon=True)
         self._thread.start()
@@ -96,11 +108,64 @@ class GcsUdp:
             if not self.commands:
                 self.stats.ignored += len(msgs)
                 continue
+            if msgs:
+                self.heard_at = (self.link.clock.now(), time.monotonic())
             self.link.send_raw(data)
             self.stats.passed += len(msgs)
             for m in msgs:
                 if m.get_type() == "MANUAL_CONTROL":
                     self.link.pilot_input_seen(m)
+                mode = self._mode_asked(m)
+                if mode is not None:
+                    self.mode_requests.append(ModeRequest(self.link.clock.now(), mode,
+                                                          f"{m.get_srcSystem()}/{m.get_srcComponent()}"))
+
+    def _mode_asked(self, m) -> str | None:
+        """The mode a station's frame asks our vehicle for (SET_MODE, or MAV_CMD_DO_SET_MODE with a custom mode),
+        by ArduSub's name; None for any other frame."""
+        kind = m.get_type()
+        if kind == "SET_MODE" and m.target_system == self.link.target_system:
+            return mode_name(m.custom_mode)
+        if kind in ("COMMAND_LONG", "COMMAND_INT") and m.command == mavlink.MAV_CMD_DO_SET_MODE \
+                and m.target_system in (0, self.link.target_system):
+            return mode_name(int(m.param2))
+        return None
+
+    def tell(self, text: str, severity: int = mavlink.MAV_SEVERITY_WARNING) -> None:
+        """A STATUSTEXT of murk's own (its sysid/compid) to the station: what murk did, which the vehicle's
+        messages cannot say (a hand-over)."""
+        if self._encoder is None:
+            self._encoder = mavlink.MAVLink(None, srcSystem=self.link.sysid, srcComponent=self.link.compid)
+        try:
+            self.sock.sendto(bytes(mavlink.MAVLink_statustext_message(severity, text[:50].encode()).pack(
+                self._encoder)), self.dest)
+        except OSError:
+            self.stats.send_errors += 1
+
+    def silent_for(self) -> tuple[float, float]:
+        """(vehicle s, wall s) since the station's last frame relayed (both infinite when it never sent one)."""
+        if self.heard_at is None:
+            return math.inf, math.inf
+        vehicle, wall = self.heard_at
+        return self.link.clock.now() - vehicle, time.monotonic() - wall
+
+    def hold_open(self, silent_s: float, stop: Callable[[], bool]) -> str:
+        """After a hand-over to an operator who may reach the vehicle only through us: relay on (the station's
+        frames to the vehicle, the vehicle's to the station; nothing of murk's own) until the station has been
+        silent for `silent_s` of vehicle time (the vehicle's FS_GCS_TIMEOUT: by then its own GCS failsafe has
+        acted), or for as much wall time (at least `silent_s`: a lockstep simulator nobody steps has a clock that
+        stands still), or until `stop()` (a signal). Returns why it ended, in words."""
+        while True:
+            vehicle, wall = self.silent_for()
+            if math.isinf(vehicle):
+                return "the ground station never sent a frame"
+            if vehicle >= silent_s:
+                return f"the ground station was silent for {vehicle:.1f} s of vehicle time"
+            if wall >= max(silent_s, self.link.clock.wall_for(silent_s)):
+                return f"the ground station was silent for {wall:.1f} s (the vehicle's clock stood still)"
+            if stop():
+                return "stopped by a signal"
+            time.sleep(HOLD_POLL_S)
 
     def close(self) -> None:
         self._running = False

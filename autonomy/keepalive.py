@@ -6,6 +6,9 @@ One `Keepalive` is owned by whoever sends: the link (its keepalive thread, or th
 there is one, the forked keepalive process (autonomy/keepalive_process.py), which takes a copy with its own send
 path at the fork and hears what changes (sticks, a pilot's override, the target, a hand-over) as records. Whether
 a frame may go at all is the executor's lease's call (autonomy/lease.py), asked by the sender before each tick.
+After a hand-over to an operator (`hand_over`) nothing is due at all, latched: no MANUAL_CONTROL (ArduSub takes
+sticks from any sender with its GCS sysid: ours would overwrite the operator's joystick) and no heartbeats (they
+would keep the vehicle's failsafes quiet for an operator who streams nothing).
 """
 
 from __future__ import annotations
@@ -45,7 +48,8 @@ class Keepalive:
     target_system: int = 1
     axes: tuple[int, int, int, int] = NEUTRAL_STICKS  # murk's sticks (x, y, z, r)
     pilot_hold_s: float = PILOT_RELEASE_S  # an override lasts this long after the pilot's last input
-    hands_off: bool = False  # handed over to an operator: no MANUAL_CONTROL at all
+    hands_off: bool = False  # no MANUAL_CONTROL at all (set by a hand-over)
+    handed_over: bool = False  # handed over to an operator: nothing at all from murk's sysid, latched
     override: bool = False  # another ground station's pilot has the sticks
     pilot_seen_at: float = -math.inf  # vehicle s of the pilot's last input
     released_at: float | None = None  # vehicle s at which the last override's hold ran out
@@ -74,6 +78,10 @@ class Keepalive:
         """murk's MANUAL_CONTROL is the vehicle's: no other pilot has the sticks and nobody was handed them."""
         return not self.hands_off and not self.pilot_override(now)
 
+    def hand_over(self) -> None:
+        """The vehicle is an operator's: no frame is due from here on, ever (latched)."""
+        self.hands_off = self.handed_over = True
+
     # ------------------------------------------------------------------ the schedule
     def hurry_sticks(self, now: float) -> None:
         """The next MANUAL_CONTROL is due now at the latest (a vehicle running faster than measured)."""
@@ -81,8 +89,10 @@ class Keepalive:
 
     def due(self, now: float, neutral: bool = False) -> list[mavlink.MAVLink_message]:
         """The frames due at vehicle time `now`, in order, with the schedule moved on past them (`neutral`: neutral
-        sticks instead of murk's, for an overdue lease)."""
+        sticks instead of murk's, for an overdue lease). Nothing after a hand-over."""
         out = []
+        if self.handed_over:
+            return out
         if now >= self.next_heartbeat:
             self.next_heartbeat = max(self.next_heartbeat + 1.0 / HEARTBEAT_HZ, now)
             out.append(mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
@@ -94,6 +104,8 @@ class Keepalive:
         return out
 
     def tick(self, now: float, neutral: bool = False) -> None:
-        """Send what is due at vehicle time `now`."""
+        """Send what is due at vehicle time `now` (nothing once handed over, even one computed just before)."""
         for msg in self.due(now, neutral):
+            if self.handed_over:
+                return
             self.send(msg, now)

@@ -9,7 +9,8 @@ vehicle's measured rate, re-anchored on the parent's vehicle clock every CLOCK_P
 link's `Keepalive` schedule (autonomy/keepalive.py) with a send path of its own and writes the frames to the vehicle
 on the same connection (the inherited socket or serial port). What it sent comes back to the parent over a socket
 pair, record by record, for the log and the link's counts; errors it survived come back as troubles. The parent
-pushes what changes: the sticks, a pilot's override, the target system, the clock, and a new socket after pymavlink
+pushes what changes: the sticks, a pilot's override, the target system, the clock, a hand-over to an operator
+(after which the child sends nothing, latched, and says so: `handed_over`), and a new socket after pymavlink
 reconnects.
 
 Where the OS allows it (root, or CAP_SYS_NICE / RLIMIT_RTPRIO), the child runs under real-time scheduling (SCHED_RR,
@@ -427,5 +428,8 @@ def _child_commands(child: _Child, sock: socket.socket) -> str | None:
             child.guard.resume(rec[1])
         elif what == "hands_off":
             ka.hands_off = rec[1]
+        elif what == "hand_over":  # an operator has the vehicle: nothing more from us, latched; the parent waits
+            ka.hand_over()  # for this answer, after which no frame of ours can still be on its way
+            _send_record(sock, ("handed_over", time.monotonic()))
         elif what == "fd" and fds:
             child.writer.sock = socket.socket(fileno=fds[0])

@@ -1012,20 +1012,22 @@ class Link(VehicleProtocol):
         MANUAL_CONTROL (ArduSub takes sticks from any sender with its GCS sysid: ours would overwrite the operator's
         joystick) nor heartbeats (they would keep its failsafes quiet for an operator who streams nothing). The
         keepalive thread's and the stepping loop's ticks stop here at once; the keepalive process is told and its
-        answer waited for (up to `wait_s` wall s), after which no frame of its can still be on its way. Returns
-        whether that is known (True without a process)."""
+        answer waited for (up to `wait_s` wall s), after which no frame of its can still be on its way; without an
+        answer it is stopped (the keepalive thread, handed over too, sends nothing in its place). Returns whether
+        the process answered (True without one)."""
         with self._keepalive_lock:
             self.schedule.hand_over()
         child = self._ka_child
         if child is None or not child.alive:
             return True
         self._to_keepalive("hand_over")
-        return self._handed_over.wait(wait_s)
-
-    @property
-    def handed_over(self) -> bool:
-        """The vehicle was handed over to an operator (hand_over): murk's keepalive sends nothing."""
-        return self.schedule.handed_over
+        if self._handed_over.wait(wait_s):
+            return True
+        try:
+            child.stop()
+        except OSError as exc:  # its socket pair or its pid already gone
+            self._trouble("stopping the keepalive process at a hand-over", exc)
+        return False
 
     def _lease_allows(self) -> bool:
         """The keepalive thread's send, as the lease allows (the process has its own look, keepalive.py)."""

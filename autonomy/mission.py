@@ -70,9 +70,22 @@ class LinkLoss:
 
 @dataclass
 class PilotOverride:
+    """An operator taking the vehicle: a pilot's sticks, or a mode change (autonomy/mode_change.py), one policy.
+    `action` unset: an override that outlasts `timeout` aborts, an operator's mode change yields."""
+
     hold: float = 3.0  # s of vehicle time with the pilot's sticks neutral (or silent) before the task resumes
     timeout: float = 120.0  # s of vehicle time an override may last before `action`
-    action: str = "abort"  # abort (the safe stop: surface, disarm) | yield (murk ends, the vehicle stays the pilot's)
+    action: str | None = None  # abort (the safe stop: surface, disarm) | yield (murk ends, the vehicle stays theirs)
+
+    @property
+    def sticks_action(self) -> str:
+        """What a stick override that outlasts `timeout` does (abort unless the mission says)."""
+        return self.action or "abort"
+
+    @property
+    def mode_action(self) -> str:
+        """What an operator's mode change does (yield, a hand-over, unless the mission says)."""
+        return self.action or "yield"
 
 
 @dataclass

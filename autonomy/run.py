@@ -33,7 +33,6 @@ from importlib import metadata
 
 from . import DISTRIBUTION, __version__
 from .connect_help import message as connection_message
-from .executor import REFUSED, YIELDED, Executor
 from .gcs_udp import GcsUdp, GcsUdpError
 from .gcs_udp import parse_endpoint as parse_gcs_endpoint
 from .geodesy import Origin
@@ -50,6 +49,7 @@ from .logs.write import (
     required_log_bytes,
 )
 from .mission import Mission, MissionError, PlanFlight, check_targets, is_plan, load_mission, mission_from_plan
+from .mode_change import gcs_timeout, handover_warning
 from .tasks import registry
 from .vehicle_time import FreeTime, LockstepTime
 
@@ -160,6 +160,9 @@ def launch_sim(seed: int, lockstep: bool, speedup: float, params: tuple[str, ...
     proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None)
     errors = SimErrors(proc.stderr)
+    # While the simulator starts in its own process (~0.4 s to its port), the executor's imports (~0.3 s, most of it
+    # scipy.linalg for the estimator), which run_mission needs next, instead of after.
+    from . import executor  # noqa: F401
     while True:
         line = proc.stdout.readline()
         if not line:
@@ -388,9 +391,13 @@ def run_mission(opts: RunOptions, out=print, err=None) -> RunResult:
         err(connection_message(connection, str(exc).removeprefix(f"cannot open {connection!r}: "), [],
                                opts.connect_timeout))
         return RunResult(1, f"never connected: {exc}")
+    from .executor import REFUSED, YIELDED, Executor  # here, not at the top: see launch_sim
+
     gcs = GcsUdp(link, *gcs_endpoint, commands=opts.gcs_udp_commands) if gcs_endpoint else None
     progress = None if opts.quiet else _progress_printer(out)
-    ex = Executor(mission, link, rec, progress=progress, say=out, relay_commands=bool(gcs and opts.gcs_udp_commands))
+    relaying = gcs is not None and opts.gcs_udp_commands
+    ex = Executor(mission, link, rec, progress=progress, say=out, relay_commands=relaying,
+                  station=gcs if relaying else None)
     if sim_errors is not None:
         sim_errors.listen(lambda line: rec.log(link.clock.now(), "warning", line, "sim"))
 
@@ -401,6 +408,8 @@ def run_mission(opts: RunOptions, out=print, err=None) -> RunResult:
     old = {s: signal.signal(s, on_signal) for s in STOP_SIGNALS}
     try:
         code = ex.run()
+        if relaying and ex.outcome.startswith(YIELDED):
+            _hold_relay(out, ex, gcs)
     finally:
         for s, h in old.items():
             signal.signal(s, h)
@@ -448,7 +457,21 @@ def run_mission(opts: RunOptions, out=print, err=None) -> RunResult:
         out(f"next: murk logs summary {path}")
     if code != 0 and outcome.startswith(("aborted", "failed", REFUSED, YIELDED)):
         err(f"murk run: {outcome}")
+    if outcome.startswith(YIELDED):
+        err(f"murk run: warning: the vehicle is the operator's; {handover_warning(ex.failsafes)}")
     return RunResult(code, outcome, kept, ex.stats)
+
+
+def _hold_relay(out, ex, gcs: GcsUdp) -> None:
+    """After a hand-over with --gcs-udp-commands the operator may reach the vehicle only through murk: the relay
+    goes on (nothing of murk's own) until the station has been silent for the vehicle's FS_GCS_TIMEOUT, or a
+    signal."""
+    silent_s = gcs_timeout(ex.failsafes)
+    out(f"murk: relaying the ground station's frames to the vehicle until it has been silent for {silent_s:g} s "
+        "(FS_GCS_TIMEOUT), with nothing of murk's own; Ctrl-C ends the relay")
+    why = gcs.hold_open(silent_s, lambda: ex.stop_requested is not None)
+    ex.rec.log(ex.link.clock.now(), "info", f"the relay, held open after the hand-over, ended: {why}", "gcs_udp")
+    out(f"murk: the relay ended: {why}")
 
 
 def _say_log(out, err, rec: Recorder, note: str = "") -> None:

@@ -92,6 +92,7 @@ def test_hostile_duplicate_and_zero_time_messages(fake):
         link.close()
 
 
+@pytest.mark.serial
 def test_vehicle_clock_extrapolates_and_detects_a_reboot(fake):
     link = connect(fake)
     try:
@@ -114,6 +115,7 @@ def test_vehicle_clock_extrapolates_and_detects_a_reboot(fake):
         link.close()
 
 
+@pytest.mark.serial
 def test_heartbeats_and_manual_control_keep_going_and_a_pilot_pauses_ours(fake):
     link = connect(fake)
     try:
@@ -227,3 +229,61 @@ def test_the_filters_update_is_filterpys_ekf_update(kind):
             ref.x[IPSI, 0] = wrap(ref.x[IPSI, 0])
         np.testing.assert_allclose(est.ekf.x, ref.x, rtol=1e-9, atol=1e-10)
         np.testing.assert_allclose(est.ekf.P, 0.5 * (ref.P + ref.P.T), rtol=1e-9, atol=1e-10)
+
+
+def test_the_filters_predict_is_filterpys_ekf_predict():
+    """murk's EKF state holder against filterpy's ExtendedKalmanFilter with the same motion model: the prediction
+    (x by the motion model, then P = F P F^T + Q) bit for bit over 200 random draws, and a whole estimator on
+    filterpy's filter against the estimator itself over a random measurement sequence with late fixes, bit for bit
+    after every measurement."""
+    from filterpy.kalman import ExtendedKalmanFilter
+
+    from autonomy.estimator import IPSI, N_STATE, _Ekf
+
+    class FilterpyEkf(ExtendedKalmanFilter):  # what the estimator's _Ekf was before it was murk's own
+        predict_x = _Ekf.predict_x
+
+        def __init__(self):
+            super().__init__(dim_x=N_STATE, dim_z=3)
+            self.dt = 0.0
+
+    def same(a, b):
+        return a.shape == b.shape and a.dtype == b.dtype and a.tobytes() == b.tobytes()
+
+    rng = np.random.default_rng(37)
+    for _ in range(200):
+        ours, ref = _Ekf(), FilterpyEkf()
+        a = rng.normal(size=(N_STATE, N_STATE))
+        x, P = rng.normal(size=(N_STATE, 1)), a @ a.T + 0.1 * np.eye(N_STATE)
+        x[IPSI, 0] = rng.uniform(-4.0, 4.0)
+        F, Q, dt = np.eye(N_STATE) + rng.normal(scale=0.3, size=(N_STATE, N_STATE)), np.diag(rng.uniform(
+            0, 0.1, N_STATE)), float(rng.uniform(0.001, 2.0))
+        for f in (ours, ref):
+            f.x, f.P, f.F, f.Q, f.dt = x.copy(), P.copy(), F.copy(), Q.copy(), dt
+            f.predict()
+        assert same(ours.x, ref.x) and same(ours.P, ref.P)
+
+    est = Estimator()
+    on_filterpy = Estimator()
+    on_filterpy.ekf = FilterpyEkf()
+    on_filterpy._init_state()
+    on_filterpy._base = (on_filterpy.ekf.x.copy(), on_filterpy.ekf.P.copy(), None)
+    t, pos = 0.0, np.zeros(3)
+    for i in range(400):
+        t += float(rng.uniform(0.05, 0.3))
+        pos = pos + rng.normal(scale=0.05, size=3)
+        r = rng.uniform()
+        if r < 0.4:
+            feed = ("dvl", t, tuple(rng.normal(scale=0.05, size=3)), 0.2)
+        elif r < 0.6:
+            feed = ("heading", t, float(rng.uniform(-math.pi, math.pi)))
+        elif r < 0.8:
+            feed = ("depth", t, float(pos[2]))
+        else:  # a fix measured up to 3 s ago: a late one rewinds the filter and replays what came after
+            feed = ("usbl", t, tuple(pos + rng.normal(scale=0.5, size=3)), t - float(rng.uniform(0, 3)))
+        for e in (est, on_filterpy):
+            getattr(e, feed[0])(*feed[1:])
+        assert same(est.ekf.x, on_filterpy.ekf.x) and same(est.ekf.P, on_filterpy.ekf.P), i
+        a, b = est.estimate(t + 0.5), on_filterpy.estimate(t + 0.5)
+        assert same(a.x, b.x) and same(a.P, b.P) and a.converged == b.converged
+    assert est.stats == on_filterpy.stats and est.stats.late_replays > 0 and est.stats.usbl_used > 0

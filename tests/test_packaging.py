@@ -21,9 +21,13 @@ from harness import ROOT
 
 from autonomy import DISTRIBUTION, __version__
 
+pytestmark = pytest.mark.slow
+
 SOURCES = ("autonomy", "learning", "vehicle_sim", "missions", "foxglove", "docs/examples", "pyproject.toml", "setup.py",
            "README.md")
-BLOCKED = ("torch", "gymnasium", "foxglove", "ray", "numba")  # every extra's big import: the core needs none
+# every extra's big import, and filterpy (the test extra: only the tests compare the estimator with it): the core
+# needs none
+BLOCKED = ("torch", "gymnasium", "foxglove", "ray", "numba", "filterpy")
 BLOCKER = f'''"""Installed by tests/test_packaging.py: the extras are absent here."""
 import sys
 
@@ -90,7 +94,8 @@ def test_the_wheel_carries_the_missions_and_the_layout_and_not_the_tests(venv):
     requires = re.findall(r"^Requires-Dist: (\S+?)[<>=;\s]", meta.decode(), re.M)
     core = [r for r, line in zip(requires, re.findall(r"^Requires-Dist: .*$", meta.decode(), re.M), strict=True)
             if "extra ==" not in line]
-    assert "torch" not in core and "gymnasium" not in core and {"scipy", "filterpy", "matplotlib"} <= set(core)
+    assert "torch" not in core and "gymnasium" not in core and {"scipy", "matplotlib"} <= set(core)
+    assert "filterpy" not in core and re.search(r"^Requires-Dist: filterpy\S*; extra == \"test\"$", meta.decode(), re.M)
 
 
 def test_the_core_install_flies_the_demo_without_torch(venv):

@@ -16,7 +16,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from .ap_estimate import ApEstimate, wrap
@@ -25,8 +24,12 @@ from .failsafes import SEV_CRITICAL, SEV_INFO, SEV_WARNING, Actions, Failsafes, 
 from .geodesy import Origin
 from .params import Params
 
-MODE_NAMES = dict(mavutil.mode_mapping_sub)  # ArduSub's custom_mode numbers, as pymavlink knows them
-MODE_NAMES.update({20: "MOTOR_DETECT", 21: "SURFTRAK"})  # ArduSub's modes pymavlink's table lacks (ArduSub/mode.h)
+# ArduSub's custom_mode numbers, from the dialect's SUB_MODE enum: pymavlink's mode_mapping_sub and the two modes it
+# lacks, without importing mavutil (its "all" dialects are ~0.1 s of the simulator's start); MOTORDETECT is named as
+# ArduSub/mode.h names it. tests/test_architecture.py holds this to autonomy/wire.py's table (built from mavutil's).
+MODE_NAMES = {n: e.name.removeprefix("SUB_MODE_") for n, e in mavlink.enums["SUB_MODE"].items()
+              if not e.name.endswith("ENUM_END")}
+MODE_NAMES[20] = "MOTOR_DETECT"
 MODES = {name: number for number, name in MODE_NAMES.items()}
 NEEDS_POSITION = {"AUTO", "GUIDED", "POSHOLD", "CIRCLE"}
 REQUIRES_GPS = {"AUTO", "GUIDED", "CIRCLE"}  # Mode::requires_GPS(): "Mode change failed: X requires position"

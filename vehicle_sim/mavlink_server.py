@@ -110,6 +110,10 @@ class SimServer:
         self._signing_reported = (0, 0, 0)
         self._signing_report_t = -math.inf
         self.sel = selectors.DefaultSelector()
+        self._wake, self._waker = socket.socketpair()  # stop() writes a byte: a waiting poll returns at once
+        for s in (self._wake, self._waker):
+            s.setblocking(False)
+        self.sel.register(self._wake, selectors.EVENT_READ, ("wake", None))
         self.clients: list[TcpClient] = []
         self.listener: socket.socket | None = None
         self.udp: socket.socket | None = None
@@ -395,6 +399,8 @@ class SimServer:
                 self._accept()
             elif kind == "udp":
                 self._udp_read()
+            elif kind == "wake":
+                self._drain_wake()
             elif kind == "tcp":
                 if events & selectors.EVENT_WRITE:
                     self._flush_client(obj)
@@ -447,7 +453,19 @@ class SimServer:
             self.poll(min(max(wait, 0.0), 0.05))
 
     def stop(self) -> None:
+        """End serve_forever (a signal handler may call it): a poll waiting for a client wakes at once."""
         self._stopping = True
+        try:
+            self._waker.send(b"\0")
+        except OSError:  # full (a stop already pending) or closed: the flag is set either way
+            pass
+
+    def _drain_wake(self) -> None:
+        try:
+            while self._wake.recv(64):
+                pass
+        except (BlockingIOError, InterruptedError):
+            pass
 
     def close(self) -> None:
         for c in list(self.clients):
@@ -460,3 +478,5 @@ class SimServer:
                     pass
                 s.close()
         self.sel.close()
+        self._wake.close()
+        self._waker.close()

@@ -71,6 +71,11 @@ class LeaseTerms:
         return (self.vehicle_until if math.isnan(self.neutral_vehicle) else self.neutral_vehicle,
                 -math.inf if math.isnan(self.neutral_wall) else self.neutral_wall)
 
+    def shorter_than(self, other: LeaseTerms) -> bool:
+        """These terms end earlier than `other` on some clock (a blocking call's lease given back)."""
+        (nv, nw), (ov, ow) = self._neutral(), other._neutral()
+        return self.vehicle_until < other.vehicle_until or self.wall_until < other.wall_until or nv < ov or nw < ow
+
     def longest(self, other: LeaseTerms | None) -> LeaseTerms:
         """These terms or `other`, whichever lasts longer on each clock."""
         if other is None:

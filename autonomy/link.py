@@ -50,6 +50,9 @@ from .vehicle_protocol import MissionProbe, VehicleProtocol, float32, result_nam
 from .vehicle_time import FreeTime, VehicleTime  # noqa: E402
 from .wire import LOCKSTEP_CMD, MANUAL_HZ, NEUTRAL_STICKS, mode_name  # noqa: E402
 
+# wall s between two renewals told to the keepalive process: the executor renews on every loop iteration, and a
+# pickled record each time was ~7% of murk's CPU at 20x; a shorter lease (a blocking call's given back) goes at once
+LEASE_TELL_WALL_S = 0.01
 OTHER_VEHICLE_WAIT_S = 3.0  # wall s another vehicle may heartbeat before its heartbeat is the answer (1 Hz)
 TROUBLE_DETAIL = 5  # tracebacks kept per kind of error the link survives (all are counted)
 STALL_S = 0.2  # wall s a partial frame may wait for its next byte
@@ -367,6 +370,7 @@ class Link(VehicleProtocol):
         self.override_released_at: float | None = None  # vehicle s at which the last override's hold ran out
         self._ka_child: KeepaliveProcess | None = None  # the keepalive process, while it runs
         self.lease_guard = LeaseGuard()  # the executor's lease (autonomy/lease.py), as the keepalive thread holds it
+        self._lease_told: tuple[float, LeaseTerms] | None = None  # (monotonic s, terms) last told the process
         self.keepalive_silence: Silence | None = None  # set when a keepalive went silent on an expired lease
         self.before_blocking: Callable[[float], None] | None = None  # told a blocking call's wall bound (the lease)
         self._ka_parser = mavlink.MAVLink(None)  # decodes what the keepalive process reports it sent
@@ -998,7 +1002,10 @@ class Link(VehicleProtocol):
     def grant_lease(self, terms: LeaseTerms, hold: bool = False) -> None:
         """The executor's renewal (only its main thread calls this: autonomy/lease.py Lease), to the keepalive."""
         self.lease_guard.renew(terms, hold)
-        self._to_keepalive("lease", terms, hold)
+        now, last = time.monotonic(), self._lease_told
+        if hold or last is None or now - last[0] >= LEASE_TELL_WALL_S or terms.shorter_than(last[1]):
+            self._lease_told = (now, terms)
+            self._to_keepalive("lease", terms, hold)
 
     def resume_keepalive(self, terms: LeaseTerms) -> None:
         """After a silence: heartbeats and (neutral) sticks again, for the safe stop. The sticks go first."""

@@ -316,3 +316,35 @@ def test_preflight_warns_when_another_station_would_keep_the_failsafes_quiet(tmp
                         "--gcs-udp-commands", timeout=300)
     assert relay.returncode == 0, relay.stdout + relay.stderr
     assert "--gcs-udp-commands relays a ground station's frames to the vehicle" in relay.stdout
+
+
+def test_renewals_reach_the_keepalive_process_at_most_every_lease_tell_wall_s_and_a_shorter_lease_at_once():
+    """The executor renews on every loop iteration; the process hears a renewal at most every LEASE_TELL_WALL_S
+    (its terms then lag by no more than that), a floor (hold) and a lease given back (shorter terms) at once."""
+    from autonomy import link as link_mod
+    from autonomy.lease import LeaseTerms
+
+    class Child:
+        def __init__(self):
+            self.told = []
+
+        def push(self, *record):
+            self.told.append(record)
+            return True
+
+    link = link_mod.Link("udpin:127.0.0.1:0")
+    try:
+        child = link._ka_child = Child()
+        for k in range(50):  # a burst of renewals, each a little longer
+            link.grant_lease(LeaseTerms(10.0 + k * 0.01, 1e9 + k * 0.01))
+        assert len(child.told) == 1  # the first; the rest within LEASE_TELL_WALL_S of it
+        link.grant_lease(LeaseTerms(5.0, 1e9))  # shorter: a blocking call's lease given back
+        link.grant_lease(LeaseTerms(20.0, 2e9), hold=True)  # the surfacing floor
+        assert [r[1].vehicle_until for r in child.told] == [10.0, 5.0, 20.0]
+        time.sleep(link_mod.LEASE_TELL_WALL_S * 2)
+        link.grant_lease(LeaseTerms(30.0, 3e9))
+        assert child.told[-1][1].vehicle_until == 30.0
+        assert link.lease_guard.terms.vehicle_until == 30.0  # the thread's own guard hears every renewal
+    finally:
+        link._ka_child = None
+        link.close()

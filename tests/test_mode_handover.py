@@ -147,6 +147,17 @@ def _assert_yielded(proc, evs, who: str) -> None:
     assert next(d for _, e, d in evs if e == "finished")["outcome"].startswith("yielded")
 
 
+def _follow_vehicle(station, m) -> None:
+    """A station's view of the vehicle from one of its frames: its time (the stamps), its heartbeats as (t, armed,
+    custom_mode), and when it first said armed."""
+    station.t = max(station.t, getattr(m, "time_boot_ms", 0) / 1000.0)
+    if m.get_type() == "HEARTBEAT" and m.get_srcComponent() == 1:
+        armed = bool(m.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+        station.heartbeats.append((station.t, armed, m.custom_mode))
+        if armed and station.t_armed is None:
+            station.t_armed = station.t
+
+
 class Operator:
     """A ground station (255/190, QGroundControl's ids) on a lockstep simulator behind the hub. While murk flies,
     a reader thread follows the vehicle's time from its stamps and sends what is due at it: a heartbeat every
@@ -186,13 +197,8 @@ class Operator:
             self.seen_from.add((m.get_srcSystem(), m.get_srcComponent()))
             if m.get_srcSystem() != 1:
                 continue
-            self.t = max(self.t, getattr(m, "time_boot_ms", 0) / 1000.0)
-            if m.get_type() == "HEARTBEAT" and m.get_srcComponent() == 1:
-                armed = bool(m.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
-                self.heartbeats.append((self.t, armed, m.custom_mode))
-                if armed and self.t_armed is None:
-                    self.t_armed = self.t
-            elif m.get_type() == "STATUSTEXT":
+            _follow_vehicle(self, m)
+            if m.get_type() == "STATUSTEXT":
                 self.texts.append((self.t, m.text))
         return msgs
 
@@ -370,14 +376,8 @@ class UdpStation:
                     if m.get_type() == "STATUSTEXT" and (m.get_srcSystem(), m.get_srcComponent()) == MURK_IDS \
                             and m.text.startswith("murk handed") and self.t_hand is None:
                         self.t_hand = self.t
-                    if m.get_srcSystem() != 1:
-                        continue
-                    self.t = max(self.t, getattr(m, "time_boot_ms", 0) / 1000.0)
-                    if m.get_type() == "HEARTBEAT" and m.get_srcComponent() == 1:
-                        armed = bool(m.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
-                        self.heartbeats.append((self.t, armed, m.custom_mode))
-                        if armed and self.t_armed is None:
-                            self.t_armed = self.t
+                    if m.get_srcSystem() == 1:
+                        _follow_vehicle(self, m)
             except TimeoutError:
                 pass
             if self._quiet():

@@ -100,7 +100,8 @@ def _origin(ctx, param, text: str | None) -> tuple[float, ...] | None:
 @click.option("--foxglove", metavar="[HOST:]PORT", help="serve the run live to Foxglove over WebSocket "
               "(default host 127.0.0.1; docs/live.md)")
 @click.option("--gcs-udp", metavar="HOST:PORT", help="send the vehicle's telemetry to a ground station on UDP "
-              "(QGroundControl: 127.0.0.1:14550); what it sends back is ignored and counted")
+              "(QGroundControl: 127.0.0.1:14550); its reads (parameters, the mission) reach the vehicle, its commands "
+              "are refused (DENIED) and counted")
 @click.option("--gcs-udp-commands", is_flag=True, help="let the --gcs-udp station's commands through to the vehicle")
 @click.option("--signing-key", metavar="FILE", help="MAVLink 2 signing key file (murk keys new): everything murk "
               "sends is signed, unsigned answers are refused (docs/signing.md)")

@@ -90,6 +90,7 @@ FINISH_SURFACE_S = 90.0
 TASK_CLOSE_WALL_S = 30.0  # wall s a task's close (a learner's save) or the jobs' stop may take in the finish
 LATE_TICK_S = TICK_S  # vehicle s a tick may start after it was due before it counts as a deadline miss
 PILOT_GAIN_NAME = "PilotGain"  # ArduSub's NAMED_VALUE_FLOAT of its live joystick gain (GCS_MAVLINK_Sub::send_info)
+POSE_EVERY_S = 0.05  # vehicle s between the poses (`/nav/pose`, `/tf`) taken from the filter after its measurements
 TRUTH_PREFERRED_S = 2.0  # vehicle s since the last SIM_STATE (truth with depth) during which SIMSTATE is not used
 DIVERGED_GATED_FIXES = 10  # USBL fixes gated in a row at the end of a mission: the estimate has left them
 UNREAD_WARN_BYTES = 32768  # unread at a tick before the log warns: ~10 vehicle s of ArduSub's default streams
@@ -143,8 +144,9 @@ class TickStats:
 class Executor:
     def __init__(self, mission: Mission, link: Link, recorder: Recorder, progress=None,
                  say: Callable[[str], None] | None = None, relay_commands: bool = False, station=None):
-        """station: the ground station relayed with its commands (autonomy/gcs_udp.py's GcsUdp with
-        --gcs-udp-commands): its `mode_requests` make a mode change an operator's, `tell(text)` reaches it."""
+        """station: the relayed ground station (autonomy/gcs_udp.py's GcsUdp, --gcs-udp): `tell(text)` reaches it
+        (murk's progress, a hand-over); with --gcs-udp-commands its `mode_requests` make a mode change an
+        operator's."""
         self.m = mission
         self.link = link
         self.rec = recorder
@@ -196,6 +198,7 @@ class Executor:
         self._speed: float | None = None  # the horizontal speed a task set (None: the vehicle's own)
         self._default_speed: float | None = None  # the vehicle's waypoint speed, m/s, read before the first change
         self._after_measurement = {"usbl": self._took_usbl, "dvl": self._took_dvl, "depth": self._took_depth}
+        self._pose_at = -math.inf  # filter time of the last `/nav/pose`
         self._on_vehicle_message = {"LOCAL_POSITION_NED": self._local_position, "SYS_STATUS": self._sys_status,
                                     "MISSION_ITEM_REACHED": self._item_reached, "STATUSTEXT": self._statustext,
                                     "SIM_STATE": self._sim_state, "SIMSTATE": self._simstate,
@@ -277,6 +280,8 @@ class Executor:
                 produced = self.feed.feed(msg, t)
             except ValueError:
                 produced = None  # a non-finite measurement the link did not catch: dropped
+            if produced is not None:
+                self._record_pose()
             after_feed = self._after_measurement.get(produced)
             if after_feed is not None:
                 after_feed(rec, t)
@@ -394,14 +399,27 @@ class Executor:
                            link_silent_s=t - heard, loss_percent=self.link.stats.loss_percent,
                            pilot_override=self.link.pilot_override, battery_volts=self._volts)
 
+    def _record_pose(self) -> None:
+        """The filter's state after a measurement, as `/nav/pose` and `/tf` (at most every POSE_EVERY_S of its
+        time): the live view's 3D panel moves at the measurement rate (the heading's 10 Hz, the DVL's 5 Hz), while
+        `/nav/estimate` stays the tick's (1 Hz) estimate with its covariance. Reads the filter, changes nothing."""
+        est = self.estimator
+        t = est.t
+        if t is None or t - self._pose_at < POSE_EVERY_S:
+            return
+        self._pose_at = t
+        x = est.ekf.x[:, 0]
+        n, e, d, yaw = float(x[0]), float(x[1]), float(x[2]), float(x[3])
+        self.rec.pose("/nav/pose", t, n, e, d, yaw)
+        self.rec.transform(t, n, e, d, yaw)
+
     def record_estimate(self, obs: Observation) -> None:
         est = self.estimator.estimate(obs.t)
         n, e, d = (float(v) for v in est.position)
         extra = {"murk": {"t": obs.t, "state_ned": [float(v) for v in est.x],
                           "covariance": [float(v) for v in est.P.ravel()], "converged": est.converged,
                           "position_std": self.estimator.position_std()}}
-        self.rec.pose("/nav/estimate", obs.t, n, e, d, float(est.x[3]), extra)
-        self.rec.transform(obs.t, n, e, d, float(est.x[3]))
+        self.rec.pose("/nav/estimate", obs.t, n, e, d, float(est.x[3]), extra)  # `/tf`: _record_pose
         self.rec.record("/nav/depth", "murk.Depth", obs.t, {"t": obs.t, "estimate_m": d, "pressure_m": obs.depth})
         origin = self.feed.origin
         if origin is not None:
@@ -792,6 +810,7 @@ class Executor:
             obs = self.observe()
             self._call_task(task, "start", task.start, obs)
             self.event("task_start", index=i, kind=task.kind)
+            self._tell_station(f"murk: task {i + 1}/{len(tasks)} {task.kind} started", mavlink.MAV_SEVERITY_INFO)
             while not task.done:
                 due += TICK_S
                 self.wait_tick(due)
@@ -851,6 +870,13 @@ class Executor:
                                    "loss": obs.loss_percent, "silent": obs.link_silent_s})
             self._restore_speed()
             self.event("task_done", index=i, kind=task.kind, summary=_jsonable(task.summary()))
+            self._tell_station(f"murk: task {i + 1}/{len(tasks)} {task.kind} done", mavlink.MAV_SEVERITY_INFO)
+
+    def _tell_station(self, text: str, severity: int) -> None:
+        """murk's progress for a relayed ground station (--gcs-udp): a STATUSTEXT of murk's own sysid/compid (the
+        vehicle's messages cannot say which task murk is on)."""
+        if self.station is not None:
+            self.station.tell(text, severity)
 
     def _call_task(self, task: Task, name: str, fn, *args):
         """A task's own code, under the tick watchdog: an overrun or a signal ends the mission with the safe stop."""

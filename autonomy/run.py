@@ -393,11 +393,11 @@ def run_mission(opts: RunOptions, out=print, err=None) -> RunResult:
         return RunResult(1, f"never connected: {exc}")
     from .executor import REFUSED, YIELDED, Executor  # here, not at the top: see launch_sim
 
-    gcs = GcsUdp(link, *gcs_endpoint, commands=opts.gcs_udp_commands) if gcs_endpoint else None
+    gcs = GcsUdp(link, *gcs_endpoint, commands=opts.gcs_udp_commands, say=err) if gcs_endpoint else None
     progress = None if opts.quiet else _progress_printer(out)
     relaying = gcs is not None and opts.gcs_udp_commands
     ex = Executor(mission, link, rec, progress=progress, say=out, relay_commands=relaying,
-                  station=gcs if relaying else None)
+                  station=gcs)
     if sim_errors is not None:
         sim_errors.listen(lambda line: rec.log(link.clock.now(), "warning", line, "sim"))
 

@@ -2,8 +2,9 @@
 
 Channels: `/mavlink/{sysid}/{compid}/{MSG}` for every MAVLink message received and sent (schema `mavlink.{MSG}`
 generated from the dialect, channel metadata `direction`), Foxglove well-known schemas in ENU for `/nav/estimate`
-(foxglove.PoseInFrame, plus the NED state and covariance), `/nav/truth`, `/sensors/usbl` (foxglove.LocationFix),
-`/tf` (foxglove.FrameTransform), `/log` (foxglove.Log); `/sensors/dvl`, `/mission/events`, `/executor/tick`,
+(foxglove.PoseInFrame, plus the NED state and covariance; every tick), `/nav/pose` (the filter's pose after its
+measurements, ~10 Hz) and `/tf` (foxglove.FrameTransform, with it), `/nav/truth`, `/sensors/usbl`
+(foxglove.LocationFix), `/log` (foxglove.Log); `/sensors/dvl`, `/mission/events`, `/executor/tick`,
 `/learning/<task>/...` in murk's own schemas. log_time is vehicle time on the Unix epoch (wall time at the start +
 vehicle seconds since), publish_time the wall-clock receive time. The writer flushes a chunk at least every
 FLUSH_WALL_S of wall time, so a killed run reads back to about its last second (`logs.open_log`).

@@ -84,14 +84,19 @@ class FoxgloveClient(threading.Thread):
                 self.error = exc
 
 
-def test_a_websocket_client_sees_what_the_log_records(tmp_path):
+def _serve_live(tmp_path) -> tuple[subprocess.Popen, str]:
+    """`murk run` of MISSION in lockstep with the live view on a free port: the process and the view's URL."""
     m = tmp_path / "live.yaml"
     m.write_text(MISSION)
     proc = subprocess.Popen([MURK, "run", str(m), "--lockstep", "--quiet", "--log-dir", str(tmp_path / "logs"),
                              "--foxglove", "127.0.0.1:0"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     first = proc.stdout.readline()
     assert first.startswith("live view: ws://127.0.0.1:"), first + proc.stderr.read()
-    url = first.split()[2]
+    return proc, first.split()[2]
+
+
+def test_a_websocket_client_sees_what_the_log_records(tmp_path):
+    proc, url = _serve_live(tmp_path)
     client = FoxgloveClient(url)
     client.start()
     out, err = proc.communicate(timeout=600)
@@ -133,13 +138,7 @@ def test_a_client_that_joins_late_gets_the_plan_and_the_pose_at_the_measurement_
     """The plan's channels are written once, before the first task: a client that connects after the second task
     has started is sent their latest values when it subscribes (the live view's LATEST_VALUE), and gets the pose
     and /tf at the filter's measurement rate (the heading's 10 Hz), not the tick's 1 Hz."""
-    m = tmp_path / "live.yaml"
-    m.write_text(MISSION)
-    proc = subprocess.Popen([MURK, "run", str(m), "--lockstep", "--quiet", "--log-dir", str(tmp_path / "logs"),
-                             "--foxglove", "127.0.0.1:0"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    first = proc.stdout.readline()
-    assert first.startswith("live view: ws://127.0.0.1:"), first + proc.stderr.read()
-    url = first.split()[2]
+    proc, url = _serve_live(tmp_path)
     watcher = Joined(url)
     watcher.start()
     assert watcher.started.wait(60), (watcher.error, proc.poll())

@@ -126,7 +126,7 @@ def test_a_command_ack_with_target_0_is_a_wildcard_and_anothers_is_not_ours(targ
         fake.close()
 
 
-@pytest.mark.parametrize("answer_with", ["nothing", "refusal"])
+@pytest.mark.parametrize("answer_with", [pytest.param("nothing", marks=pytest.mark.slow), "refusal"])  # ~10 s
 def test_a_failed_mode_change_says_what_happened_and_no_older_text(answer_with):
     """A mode change the vehicle neither acknowledges nor makes says so (it once read "refused: Arming motors", the
     vehicle's STATUSTEXT of minutes before); a refusal carries only a STATUSTEXT that came after the request. The

@@ -80,6 +80,7 @@ def test_code_hash_covers_what_a_trial_imports_and_nothing_else(tmp_path):
     assert code_hash("learning.experiments.fig5_2", root).digest == base.digest
 
 
+@pytest.mark.slow  # ~12 s on the 2-core machine
 def test_an_edit_to_the_experiment_invalidates_its_cached_trials(tmp_path):
     # a copy of the learning package first on the path, so the test can edit it
     src = tmp_path / "src"

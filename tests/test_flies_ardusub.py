@@ -144,8 +144,10 @@ def test_depth_is_taken_against_the_surface_pressure_measured_before_the_dive():
 
 def test_a_stream_another_station_slowed_is_an_event_and_asked_for_again(tmp_path):
     """A second station asks the vehicle for ATTITUDE at 1 Hz mid-flight (QGroundControl's stream requests at
-    connect do so on BlueOS's shared channel): murk's watch sees it below half its 10 Hz and asks again."""
-    (tmp_path / "m.yaml").write_text(HOLD.format(name="streams", duration=40))
+    connect do so on BlueOS's shared channel): murk's watch sees it below half its 10 Hz and asks again. The station
+    acts in wall time while murk steps the lockstep vehicle: the hold is long enough (150 vehicle s, ~3 wall s) that
+    a station thread starved on a loaded machine still acts mid-flight (a 40 s hold once missed it)."""
+    (tmp_path / "m.yaml").write_text(HOLD.format(name="streams", duration=150))
     with SimProcess(seed=2) as sim:
         qgc = act_when_armed(sim.port, lambda c: c.send(mavlink.MAVLink_command_long_message(
             1, 1, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0, mavlink.MAVLINK_MSG_ID_ATTITUDE, 1e6, 0, 0, 0, 0, 0)))

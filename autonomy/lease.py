@@ -30,7 +30,7 @@ import enum
 import math
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -220,6 +220,30 @@ class Lease:
         self._grant(LeaseTerms(self.clock.now() + vehicle_s, time.monotonic() + wall), True)
 
 
+@dataclass(frozen=True)
+class FailsafeAction:
+    """One of the vehicle's failsafes that acts on silence from murk: `action` after `timeout` s without `wanted`."""
+
+    enable_param: str  # FS_PILOT_INPUT | FS_GCS_ENABLE
+    value: float  # its setting
+    timeout_param: str
+    timeout: float  # s
+    action: str  # what it does (PILOT_ACTIONS, GCS_ACTIONS)
+    wanted: str  # what its silence is: "MANUAL_CONTROL" | "heartbeats"
+
+
+def acting_failsafes(failsafes: Mapping[str, float | None]) -> list[FailsafeAction]:
+    """The vehicle's failsafes that act when nothing comes (FAILSAFE_PARAMS as read at preflight): pilot input,
+    then GCS heartbeat; one that is off, warns only by a setting murk does not know, or has no timeout is left out."""
+    out = []
+    for enable, timeout, actions, wanted in (("FS_PILOT_INPUT", "FS_PILOT_TIMEOUT", PILOT_ACTIONS, "MANUAL_CONTROL"),
+                                             ("FS_GCS_ENABLE", "FS_GCS_TIMEOUT", GCS_ACTIONS, "heartbeats")):
+        on, after = failsafes.get(enable), failsafes.get(timeout)
+        if on is not None and after is not None and int(on) in actions:
+            out.append(FailsafeAction(enable, on, timeout, after, actions[int(on)], wanted))
+    return out
+
+
 def freeze_plan(neutral_s: float, expiry_s: float, failsafes: dict[str, float | None]) -> str:
     """What a freeze of murk will do with the vehicle's failsafe parameters, in vehicle seconds from the freeze (at
     most one lease span after the last renewal): neutral sticks once the lease's vehicle time has passed
@@ -229,14 +253,8 @@ def freeze_plan(neutral_s: float, expiry_s: float, failsafes: dict[str, float | 
     4 surface; each after its timeout of silence)."""
     silent = max(expiry_s, neutral_s + NEUTRAL_WINDOW_S)
     parts = [f"neutral at +{neutral_s:g} s", f"silent at +{silent:g} s"]
-    actions = []
-    pilot, pilot_t = failsafes.get("FS_PILOT_INPUT"), failsafes.get("FS_PILOT_TIMEOUT")
-    if pilot is not None and pilot_t is not None and int(pilot) in PILOT_ACTIONS:
-        actions.append((silent + pilot_t, f"{PILOT_ACTIONS[int(pilot)]} at +{silent + pilot_t:g} s "
-                                          f"(FS_PILOT_INPUT {pilot:g})"))
-    gcs, gcs_t = failsafes.get("FS_GCS_ENABLE"), failsafes.get("FS_GCS_TIMEOUT")
-    if gcs is not None and gcs_t is not None and int(gcs) in GCS_ACTIONS:
-        actions.append((silent + gcs_t, f"{GCS_ACTIONS[int(gcs)]} at +{silent + gcs_t:g} s (FS_GCS_ENABLE {gcs:g})"))
+    actions = [(silent + f.timeout, f"{f.action} at +{silent + f.timeout:g} s ({f.enable_param} {f.value:g})")
+               for f in acting_failsafes(failsafes)]
     if not actions:
         actions.append((math.inf, "no failsafe of the vehicle acts (FS_PILOT_INPUT and FS_GCS_ENABLE off or unknown)"))
     return "if murk freezes: " + ", ".join(parts + [text for _, text in sorted(actions)])

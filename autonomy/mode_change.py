@@ -31,7 +31,7 @@ from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from .lease import GCS_ACTIONS, PILOT_ACTIONS
+from .lease import acting_failsafes
 
 SURFACE_COMPLETE_MODE = "ALT_HOLD"  # ArduSub's SURFACE hands over to it at the surface (mode_surface.cpp)
 VEHICLE_TEXT_S = 1.0  # vehicle s: a WARNING-or-worse text this long before a change makes it the vehicle's own
@@ -115,15 +115,8 @@ def handover_warning(failsafes: Mapping[str, float | None]) -> str:
     """What the vehicle's failsafes will do now that murk sends nothing (FAILSAFE_PARAMS as read at preflight):
     "its failsafes act unless the operator streams: disarm after 3 s without MANUAL_CONTROL (FS_PILOT_INPUT 2,
     FS_PILOT_TIMEOUT), ..."."""
-    parts = []
-    pilot, pilot_t = failsafes.get("FS_PILOT_INPUT"), failsafes.get("FS_PILOT_TIMEOUT")
-    if pilot is not None and pilot_t is not None and int(pilot) in PILOT_ACTIONS:
-        parts.append((pilot_t, f"{PILOT_ACTIONS[int(pilot)]} after {pilot_t:g} s without its MANUAL_CONTROL "
-                               f"(FS_PILOT_INPUT {pilot:g}, FS_PILOT_TIMEOUT)"))
-    gcs, gcs_t = failsafes.get("FS_GCS_ENABLE"), failsafes.get("FS_GCS_TIMEOUT")
-    if gcs is not None and gcs_t is not None and int(gcs) in GCS_ACTIONS:
-        parts.append((gcs_t, f"{GCS_ACTIONS[int(gcs)]} after {gcs_t:g} s without its heartbeats "
-                             f"(FS_GCS_ENABLE {gcs:g}, FS_GCS_TIMEOUT)"))
+    parts = [(f.timeout, f"{f.action} after {f.timeout:g} s without its {f.wanted} ({f.enable_param} {f.value:g}, "
+                         f"{f.timeout_param})") for f in acting_failsafes(failsafes)]
     if not parts:
         return ("murk sends nothing more; the vehicle's failsafes (FS_PILOT_INPUT, FS_GCS_ENABLE) are off or unknown: "
                 "it stays armed whatever the operator does")
@@ -133,12 +126,7 @@ def handover_warning(failsafes: Mapping[str, float | None]) -> str:
 
 def handover_text(failsafes: Mapping[str, float | None]) -> str:
     """The STATUSTEXT murk sends the vehicle's link at a hand-over (50 characters at most)."""
-    times = []
-    for enabled, timeout, actions in (("FS_PILOT_INPUT", "FS_PILOT_TIMEOUT", PILOT_ACTIONS),
-                                      ("FS_GCS_ENABLE", "FS_GCS_TIMEOUT", GCS_ACTIONS)):
-        on, after = failsafes.get(enabled), failsafes.get(timeout)
-        if on is not None and after is not None and int(on) in actions:
-            times.append(after)
+    times = [f.timeout for f in acting_failsafes(failsafes)]
     if not times:
         return "murk handed over: the vehicle is yours"
     return f"murk handed over; no input: failsafe in {min(times):g} s"[:50]

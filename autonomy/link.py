@@ -817,10 +817,7 @@ class Link(VehicleProtocol):
             return self._request(msg, pred, timeout, retries, advance)
 
     def _request(self, msg, pred, timeout: float, retries: int, advance: bool):
-        w = _Waiter(pred)
-        with self._waiters_lock:
-            self._waiters.append(w)
-        try:
+        with self.watching(pred) as w:
             for attempt in range(retries):
                 self.send(msg)
                 if w.event.wait(timeout):
@@ -830,9 +827,6 @@ class Link(VehicleProtocol):
                     if w.event.is_set():
                         return w.msg
             return None
-        finally:
-            with self._waiters_lock:
-                self._waiters.remove(w)
 
     @contextlib.contextmanager
     def watching(self, pred: Callable[[mavlink.MAVLink_message], bool]) -> Iterator[_Waiter]:
@@ -851,7 +845,7 @@ class Link(VehicleProtocol):
         self._send_at(msg, self.clock.now())
 
     def _send_at(self, msg, at: float) -> None:
-        """Send, logged at vehicle time `at` (a lockstep frame queued for the sub-step it belongs to)."""
+        """Send, logged at vehicle time `at` (the keepalive schedule's instant)."""
         with self._send_lock:
             self.conn.mav.send(msg)
             self.stats.sent += 1
@@ -921,11 +915,10 @@ class Link(VehicleProtocol):
             return
         self._pilot_input(self.clock.now())
 
-    def keepalive(self, neutral: bool = False, at: float | None = None) -> None:
+    def keepalive(self, neutral: bool = False) -> None:
         """Heartbeat at 1 Hz and MANUAL_CONTROL at MANUAL_HZ of vehicle time, whatever the vehicle is doing
-        (`neutral`: neutral sticks instead of murk's, for an overdue lease; `at`: the vehicle time they are for,
-        by default now)."""
-        now = self.clock.now() if at is None else at
+        (`neutral`: neutral sticks instead of murk's, for an overdue lease)."""
+        now = self.clock.now()
         self._check_override(now)  # a pilot's hold that ran out gives the sticks back (and says so) first
         with self._keepalive_lock:
             self.schedule.tick(now, neutral)
